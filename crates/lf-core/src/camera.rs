@@ -1,0 +1,359 @@
+use std::path::Path;
+
+use glam::{Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::{concentric_disk, CoreError, Ray};
+
+/// Largest accepted image side, in pixels.
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+
+/// A camera as written in a camera file or given by flags: every field is
+/// optional here so that flags can complete or override a file;
+/// [`CameraSpec::resolve`] checks that the result is complete and sane.
+///
+/// The JSON form is the project's camera file:
+/// `{"eye": [x,y,z], "target": [x,y,z], "up": [x,y,z], "vfov_deg": 39.3,
+///   "width": 512, "height": 512, "aperture": 0.0, "focus_distance": 3.0}`
+/// in scene units. Unknown keys are an error, so that a misspelt field is not
+/// silently ignored.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// Eye position.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eye: Option<[f32; 3]>,
+    /// Point looked at.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target: Option<[f32; 3]>,
+    /// Up vector (need not be orthogonal to the view direction).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub up: Option<[f32; 3]>,
+    /// Vertical field of view in degrees.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vfov_deg: Option<f32>,
+    /// Image width in pixels.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub width: Option<u32>,
+    /// Image height in pixels.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub height: Option<u32>,
+    /// Lens radius; absent or 0 means a pinhole.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub aperture: Option<f32>,
+    /// Distance of the plane in focus, along the view direction.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub focus_distance: Option<f32>,
+}
+
+impl CameraSpec {
+    /// Reads a camera file. Errors name the file and the field at fault.
+    pub fn from_file(path: &Path) -> Result<CameraSpec, CoreError> {
+        let text = std::fs::read_to_string(path).map_err(|source| CoreError::CameraRead {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_json(&text).map_err(|message| CoreError::CameraParse {
+            path: path.to_path_buf(),
+            message,
+        })
+    }
+
+    /// Parses camera JSON; the error message names the field at fault.
+    pub fn from_json(text: &str) -> Result<CameraSpec, String> {
+        let de = &mut serde_json::Deserializer::from_str(text);
+        serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            if path == "." || path.is_empty() {
+                e.into_inner().to_string()
+            } else {
+                format!("field `{path}`: {}", e.into_inner())
+            }
+        })
+    }
+
+    /// Returns this spec with every field that `over` sets replaced by it
+    /// (flags override the file).
+    pub fn overridden_by(&self, over: &CameraSpec) -> CameraSpec {
+        CameraSpec {
+            eye: over.eye.or(self.eye),
+            target: over.target.or(self.target),
+            up: over.up.or(self.up),
+            vfov_deg: over.vfov_deg.or(self.vfov_deg),
+            width: over.width.or(self.width),
+            height: over.height.or(self.height),
+            aperture: over.aperture.or(self.aperture),
+            focus_distance: over.focus_distance.or(self.focus_distance),
+        }
+    }
+
+    /// Checks that the camera is complete and sane. `eye` and `target` are
+    /// required; `up` defaults to +y, `vfov_deg` to 39.3, the size to
+    /// 512×512, `aperture` to 0 (pinhole) and `focus_distance` to the
+    /// eye–target distance.
+    pub fn resolve(&self) -> Result<ResolvedCamera, CoreError> {
+        let vec = |field: &'static str, v: Option<[f32; 3]>| -> Result<Option<Vec3>, CoreError> {
+            match v {
+                None => Ok(None),
+                Some(a) => {
+                    let v = Vec3::from_array(a);
+                    if v.is_finite() {
+                        Ok(Some(v))
+                    } else {
+                        Err(CoreError::CameraInvalid {
+                            field,
+                            message: "must be finite".into(),
+                        })
+                    }
+                }
+            }
+        };
+        let missing = |field: &'static str| CoreError::CameraInvalid {
+            field,
+            message: "missing (give it in the camera file or as a flag)".into(),
+        };
+        let eye = vec("eye", self.eye)?.ok_or_else(|| missing("eye"))?;
+        let target = vec("target", self.target)?.ok_or_else(|| missing("target"))?;
+        let up = vec("up", self.up)?.unwrap_or(Vec3::Y);
+        let forward = target - eye;
+        if forward.length() < 1e-12 {
+            return Err(CoreError::CameraInvalid {
+                field: "target",
+                message: "equals eye; the view direction is undefined".into(),
+            });
+        }
+        if forward.normalize().cross(up).length() < 1e-6 {
+            return Err(CoreError::CameraInvalid {
+                field: "up",
+                message: "is parallel to the view direction (or zero)".into(),
+            });
+        }
+        let vfov_deg = self.vfov_deg.unwrap_or(39.3);
+        if !(vfov_deg.is_finite() && vfov_deg > 0.0 && vfov_deg < 180.0) {
+            return Err(CoreError::CameraInvalid {
+                field: "vfov_deg",
+                message: format!("{vfov_deg} is outside the accepted range (0, 180) degrees"),
+            });
+        }
+        let side = |field: &'static str, v: Option<u32>| -> Result<u32, CoreError> {
+            let v = v.unwrap_or(512);
+            if v == 0 || v > MAX_IMAGE_SIDE {
+                Err(CoreError::CameraInvalid {
+                    field,
+                    message: format!("{v} is outside the accepted range 1..={MAX_IMAGE_SIDE} pixels"),
+                })
+            } else {
+                Ok(v)
+            }
+        };
+        let width = side("width", self.width)?;
+        let height = side("height", self.height)?;
+        let aperture = self.aperture.unwrap_or(0.0);
+        if !(aperture.is_finite() && aperture >= 0.0) {
+            return Err(CoreError::CameraInvalid {
+                field: "aperture",
+                message: format!("{aperture} must be finite and >= 0 (0 is a pinhole)"),
+            });
+        }
+        let focus_distance = self.focus_distance.unwrap_or(forward.length());
+        if !(focus_distance.is_finite() && focus_distance > 0.0) {
+            return Err(CoreError::CameraInvalid {
+                field: "focus_distance",
+                message: format!("{focus_distance} must be finite and > 0"),
+            });
+        }
+        Ok(ResolvedCamera {
+            eye,
+            target,
+            up,
+            vfov_deg,
+            width,
+            height,
+            aperture,
+            focus_distance,
+        })
+    }
+}
+
+/// A complete, validated camera description (scene units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResolvedCamera {
+    /// Eye position.
+    pub eye: Vec3,
+    /// Point looked at.
+    pub target: Vec3,
+    /// Up vector.
+    pub up: Vec3,
+    /// Vertical field of view, degrees.
+    pub vfov_deg: f32,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Lens radius (0: pinhole).
+    pub aperture: f32,
+    /// Distance of the plane in focus.
+    pub focus_distance: f32,
+}
+
+impl ResolvedCamera {
+    /// The camera-file form of this camera.
+    pub fn to_spec(&self) -> CameraSpec {
+        CameraSpec {
+            eye: Some(self.eye.to_array()),
+            target: Some(self.target.to_array()),
+            up: Some(self.up.to_array()),
+            vfov_deg: Some(self.vfov_deg),
+            width: Some(self.width),
+            height: Some(self.height),
+            aperture: Some(self.aperture),
+            focus_distance: Some(self.focus_distance),
+        }
+    }
+}
+
+/// A pinhole or thin-lens camera, ready to generate rays.
+///
+/// Frame: forward f = normalize(target − eye), right r = normalize(f × up),
+/// true up w = r × f. The pinhole ray through continuous pixel position
+/// (x, y) (pixel centres at +0.5; y down) has direction
+/// f + (2x/width − 1)·h·a·r + (1 − 2y/height)·h·w with h = tan(vfov/2) and
+/// a = width/height.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    /// Eye (centre of the lens).
+    pub eye: Vec3,
+    /// Unit forward vector f.
+    pub forward: Vec3,
+    /// Unit right vector r.
+    pub right: Vec3,
+    /// Unit true-up vector w.
+    pub up: Vec3,
+    /// tan(vfov/2).
+    pub tan_half_fov: f32,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Lens radius (0: pinhole).
+    pub aperture: f32,
+    /// Distance of the plane in focus, along `forward`.
+    pub focus_distance: f32,
+}
+
+impl Camera {
+    /// Builds the camera frame from a validated description.
+    pub fn new(c: &ResolvedCamera) -> Result<Camera, CoreError> {
+        let forward = (c.target - c.eye).normalize();
+        let right = forward.cross(c.up).normalize();
+        let up = right.cross(forward);
+        Ok(Camera {
+            eye: c.eye,
+            forward,
+            right,
+            up,
+            tan_half_fov: (c.vfov_deg.to_radians() * 0.5).tan(),
+            width: c.width,
+            height: c.height,
+            aperture: c.aperture,
+            focus_distance: c.focus_distance,
+        })
+    }
+
+    /// True where the lens has a non-zero radius.
+    pub fn is_thin_lens(&self) -> bool {
+        self.aperture > 0.0
+    }
+
+    /// The (unnormalised) pinhole direction through continuous pixel
+    /// position (x, y); its component along `forward` is 1.
+    #[inline]
+    pub fn pinhole_direction(&self, x: f32, y: f32) -> Vec3 {
+        let a = self.width as f32 / self.height as f32;
+        let sx = (2.0 * x / self.width as f32 - 1.0) * self.tan_half_fov * a;
+        let sy = (1.0 - 2.0 * y / self.height as f32) * self.tan_half_fov;
+        self.forward + sx * self.right + sy * self.up
+    }
+
+    /// The ray through continuous pixel position (x, y) (pixel centres at
+    /// +0.5). `lens` in [0,1)² picks the point on the lens; it is ignored by a
+    /// pinhole. A thin lens focuses every ray through the same pixel onto one
+    /// point of the plane at `focus_distance`.
+    #[inline]
+    pub fn ray(&self, x: f32, y: f32, lens: Vec2) -> Ray {
+        let d = self.pinhole_direction(x, y);
+        if self.aperture <= 0.0 {
+            return Ray::new(self.eye, d);
+        }
+        let focus = self.eye + d * self.focus_distance;
+        let l = concentric_disk(lens) * self.aperture;
+        let origin = self.eye + l.x * self.right + l.y * self.up;
+        Ray::new(origin, focus - origin)
+    }
+
+    /// The continuous pixel position at which the world point `p` appears,
+    /// or `None` if it is behind the camera.
+    pub fn project(&self, p: Vec3) -> Option<Vec2> {
+        let v = p - self.eye;
+        let z = v.dot(self.forward);
+        if z <= 0.0 {
+            return None;
+        }
+        let a = self.width as f32 / self.height as f32;
+        let sx = v.dot(self.right) / z / (self.tan_half_fov * a);
+        let sy = v.dot(self.up) / z / self.tan_half_fov;
+        Some(Vec2::new(
+            (sx + 1.0) * 0.5 * self.width as f32,
+            (1.0 - sy) * 0.5 * self.height as f32,
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(text: &str) -> CameraSpec {
+        CameraSpec::from_json(text).unwrap()
+    }
+
+    #[test]
+    fn missing_and_wrong_fields_are_named() {
+        let e = spec(r#"{"target":[0,0,0]}"#).resolve().unwrap_err().to_string();
+        assert!(e.contains("eye"), "{e}");
+        let e = CameraSpec::from_json(r#"{"eye":[0,0,1],"target":[0,0,0],"vfov_deg":"wide"}"#).unwrap_err();
+        assert!(e.contains("vfov_deg"), "{e}");
+        let e = CameraSpec::from_json(r#"{"eye":[0,0,1],"taget":[0,0,0]}"#).unwrap_err();
+        assert!(e.contains("taget"), "{e}");
+        let e = spec(r#"{"eye":[0,0,1],"target":[0,0,0],"width":0}"#)
+            .resolve()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("width") && e.contains("1..=16384"), "{e}");
+    }
+
+    #[test]
+    fn centre_ray_looks_at_target_and_corners_follow_convention() {
+        let c = spec(r#"{"eye":[1,2,3],"target":[1,2,0],"up":[0,1,0],"vfov_deg":90,"width":4,"height":2}"#);
+        let cam = Camera::new(&c.resolve().unwrap()).unwrap();
+        let r = cam.ray(2.0, 1.0, Vec2::ZERO);
+        assert!((r.dir - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-6);
+        // Top-left corner: left (−x) and up (+y), with tan(45°) = 1 and aspect 2.
+        let d = cam.pinhole_direction(0.0, 0.0);
+        assert!((d - Vec3::new(-2.0, 1.0, -1.0)).length() < 1e-5, "{d}");
+        let p = cam.project(cam.eye + d).unwrap();
+        assert!(p.length() < 1e-4, "{p}");
+    }
+
+    #[test]
+    fn thin_lens_rays_meet_on_the_focal_plane() {
+        let c = spec(r#"{"eye":[0,0,5],"target":[0,0,0],"aperture":0.3,"focus_distance":4,"width":10,"height":10}"#);
+        let cam = Camera::new(&c.resolve().unwrap()).unwrap();
+        let a = cam.ray(3.5, 6.5, Vec2::new(0.1, 0.9));
+        let b = cam.ray(3.5, 6.5, Vec2::new(0.8, 0.3));
+        // Intersect both with the plane z = 1 (4 units in front of the eye).
+        let hit = |r: Ray| r.at((1.0 - r.origin.z) / r.dir.z);
+        assert!((hit(a) - hit(b)).length() < 1e-4);
+        assert!(a.origin != b.origin);
+    }
+}

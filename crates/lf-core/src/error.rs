@@ -1,0 +1,63 @@
+use std::path::PathBuf;
+
+/// Errors of the core crate: bad camera descriptions, image output and
+/// resource limits. Each names the file, field or parameter at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum CoreError {
+    /// A camera file could not be read.
+    #[error("cannot read camera file {path}: {source}")]
+    CameraRead {
+        /// The camera file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A camera file is not valid JSON or a field has the wrong type.
+    #[error("camera file {path}: {message}")]
+    CameraParse {
+        /// The camera file.
+        path: PathBuf,
+        /// What is wrong, naming the field.
+        message: String,
+    },
+    /// A camera parameter is missing or out of range.
+    #[error("camera: {field}: {message}")]
+    CameraInvalid {
+        /// The camera field at fault (as in the camera file).
+        field: &'static str,
+        /// What is wrong and what is accepted.
+        message: String,
+    },
+    /// An image path has an extension no writer supports.
+    #[error("unsupported image extension for {path}: use .exr (linear RGB + Z) or .png (8-bit sRGB)")]
+    UnsupportedImage {
+        /// The path.
+        path: PathBuf,
+    },
+    /// Writing a file failed.
+    #[error("cannot write {path}: {message}")]
+    Write {
+        /// The output path.
+        path: PathBuf,
+        /// The reason.
+        message: String,
+    },
+    /// Reading an EXR file failed or it lacks a channel.
+    #[error("cannot read {path}: {message}")]
+    Read {
+        /// The input path.
+        path: PathBuf,
+        /// The reason.
+        message: String,
+    },
+    /// The estimated memory need exceeds what the machine has.
+    #[error("{what} needs about {} but only {} is available; lower the resolution", crate::human_bytes(*needed), crate::human_bytes(*available))]
+    OutOfMemory {
+        /// The work refused.
+        what: String,
+        /// Estimated bytes needed.
+        needed: u64,
+        /// Bytes available.
+        available: u64,
+    },
+}

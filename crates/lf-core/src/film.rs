@@ -1,0 +1,186 @@
+use std::path::Path;
+
+use glam::Vec3;
+
+use crate::{CoreError, ExrChannel, ExrChannels, Rgb};
+
+/// Output image formats, chosen by file extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImageFormat {
+    /// OpenEXR: linear float RGB plus `Z` where depth is known.
+    Exr,
+    /// PNG: 8-bit sRGB after an exposure multiplier and clamping.
+    Png,
+}
+
+impl ImageFormat {
+    /// The format for a path's extension, or an error naming the supported ones.
+    pub fn from_path(path: &Path) -> Result<ImageFormat, CoreError> {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+        {
+            Some(e) if e == "exr" => Ok(ImageFormat::Exr),
+            Some(e) if e == "png" => Ok(ImageFormat::Png),
+            _ => Err(CoreError::UnsupportedImage {
+                path: path.to_path_buf(),
+            }),
+        }
+    }
+}
+
+/// A rendered image: linear RGB radiance per pixel, row 0 at the top, and
+/// optionally the distance from the eye to the first surface (`Z`;
+/// infinite where nothing was hit).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Film {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Radiance, row-major from the top-left pixel.
+    pub rgb: Vec<Rgb>,
+    /// Depth per pixel, same layout, where known.
+    pub depth: Option<Vec<f32>>,
+}
+
+/// The sRGB transfer curve (linear → encoded, both in [0, 1]).
+#[inline]
+pub fn srgb_encode(x: f32) -> f32 {
+    if x <= 0.003_130_8 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+impl Film {
+    /// A black film.
+    pub fn new(width: u32, height: u32) -> Film {
+        Film {
+            width,
+            height,
+            rgb: vec![Vec3::ZERO; width as usize * height as usize],
+            depth: None,
+        }
+    }
+
+    /// The radiance at pixel (x, y).
+    pub fn pixel(&self, x: u32, y: u32) -> Rgb {
+        self.rgb[(y * self.width + x) as usize]
+    }
+
+    /// 8-bit sRGB bytes (RGB, row-major) after multiplying by `exposure`.
+    pub fn to_srgb8(&self, exposure: f32) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.rgb.len() * 3);
+        for c in &self.rgb {
+            for v in c.to_array() {
+                let v = if v.is_finite() {
+                    (v * exposure).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                out.push((srgb_encode(v) * 255.0 + 0.5) as u8);
+            }
+        }
+        out
+    }
+
+    /// Writes the film to `path`, in the format its extension names, atomically.
+    pub fn write(&self, path: &Path, exposure: f32) -> Result<(), CoreError> {
+        match ImageFormat::from_path(path)? {
+            ImageFormat::Png => self.write_png(path, exposure),
+            ImageFormat::Exr => self.write_exr(path),
+        }
+    }
+
+    fn write_png(&self, path: &Path, exposure: f32) -> Result<(), CoreError> {
+        let bytes = self.to_srgb8(exposure);
+        crate::fsio::write_atomic(path, |w| {
+            image::write_buffer_with_format(
+                w,
+                &bytes,
+                self.width,
+                self.height,
+                image::ExtendedColorType::Rgb8,
+                image::ImageFormat::Png,
+            )
+            .map_err(|e| e.to_string())
+        })
+    }
+
+    fn write_exr(&self, path: &Path) -> Result<(), CoreError> {
+        let mut channels = vec![
+            ("R".to_string(), ExrChannel::F32(self.rgb.iter().map(|c| c.x).collect())),
+            ("G".to_string(), ExrChannel::F32(self.rgb.iter().map(|c| c.y).collect())),
+            ("B".to_string(), ExrChannel::F32(self.rgb.iter().map(|c| c.z).collect())),
+        ];
+        if let Some(d) = &self.depth {
+            channels.push(("Z".to_string(), ExrChannel::F32(d.clone())));
+        }
+        crate::write_exr_channels(
+            path,
+            ExrChannels {
+                width: self.width as usize,
+                height: self.height as usize,
+                channels,
+            },
+        )
+    }
+
+    /// Peak signal-to-noise ratio (dB) of this film against `reference`, on
+    /// radiance clamped to [0, 1] (the displayable range), over RGB.
+    pub fn psnr(&self, reference: &Film) -> f64 {
+        assert_eq!(
+            (self.width, self.height),
+            (reference.width, reference.height),
+            "PSNR of films of different sizes"
+        );
+        let mse = self.mse(reference);
+        if mse == 0.0 {
+            f64::INFINITY
+        } else {
+            10.0 * (1.0 / mse).log10()
+        }
+    }
+
+    /// Mean squared error against `reference` on radiance clamped to [0, 1].
+    pub fn mse(&self, reference: &Film) -> f64 {
+        let mut sum = 0.0f64;
+        for (a, b) in self.rgb.iter().zip(&reference.rgb) {
+            let d = a.clamp(Vec3::ZERO, Vec3::ONE) - b.clamp(Vec3::ZERO, Vec3::ONE);
+            sum += d.length_squared() as f64;
+        }
+        sum / (3 * self.rgb.len()) as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_png_and_exr_and_rejects_others() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut f = Film::new(3, 2);
+        f.rgb[1] = Vec3::new(0.5, 1.0, 2.0);
+        f.depth = Some(vec![1.0, 2.0, 3.0, 4.0, 5.0, f32::INFINITY]);
+        f.write(&dir.path().join("a.png"), 1.0).unwrap();
+        let png = image::open(dir.path().join("a.png")).unwrap().to_rgb8();
+        // 0.5 linear is 0.7354 in sRGB → 188; 2.0 clamps to 255.
+        assert_eq!(png.get_pixel(1, 0).0, [188, 255, 255]);
+        f.write(&dir.path().join("a.exr"), 1.0).unwrap();
+        let mut ch = crate::read_exr_channels(&dir.path().join("a.exr")).unwrap();
+        match ch.take("Z", &dir.path().join("a.exr")).unwrap() {
+            ExrChannel::F32(z) => assert_eq!(z[4], 5.0),
+            _ => panic!("Z should be f32"),
+        }
+        match ch.take("B", &dir.path().join("a.exr")).unwrap() {
+            ExrChannel::F32(b) => assert_eq!(b[1], 2.0),
+            _ => panic!("B should be f32"),
+        }
+        let e = f.write(&dir.path().join("a.jpg"), 1.0).unwrap_err().to_string();
+        assert!(e.contains(".exr") && e.contains(".png"), "{e}");
+    }
+}

@@ -1,0 +1,125 @@
+//! The ray-space core shared by every method in the toolkit: rays, cameras,
+//! film and image output, and the two interfaces that the classic light field
+//! and the virtual light field both implement.
+//!
+//! * [`Ray`] — an origin and a unit direction.
+//! * [`Camera`] — pinhole or thin-lens camera, built from a [`CameraSpec`]
+//!   (the camera JSON of the project's conventions, optionally overridden by
+//!   command-line flags).
+//! * [`Film`] — linear RGB plus optional depth, written as EXR (`R,G,B,Z`,
+//!   float) or PNG (8-bit sRGB after an exposure multiplier), atomically.
+//! * [`RaySpace`] — a finite set of discrete rays with a constant-time nearest
+//!   discrete ray of any real ray.
+//! * [`RadianceField`] — radiance along a query ray, with a reconstruction
+//!   [`Filter`] chosen by the caller; [`render_field`] images any radiance
+//!   field through any camera.
+//!
+//! # Example
+//!
+//! A radiance field that is a constant sky, viewed through a pinhole camera:
+//!
+//! ```
+//! use lf_core::{Camera, CameraSpec, FieldSample, Filter, RadianceField, Ray, Rgb, ViewOptions, render_field};
+//!
+//! struct Sky;
+//! impl RadianceField for Sky {
+//!     fn radiance(&self, _ray: &Ray, _filter: Filter) -> Option<FieldSample> {
+//!         Some(FieldSample { radiance: Rgb::new(0.2, 0.4, 0.8), depth: f32::INFINITY })
+//!     }
+//!     fn supports(&self, filter: Filter) -> bool { filter == Filter::Nearest }
+//! }
+//!
+//! let spec: CameraSpec = serde_json::from_str(
+//!     r#"{"eye": [0, 0, 3], "target": [0, 0, 0], "up": [0, 1, 0],
+//!         "vfov_deg": 40, "width": 8, "height": 6}"#).unwrap();
+//! let camera = Camera::new(&spec.resolve().unwrap()).unwrap();
+//! let film = render_field(&Sky, &camera, &ViewOptions { filter: Filter::Nearest, ..Default::default() });
+//! assert_eq!((film.width, film.height), (8, 6));
+//! assert_eq!(film.pixel(3, 2), Rgb::new(0.2, 0.4, 0.8));
+//! ```
+
+#![warn(missing_docs)]
+
+mod camera;
+mod error;
+mod exrio;
+mod field;
+mod film;
+pub mod fsio;
+mod ray;
+mod rng;
+
+pub use camera::{Camera, CameraSpec, ResolvedCamera, MAX_IMAGE_SIDE};
+pub use error::CoreError;
+pub use exrio::{read_exr_channels, write_exr_channels, ExrChannel, ExrChannels};
+pub use field::{render_field, FieldSample, Filter, RadianceField, RaySpace, ViewOptions};
+pub use film::{Film, ImageFormat};
+pub use ray::Ray;
+pub use rng::{concentric_disk, Rng};
+
+/// Linear RGB radiance. Linear throughout the code; the sRGB curve is applied
+/// only when writing 8-bit images.
+pub type Rgb = glam::Vec3;
+
+/// Luminance of a linear Rec. 709 RGB value.
+#[inline]
+pub fn luminance(c: Rgb) -> f32 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
+/// Progress reporting for long work, implemented by the binaries (a progress
+/// bar) and ignored by default. Implementations must be cheap and thread-safe:
+/// `advance` is called from worker threads.
+pub trait Progress: Sync {
+    /// Starts a phase of `total` units of work, named for display.
+    fn start(&self, _phase: &str, _total: u64) {}
+    /// Marks `n` more units of the current phase as done.
+    fn advance(&self, _n: u64) {}
+    /// Ends the current phase.
+    fn finish(&self) {}
+}
+
+/// A [`Progress`] that reports nothing.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NoProgress;
+impl Progress for NoProgress {}
+
+/// Memory this process may still allocate, in bytes, read from
+/// `/proc/meminfo` (`MemAvailable`); `None` where that is unknown.
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Refuses, before allocating, work whose estimated memory `needed` (bytes)
+/// exceeds what the machine has available. `what` names the work.
+pub fn check_memory(needed: u64, what: &str) -> Result<(), CoreError> {
+    if let Some(avail) = available_memory() {
+        if needed > avail {
+            return Err(CoreError::OutOfMemory {
+                what: what.to_string(),
+                needed,
+                available: avail,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Formats a byte count for people (binary units).
+pub fn human_bytes(bytes: u64) -> String {
+    const UNITS: [&str; 5] = ["B", "KiB", "MiB", "GiB", "TiB"];
+    let mut v = bytes as f64;
+    let mut u = 0;
+    while v >= 1024.0 && u + 1 < UNITS.len() {
+        v /= 1024.0;
+        u += 1;
+    }
+    if u == 0 {
+        format!("{bytes} B")
+    } else {
+        format!("{v:.1} {}", UNITS[u])
+    }
+}

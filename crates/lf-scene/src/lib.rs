@@ -1,0 +1,40 @@
+//! Scenes for the toolkit: Wavefront OBJ/MTL loading with the project's
+//! material meaning, triangles, a BVH (by `obvhs`) with nearest-hit and
+//! occlusion queries, emitter sampling, bounds and the normalisation into the
+//! unit ball.
+//!
+//! * [`Scene`] — triangles, [`Material`]s, the BVH and the emitter table.
+//! * [`Hit`] — the nearest intersection of a ray.
+//! * [`Bounds`], [`Normalization`] — the scene's box and the similarity
+//!   transform that fits it into the unit ball.
+//! * [`LoadReport`] — warnings collected while loading (missing MTL, clamped
+//!   materials, skipped degenerate triangles, no emitters).
+//!
+//! # Example
+//!
+//! ```
+//! use glam::Vec3;
+//! use lf_core::Ray;
+//! use lf_scene::{Material, Scene};
+//!
+//! // One emitting triangle facing +z.
+//! let light = Material { ke: Vec3::ONE, ..Material::default() };
+//! let scene = Scene::from_triangles(
+//!     vec![[Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)]],
+//!     vec![0],
+//!     vec![light],
+//! ).unwrap();
+//! let hit = scene.intersect(&Ray::new(Vec3::new(0.0, 0.0, 5.0), -Vec3::Z), f32::INFINITY).unwrap();
+//! assert!((hit.t - 5.0).abs() < 1e-5);
+//! assert_eq!(scene.material_of(&hit).ke, Vec3::ONE);
+//! ```
+
+#![warn(missing_docs)]
+
+mod load;
+mod material;
+mod scene;
+
+pub use load::{LoadReport, SceneError};
+pub use material::Material;
+pub use scene::{Bounds, EmitterSample, Hit, Normalization, Scene, Triangle};

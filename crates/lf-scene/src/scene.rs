@@ -1,0 +1,543 @@
+use std::time::Duration;
+
+use glam::{Vec2, Vec3, Vec3A};
+use lf_core::{luminance, Ray};
+use obvhs::cwbvh::builder::build_cwbvh_from_tris;
+use obvhs::cwbvh::CwBvh;
+use obvhs::BvhBuildParams;
+
+use crate::{LoadReport, Material, SceneError};
+
+/// A triangle ready for intersection: a vertex, two edges, the unit geometric
+/// normal (counter-clockwise winding seen from the front) and its material.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Triangle {
+    /// First vertex.
+    pub v0: Vec3,
+    /// v1 − v0.
+    pub e1: Vec3,
+    /// v2 − v0.
+    pub e2: Vec3,
+    /// Unit geometric normal, (e1 × e2) normalised.
+    pub normal: Vec3,
+    /// Area.
+    pub area: f32,
+    /// Index into the scene's materials.
+    pub material: u32,
+}
+
+impl Triangle {
+    /// The triangle (a, b, c) with material `material`; `None` if degenerate.
+    pub fn new(a: Vec3, b: Vec3, c: Vec3, material: u32) -> Option<Triangle> {
+        let e1 = b - a;
+        let e2 = c - a;
+        let n = e1.cross(e2);
+        let len = n.length();
+        let scale = e1.length_squared().max(e2.length_squared());
+        if !(len.is_finite() && len > 1e-7 * scale) || len == 0.0 {
+            return None;
+        }
+        Some(Triangle {
+            v0: a,
+            e1,
+            e2,
+            normal: n / len,
+            area: 0.5 * len,
+            material,
+        })
+    }
+
+    /// The vertices.
+    pub fn vertices(&self) -> [Vec3; 3] {
+        [self.v0, self.v0 + self.e1, self.v0 + self.e2]
+    }
+
+    /// Möller–Trumbore intersection: the distance t ∈ (0, tmax) along the
+    /// ray, or infinity for a miss. Both sides are hit.
+    #[inline(always)]
+    pub fn intersect(&self, origin: Vec3, dir: Vec3, tmax: f32) -> f32 {
+        let p = dir.cross(self.e2);
+        let det = self.e1.dot(p);
+        if det.abs() < 1e-12 {
+            return f32::INFINITY;
+        }
+        let inv = 1.0 / det;
+        let s = origin - self.v0;
+        let u = s.dot(p) * inv;
+        if !(0.0..=1.0).contains(&u) {
+            return f32::INFINITY;
+        }
+        let q = s.cross(self.e1);
+        let v = dir.dot(q) * inv;
+        if v < 0.0 || u + v > 1.0 {
+            return f32::INFINITY;
+        }
+        let t = self.e2.dot(q) * inv;
+        if t > 0.0 && t < tmax {
+            t
+        } else {
+            f32::INFINITY
+        }
+    }
+
+    /// A uniformly distributed point for `u` in [0,1)².
+    #[inline]
+    pub fn sample_point(&self, u: Vec2) -> Vec3 {
+        let su = u.x.sqrt();
+        let b1 = 1.0 - su;
+        let b2 = u.y * su;
+        self.v0 + b1 * self.e1 + b2 * self.e2
+    }
+}
+
+/// The nearest intersection of a ray with the scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    /// Distance along the ray.
+    pub t: f32,
+    /// Hit point.
+    pub point: Vec3,
+    /// Index of the triangle hit.
+    pub triangle: u32,
+    /// Unit geometric normal of that triangle (not flipped towards the ray).
+    pub normal: Vec3,
+    /// Material index.
+    pub material: u32,
+}
+
+/// An axis-aligned box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    /// Minimum corner.
+    pub min: Vec3,
+    /// Maximum corner.
+    pub max: Vec3,
+}
+
+impl Bounds {
+    /// The empty box.
+    pub const EMPTY: Bounds = Bounds {
+        min: Vec3::splat(f32::INFINITY),
+        max: Vec3::splat(f32::NEG_INFINITY),
+    };
+
+    /// Grows the box to contain `p`.
+    pub fn grow(&mut self, p: Vec3) {
+        self.min = self.min.min(p);
+        self.max = self.max.max(p);
+    }
+
+    /// Centre.
+    pub fn center(&self) -> Vec3 {
+        0.5 * (self.min + self.max)
+    }
+
+    /// Half the extent along each axis.
+    pub fn half_extent(&self) -> Vec3 {
+        0.5 * (self.max - self.min)
+    }
+
+    /// Whether `p` lies inside (boundary included).
+    pub fn contains(&self, p: Vec3) -> bool {
+        p.cmpge(self.min).all() && p.cmple(self.max).all()
+    }
+
+    /// The parametric interval of a ray inside the box (slab test), if any.
+    pub fn ray_interval(&self, origin: Vec3, dir: Vec3) -> Option<(f32, f32)> {
+        let inv = dir.recip();
+        let t0 = (self.min - origin) * inv;
+        let t1 = (self.max - origin) * inv;
+        let tmin = t0.min(t1);
+        let tmax = t0.max(t1);
+        // NaN (0 · ∞ on a face) is dropped by max/min of f32.
+        let lo = tmin.x.max(tmin.y).max(tmin.z).max(0.0);
+        let hi = tmax.x.min(tmax.y).min(tmax.z);
+        (lo <= hi).then_some((lo, hi))
+    }
+}
+
+/// The similarity transform p ↦ (p − center)·scale that fits a scene into
+/// the unit ball (the space of the virtual light field), recorded so that
+/// cameras can still be given in scene units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Normalization {
+    /// Point mapped to the origin.
+    pub center: Vec3,
+    /// Uniform scale.
+    pub scale: f32,
+}
+
+impl Normalization {
+    /// The identity.
+    pub const IDENTITY: Normalization = Normalization {
+        center: Vec3::ZERO,
+        scale: 1.0,
+    };
+
+    /// Scene point → normalised point.
+    pub fn apply(&self, p: Vec3) -> Vec3 {
+        (p - self.center) * self.scale
+    }
+
+    /// Normalised point → scene point.
+    pub fn invert(&self, p: Vec3) -> Vec3 {
+        p / self.scale + self.center
+    }
+}
+
+/// The obvhs ray for (origin, dir, tmax). Negative zeros in the direction
+/// are made positive: obvhs picks the traversal octant with `d < 0` but
+/// inverts −0 to −∞, and the mismatch loses axis-aligned rays.
+#[inline(always)]
+fn obvhs_ray(origin: Vec3, dir: Vec3, tmax: f32) -> obvhs::ray::Ray {
+    obvhs::ray::Ray::new(Vec3A::from(origin), Vec3A::from(dir + Vec3::ZERO), 0.0, tmax)
+}
+
+/// One emitter sample: a point on an emitting triangle with its pdf.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EmitterSample {
+    /// The point.
+    pub point: Vec3,
+    /// The emitter's unit normal.
+    pub normal: Vec3,
+    /// The triangle.
+    pub triangle: u32,
+    /// Probability density with respect to area.
+    pub pdf_area: f32,
+}
+
+/// A triangle scene with materials, a BVH and an emitter table.
+pub struct Scene {
+    triangles: Vec<Triangle>,
+    materials: Vec<Material>,
+    bvh: CwBvh,
+    bounds: Bounds,
+    /// Emissive triangle indices and their cumulative power distribution.
+    emitters: Vec<u32>,
+    emitter_cdf: Vec<f32>,
+    /// Per triangle: probability of being chosen by emitter sampling.
+    emitter_pmf: Vec<f32>,
+    /// Warnings and counts from loading.
+    pub report: LoadReport,
+}
+
+impl std::fmt::Debug for Scene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Scene")
+            .field("triangles", &self.triangles.len())
+            .field("materials", &self.materials.len())
+            .field("emitters", &self.emitters.len())
+            .field("bounds", &self.bounds)
+            .finish()
+    }
+}
+
+impl Scene {
+    /// A scene from triangles (as vertex triples), each with an index into
+    /// `materials`. Degenerate triangles are skipped and counted in the report.
+    pub fn from_triangles(
+        tris: Vec<[Vec3; 3]>,
+        material_ids: Vec<u32>,
+        materials: Vec<Material>,
+    ) -> Result<Scene, SceneError> {
+        assert_eq!(tris.len(), material_ids.len(), "one material id per triangle");
+        let mut report = LoadReport::default();
+        let mut triangles = Vec::with_capacity(tris.len());
+        for (t, &m) in tris.iter().zip(&material_ids) {
+            if t.iter().any(|v| !v.is_finite()) {
+                return Err(SceneError::Invalid(
+                    "a triangle has a NaN or infinite coordinate".into(),
+                ));
+            }
+            if m as usize >= materials.len() {
+                return Err(SceneError::Invalid(format!(
+                    "material index {m} out of range ({} materials)",
+                    materials.len()
+                )));
+            }
+            match Triangle::new(t[0], t[1], t[2], m) {
+                Some(tri) => triangles.push(tri),
+                None => report.degenerate_skipped += 1,
+            }
+        }
+        Self::build(triangles, materials, report)
+    }
+
+    pub(crate) fn build(
+        triangles: Vec<Triangle>,
+        mut materials: Vec<Material>,
+        mut report: LoadReport,
+    ) -> Result<Scene, SceneError> {
+        if triangles.is_empty() {
+            return Err(SceneError::Invalid(
+                "the scene has no (non-degenerate) triangles".into(),
+            ));
+        }
+        for m in &mut materials {
+            if m.clamp_energy() {
+                report.warnings.push(format!(
+                    "material `{}`: Kd + Ks exceeds 1 in a channel; both scaled down so that it creates no energy",
+                    m.name
+                ));
+            }
+        }
+        let obvhs_tris: Vec<obvhs::triangle::Triangle> = triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.vertices();
+                obvhs::triangle::Triangle {
+                    v0: Vec3A::from(a),
+                    v1: Vec3A::from(b),
+                    v2: Vec3A::from(c),
+                }
+            })
+            .collect();
+        let bvh = build_cwbvh_from_tris(&obvhs_tris, BvhBuildParams::medium_build(), &mut Duration::default());
+        // Reorder the triangles into BVH slot order, so that the id handed to
+        // traversal closures indexes them directly.
+        debug_assert_eq!(bvh.primitive_indices.len(), triangles.len());
+        let triangles: Vec<Triangle> = bvh.primitive_indices.iter().map(|&i| triangles[i as usize]).collect();
+        let mut bounds = Bounds::EMPTY;
+        for t in &triangles {
+            for v in t.vertices() {
+                bounds.grow(v);
+            }
+        }
+        let mut emitters = Vec::new();
+        let mut emitter_cdf = Vec::new();
+        let mut total = 0.0f32;
+        for (i, t) in triangles.iter().enumerate() {
+            let m = &materials[t.material as usize];
+            if m.is_emitter() {
+                let sides = if m.two_sided { 2.0 } else { 1.0 };
+                total += t.area * luminance(m.ke).max(1e-6) * sides;
+                emitters.push(i as u32);
+                emitter_cdf.push(total);
+            }
+        }
+        let mut emitter_pmf = vec![0.0; triangles.len()];
+        let mut prev = 0.0;
+        for (k, &i) in emitters.iter().enumerate() {
+            emitter_cdf[k] /= total;
+            emitter_pmf[i as usize] = emitter_cdf[k] - prev;
+            prev = emitter_cdf[k];
+        }
+        if let Some(last) = emitter_cdf.last_mut() {
+            *last = 1.0;
+        }
+        if emitters.is_empty() {
+            report
+                .warnings
+                .push("the scene has no emitters (no material with non-zero Ke): every image will be black".into());
+        }
+        report.triangles = triangles.len();
+        Ok(Scene {
+            triangles,
+            materials,
+            bvh,
+            bounds,
+            emitters,
+            emitter_cdf,
+            emitter_pmf,
+            report,
+        })
+    }
+
+    /// The triangles, in BVH order (indices in [`Hit::triangle`] refer to this).
+    pub fn triangles(&self) -> &[Triangle] {
+        &self.triangles
+    }
+
+    /// The materials.
+    pub fn materials(&self) -> &[Material] {
+        &self.materials
+    }
+
+    /// The material of a hit.
+    #[inline]
+    pub fn material_of(&self, hit: &Hit) -> &Material {
+        &self.materials[hit.material as usize]
+    }
+
+    /// The axis-aligned bounds of all triangles.
+    pub fn bounds(&self) -> Bounds {
+        self.bounds
+    }
+
+    /// A length that is small against the scene, used to offset secondary
+    /// rays from the surfaces they leave.
+    pub fn epsilon(&self) -> f32 {
+        1e-5 * (self.bounds.max - self.bounds.min).max_element().max(1e-12)
+            + 1e-7 * self.bounds.min.abs().max(self.bounds.max.abs()).max_element()
+    }
+
+    /// The transform that fits the scene into the unit ball: centred on the
+    /// box centre, scaled so that the farthest vertex lies at radius
+    /// `1 − margin`.
+    pub fn normalization(&self, margin: f32) -> Normalization {
+        let center = self.bounds.center();
+        let r = self
+            .triangles
+            .iter()
+            .flat_map(|t| t.vertices())
+            .map(|v| (v - center).length())
+            .fold(0.0f32, f32::max)
+            .max(1e-12);
+        Normalization {
+            center,
+            scale: (1.0 - margin) / r,
+        }
+    }
+
+    /// Whether any triangle emits.
+    pub fn has_emitters(&self) -> bool {
+        !self.emitters.is_empty()
+    }
+
+    /// The nearest intersection with t in (0, tmax).
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, tmax: f32) -> Option<Hit> {
+        let r = obvhs_ray(ray.origin, ray.dir, tmax);
+        let mut hit = obvhs::ray::RayHit::none();
+        let (o, d) = (ray.origin, ray.dir);
+        if self
+            .bvh
+            .ray_traverse(r, &mut hit, |r, id| self.triangles[id].intersect(o, d, r.tmax))
+        {
+            let tri = &self.triangles[hit.primitive_id as usize];
+            Some(Hit {
+                t: hit.t,
+                point: ray.at(hit.t),
+                triangle: hit.primitive_id,
+                normal: tri.normal,
+                material: tri.material,
+            })
+        } else {
+            None
+        }
+    }
+
+    /// Whether anything lies on the open segment from `origin` along unit
+    /// `dir` up to distance `dist`.
+    #[inline]
+    pub fn occluded(&self, origin: Vec3, dir: Vec3, dist: f32) -> bool {
+        let r = obvhs_ray(origin, dir, dist);
+        !self
+            .bvh
+            .ray_traverse_miss(r, |r, id| self.triangles[id].intersect(origin, dir, r.tmax))
+    }
+
+    /// Samples a point on the emitters, proportionally to emitted power.
+    /// `None` where the scene has no emitters.
+    #[inline]
+    pub fn sample_emitter(&self, u_pick: f32, u_point: Vec2) -> Option<EmitterSample> {
+        if self.emitters.is_empty() {
+            return None;
+        }
+        let k = self
+            .emitter_cdf
+            .partition_point(|&c| c <= u_pick)
+            .min(self.emitters.len() - 1);
+        let i = self.emitters[k];
+        let tri = &self.triangles[i as usize];
+        Some(EmitterSample {
+            point: tri.sample_point(u_point),
+            normal: tri.normal,
+            triangle: i,
+            pdf_area: self.emitter_pmf[i as usize] / tri.area,
+        })
+    }
+
+    /// The area density with which [`Scene::sample_emitter`] picks points on
+    /// triangle `triangle` (zero for non-emitters).
+    #[inline]
+    pub fn emitter_pdf_area(&self, triangle: u32) -> f32 {
+        let t = triangle as usize;
+        self.emitter_pmf[t] / self.triangles[t].area
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quad(z: f32) -> Vec<[Vec3; 3]> {
+        let (a, b, c, d) = (
+            Vec3::new(-1.0, -1.0, z),
+            Vec3::new(1.0, -1.0, z),
+            Vec3::new(1.0, 1.0, z),
+            Vec3::new(-1.0, 1.0, z),
+        );
+        vec![[a, b, c], [a, c, d]]
+    }
+
+    #[test]
+    fn nearest_hit_and_occlusion() {
+        let mut tris = quad(0.0);
+        tris.extend(quad(-2.0));
+        let scene = Scene::from_triangles(
+            tris,
+            vec![0, 0, 1, 1],
+            vec![
+                Material::default(),
+                Material {
+                    ke: Vec3::ONE,
+                    ..Material::default()
+                },
+            ],
+        )
+        .unwrap();
+        let h = scene
+            .intersect(&Ray::new(Vec3::new(0.3, 0.2, 3.0), -Vec3::Z), f32::INFINITY)
+            .unwrap();
+        assert!((h.t - 3.0).abs() < 1e-5 && h.material == 0);
+        assert!(scene.occluded(Vec3::new(0.3, 0.2, 3.0), -Vec3::Z, 4.0));
+        assert!(!scene.occluded(Vec3::new(0.3, 0.2, 3.0), -Vec3::Z, 2.9));
+        assert!(scene
+            .intersect(&Ray::new(Vec3::new(3.0, 0.0, 3.0), -Vec3::Z), f32::INFINITY)
+            .is_none());
+    }
+
+    #[test]
+    fn emitter_sampling_covers_emitters_with_correct_density() {
+        let mut tris = quad(0.0);
+        tris.extend(quad(-2.0));
+        let light = Material {
+            ke: Vec3::splat(2.0),
+            ..Material::default()
+        };
+        let scene = Scene::from_triangles(tris, vec![0, 0, 1, 1], vec![Material::default(), light]).unwrap();
+        // Two triangles of area 2 emit: area density 1/4 everywhere on them.
+        for i in 0..16 {
+            let s = scene.sample_emitter(i as f32 / 16.0, Vec2::new(0.3, 0.7)).unwrap();
+            assert!((s.point.z + 2.0).abs() < 1e-6);
+            assert!((s.pdf_area - 0.25).abs() < 1e-6, "{}", s.pdf_area);
+        }
+    }
+
+    #[test]
+    fn degenerate_triangles_are_skipped_and_counted() {
+        let mut tris = quad(0.0);
+        tris.push([Vec3::ZERO, Vec3::X, Vec3::X * 2.0]);
+        let scene = Scene::from_triangles(tris, vec![0; 3], vec![Material::default()]).unwrap();
+        assert_eq!(scene.report.degenerate_skipped, 1);
+        assert_eq!(scene.triangles().len(), 2);
+        assert!(scene.report.warnings.iter().any(|w| w.contains("no emitters")));
+    }
+
+    #[test]
+    fn normalization_fits_the_unit_ball() {
+        let tris: Vec<[Vec3; 3]> = quad(5.0)
+            .into_iter()
+            .map(|t| t.map(|v| v * 10.0 + Vec3::new(3.0, -7.0, 0.0)))
+            .collect();
+        let scene = Scene::from_triangles(tris, vec![0, 0], vec![Material::default()]).unwrap();
+        let n = scene.normalization(0.01);
+        for t in scene.triangles() {
+            for v in t.vertices() {
+                assert!(n.apply(v).length() <= 0.99 + 1e-5);
+                assert!((n.invert(n.apply(v)) - v).length() < 1e-3);
+            }
+        }
+    }
+}
