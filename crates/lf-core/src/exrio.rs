@@ -73,6 +73,16 @@ pub fn write_exr_channels(path: &Path, image: ExrChannels) -> Result<(), CoreErr
 /// Reads every channel of the first layer of an EXR file. Errors (truncated,
 /// corrupted or not an EXR) name the file.
 pub fn read_exr_channels(path: &Path) -> Result<ExrChannels, CoreError> {
+    let bytes = std::fs::read(path).map_err(|e| CoreError::Read {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    decode_exr_channels(&bytes, path)
+}
+
+/// Decodes every channel of the first layer of an EXR image held in memory;
+/// `path` names it in errors.
+pub fn decode_exr_channels(bytes: &[u8], path: &Path) -> Result<ExrChannels, CoreError> {
     let err = |m: String| CoreError::Read {
         path: path.to_path_buf(),
         message: m,
@@ -83,7 +93,7 @@ pub fn read_exr_channels(path: &Path) -> Result<ExrChannels, CoreError> {
         .all_channels()
         .first_valid_layer()
         .all_attributes()
-        .from_file(path)
+        .from_buffered(std::io::Cursor::new(bytes))
         .map_err(|e| err(format!("not a readable EXR image ({e})")))?;
     let layer = image.layer_data;
     let size = layer.size;

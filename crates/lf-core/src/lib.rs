@@ -51,7 +51,7 @@ mod rng;
 
 pub use camera::{Camera, CameraSpec, ResolvedCamera, MAX_IMAGE_SIDE};
 pub use error::CoreError;
-pub use exrio::{read_exr_channels, write_exr_channels, ExrChannel, ExrChannels};
+pub use exrio::{decode_exr_channels, read_exr_channels, write_exr_channels, ExrChannel, ExrChannels};
 pub use field::{render_field, FieldSample, Filter, RadianceField, RaySpace, ViewOptions};
 pub use film::{Film, ImageFormat};
 pub use ray::Ray;

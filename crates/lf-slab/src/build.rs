@@ -1,0 +1,165 @@
+use glam::Vec2;
+use lf_core::{Progress, Rng};
+use lf_scene::Scene;
+use lf_trace::{PathStats, PathTracer, TraceParams};
+use rayon::prelude::*;
+
+use crate::geometry::{padded_box, SlabGeometry, SlabId};
+use crate::{LightField, LightSlab, SlabError};
+
+/// Largest accepted st resolution M.
+pub const MAX_ST: u32 = 256;
+/// Largest accepted uv resolution N.
+pub const MAX_UV: u32 = 4096;
+/// Largest accepted paths per sample.
+pub const MAX_SPP: u32 = 65_536;
+/// Largest accepted path depth.
+pub const MAX_DEPTH: u32 = 1024;
+/// Bytes of memory per stored sample (RGB f32 + depth f32).
+pub const BYTES_PER_SAMPLE: u64 = 16;
+
+/// Parameters of a light field: grid resolutions, sampling, and which slabs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlabParams {
+    /// st grid resolution M (M×M camera positions per slab).
+    pub st: u32,
+    /// uv grid resolution N (N×N pixels per st image).
+    pub uv: u32,
+    /// Paths per sample, jittered over the sample's 4D footprint.
+    pub spp: u32,
+    /// Seed of every random number.
+    pub seed: u64,
+    /// Path tracer settings.
+    pub trace: TraceParams,
+    /// Slabs to build.
+    pub slabs: Vec<SlabId>,
+}
+
+impl Default for SlabParams {
+    fn default() -> Self {
+        SlabParams {
+            st: 16,
+            uv: 64,
+            spp: 4,
+            seed: 0,
+            trace: TraceParams::default(),
+            slabs: SlabId::ALL.to_vec(),
+        }
+    }
+}
+
+fn range_check(name: &'static str, v: u32, lo: u32, hi: u32) -> Result<(), SlabError> {
+    if v < lo || v > hi {
+        Err(SlabError::Param {
+            name,
+            message: format!("{v} is outside the accepted range {lo}..={hi}"),
+        })
+    } else {
+        Ok(())
+    }
+}
+
+impl SlabParams {
+    /// Checks every parameter against its accepted range.
+    pub fn validate(&self) -> Result<(), SlabError> {
+        range_check("st", self.st, 1, MAX_ST)?;
+        range_check("uv", self.uv, 1, MAX_UV)?;
+        range_check("spp", self.spp, 1, MAX_SPP)?;
+        range_check("max-depth", self.trace.max_depth, 0, MAX_DEPTH)?;
+        if self.slabs.is_empty() {
+            return Err(SlabError::Param {
+                name: "slabs",
+                message: "no slab selected".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Samples in one slab, M²N².
+    pub fn samples_per_slab(&self) -> u64 {
+        (self.st as u64).pow(2) * (self.uv as u64).pow(2)
+    }
+
+    /// Memory the light field needs, in bytes.
+    pub fn memory_bytes(&self) -> u64 {
+        self.samples_per_slab() * self.slabs.len() as u64 * BYTES_PER_SAMPLE
+    }
+}
+
+/// Renders the light field of `scene` with the path tracer: every slab's
+/// M² st images of N² samples, in parallel over st images. Sample
+/// (slab, i, j, k, l) is the mean of `spp` paths along lines jittered
+/// uniformly over its cell in (s, t, u, v); its depth is that of the node's
+/// own line. Random stream (seed, global sample index, path), so the result
+/// is bit-identical at any thread count. Refuses, before allocating, a light
+/// field larger than the available memory.
+pub fn build_light_field(
+    scene: &Scene,
+    params: &SlabParams,
+    progress: &dyn Progress,
+) -> Result<(LightField, PathStats), SlabError> {
+    params.validate()?;
+    lf_core::check_memory(params.memory_bytes(), "this light field")?;
+    let bounds = padded_box(scene.bounds());
+    let tracer = PathTracer::new(scene, params.trace);
+    let (m, n) = (params.st, params.uv);
+    let per_image = (n as usize) * (n as usize);
+    progress.start("slabs", params.slabs.len() as u64 * (m as u64).pow(2));
+    let mut slabs = Vec::new();
+    let mut total = PathStats::default();
+    for &id in &params.slabs {
+        let g = SlabGeometry::new(id, bounds, m, n);
+        let count = g.sample_count();
+        let mut rgb = vec![[0.0f32; 3]; count];
+        let mut depth = vec![0.0f32; count];
+        let slab_base = id.index() as u64 * params.samples_per_slab();
+        let stats: Vec<PathStats> = rgb
+            .par_chunks_mut(per_image)
+            .zip(depth.par_chunks_mut(per_image))
+            .enumerate()
+            .map(|(img, (rgb, depth))| {
+                let (i, j) = ((img % m as usize) as u32, (img / m as usize) as u32);
+                let mut stats = PathStats::default();
+                for l in 0..n {
+                    for k in 0..n {
+                        let local = (l * n + k) as usize;
+                        let sample = slab_base + (img * per_image + local) as u64;
+                        let mut sum = lf_core::Rgb::ZERO;
+                        for p in 0..params.spp {
+                            let mut rng = Rng::new(params.seed, sample, p as u64);
+                            let st = rng.next_2d() - Vec2::splat(0.5);
+                            let uv = rng.next_2d() - Vec2::splat(0.5);
+                            let ray = g.line(i as f32 + st.x, j as f32 + st.y, k as f32 + uv.x, l as f32 + uv.y);
+                            sum += tracer.trace(&ray, &mut rng, &mut stats).0;
+                        }
+                        rgb[local] = (sum / params.spp as f32).to_array().map(crate::io::to_half_precision);
+                        stats.rays += 1;
+                        depth[local] = scene
+                            .intersect(&g.line(i as f32, j as f32, k as f32, l as f32), f32::INFINITY)
+                            .map_or(f32::INFINITY, |h| h.t);
+                    }
+                }
+                progress.advance(1);
+                stats
+            })
+            .collect();
+        for s in stats {
+            total.paths += s.paths;
+            total.rays += s.rays;
+        }
+        slabs.push(LightSlab {
+            geometry: g,
+            rgb,
+            depth,
+        });
+    }
+    progress.finish();
+    Ok((
+        LightField {
+            params: params.clone(),
+            bounds,
+            slabs,
+        },
+        total,
+    ))
+}

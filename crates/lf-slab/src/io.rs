@@ -1,0 +1,441 @@
+use std::path::{Path, PathBuf};
+
+use exr::prelude::f16;
+use glam::Vec3;
+use lf_core::{ExrChannel, ExrChannels};
+use lf_scene::Bounds;
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::{SlabGeometry, SlabId};
+use crate::{LightField, LightSlab, SlabError, SlabParams};
+use lf_trace::TraceParams;
+
+/// The `format` field of every manifest.
+pub const FORMAT_NAME: &str = "lf-slabs";
+/// The version this code writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+/// Name of the manifest inside a light-field directory.
+pub const MANIFEST: &str = "manifest.json";
+const MAX_MANIFEST_BYTES: u64 = 1 << 20;
+
+/// One slab's entry in the manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlabEntry {
+    /// Slab name: `+x`, `-x`, `+y`, `-y`, `+z` or `-z`.
+    pub id: String,
+    /// EXR file name, inside the light-field directory.
+    pub file: String,
+    /// File size in bytes.
+    pub bytes: u64,
+    /// CRC-32 (IEEE) of the file.
+    pub crc32: u32,
+    /// Centre of both planes' coordinates (scene units).
+    pub center: [f32; 3],
+    /// In-plane axis of s and u.
+    pub e1: [f32; 3],
+    /// In-plane axis of t and v.
+    pub e2: [f32; 3],
+    /// Plane normal, towards the st plane.
+    pub normal: [f32; 3],
+    /// Distance from the uv plane to the st plane.
+    pub st_distance: f32,
+    /// Half-size of the st rectangle.
+    pub st_half: [f32; 2],
+    /// Half-size of the uv rectangle.
+    pub uv_half: [f32; 2],
+}
+
+/// The manifest of a light-field directory: every parameter of the build,
+/// and every slab's geometry and file checksum. See docs/FORMAT.md.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// Always [`FORMAT_NAME`].
+    pub format: String,
+    /// Format version ([`FORMAT_VERSION`]).
+    pub version: u32,
+    /// The program that wrote it.
+    pub created_by: String,
+    /// The scene file it was built from, as given.
+    pub scene: String,
+    /// st grid resolution M.
+    pub st: u32,
+    /// uv grid resolution N.
+    pub uv: u32,
+    /// Paths per sample.
+    pub spp: u32,
+    /// Random seed.
+    pub seed: u64,
+    /// Path tracer's maximum depth.
+    pub max_depth: u32,
+    /// Path tracer's first Russian-roulette bounce.
+    pub rr_depth: u32,
+    /// Padded scene box the slabs are placed around: minimum corner.
+    pub box_min: [f32; 3],
+    /// Maximum corner.
+    pub box_max: [f32; 3],
+    /// The slabs present.
+    pub slabs: Vec<SlabEntry>,
+}
+
+/// A summary of a light field for people and scripts (`lf info`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LightFieldInfo {
+    /// Format version.
+    pub version: u32,
+    /// Scene it was built from.
+    pub scene: String,
+    /// st resolution M.
+    pub st: u32,
+    /// uv resolution N.
+    pub uv: u32,
+    /// Paths per sample.
+    pub spp: u32,
+    /// Seed.
+    pub seed: u64,
+    /// Path depth.
+    pub max_depth: u32,
+    /// Slabs present.
+    pub slabs: Vec<String>,
+    /// Samples (discrete rays) in total.
+    pub samples: u64,
+    /// File bytes per slab, in `slabs` order.
+    pub slab_file_bytes: Vec<u64>,
+    /// All files together, manifest included.
+    pub total_file_bytes: u64,
+    /// Bytes held in memory once loaded.
+    pub memory_bytes: u64,
+    /// The same radiance as raw 24-bit RGB, for compression ratios.
+    pub raw_rgb24_bytes: u64,
+    /// Padded scene box.
+    pub box_min: [f32; 3],
+    /// Padded scene box.
+    pub box_max: [f32; 3],
+}
+
+fn corrupt(path: &Path, message: impl Into<String>) -> SlabError {
+    SlabError::Corrupt {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+fn file_name(id: SlabId) -> String {
+    format!(
+        "slab{}{}.exr",
+        if id.positive { "+" } else { "-" },
+        ["x", "y", "z"][id.axis as usize]
+    )
+}
+
+/// Rounds to the precision the files keep (half float), so that a light
+/// field in memory equals the same light field read back from disk.
+#[inline]
+pub(crate) fn to_half_precision(x: f32) -> f32 {
+    f16::from_f32(x).to_f32()
+}
+
+impl LightField {
+    /// Writes the light field as a directory: `manifest.json` plus one EXR
+    /// per slab (R, G, B half float; Z float). The directory is written
+    /// beside the destination and renamed into place, so an interrupted
+    /// write leaves no light field that looks complete; an existing one is
+    /// replaced only once the new one is whole.
+    pub fn save(&self, path: &Path, scene_name: &str) -> Result<(), SlabError> {
+        let (m, n) = (self.params.st as usize, self.params.uv as usize);
+        let side = m * n;
+        lf_core::fsio::write_dir_atomic(path, |dir| {
+            let mut entries = Vec::new();
+            for slab in &self.slabs {
+                let g = &slab.geometry;
+                let mut r = vec![f16::ZERO; side * side];
+                let mut gch = vec![f16::ZERO; side * side];
+                let mut b = vec![f16::ZERO; side * side];
+                let mut z = vec![0.0f32; side * side];
+                for j in 0..m {
+                    for i in 0..m {
+                        for l in 0..n {
+                            for k in 0..n {
+                                let src = g.index(i as u32, j as u32, k as u32, l as u32);
+                                let x = i * n + k;
+                                let y = (m - 1 - j) * n + (n - 1 - l);
+                                let dst = y * side + x;
+                                let c = slab.rgb[src];
+                                r[dst] = f16::from_f32(c[0]);
+                                gch[dst] = f16::from_f32(c[1]);
+                                b[dst] = f16::from_f32(c[2]);
+                                z[dst] = slab.depth[src];
+                            }
+                        }
+                    }
+                }
+                let name = file_name(g.id);
+                let file = dir.join(&name);
+                lf_core::write_exr_channels(
+                    &file,
+                    ExrChannels {
+                        width: side,
+                        height: side,
+                        channels: vec![
+                            ("R".into(), ExrChannel::F16(r)),
+                            ("G".into(), ExrChannel::F16(gch)),
+                            ("B".into(), ExrChannel::F16(b)),
+                            ("Z".into(), ExrChannel::F32(z)),
+                        ],
+                    },
+                )?;
+                let bytes = std::fs::read(&file).map_err(|e| lf_core::CoreError::Write {
+                    path: file.clone(),
+                    message: e.to_string(),
+                })?;
+                entries.push(SlabEntry {
+                    id: g.id.name().into(),
+                    file: name,
+                    bytes: bytes.len() as u64,
+                    crc32: crc32fast::hash(&bytes),
+                    center: g.center.to_array(),
+                    e1: g.e1.to_array(),
+                    e2: g.e2.to_array(),
+                    normal: g.normal.to_array(),
+                    st_distance: g.st_distance,
+                    st_half: g.st_half.to_array(),
+                    uv_half: g.uv_half.to_array(),
+                });
+            }
+            let manifest = Manifest {
+                format: FORMAT_NAME.into(),
+                version: FORMAT_VERSION,
+                created_by: format!("lf {}", env!("CARGO_PKG_VERSION")),
+                scene: scene_name.into(),
+                st: self.params.st,
+                uv: self.params.uv,
+                spp: self.params.spp,
+                seed: self.params.seed,
+                max_depth: self.params.trace.max_depth,
+                rr_depth: self.params.trace.rr_depth,
+                box_min: self.bounds.min.to_array(),
+                box_max: self.bounds.max.to_array(),
+                slabs: entries,
+            };
+            let text = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
+            lf_core::fsio::write_atomic(&dir.join(MANIFEST), |w| {
+                std::io::Write::write_all(w, text.as_bytes()).map_err(|e| e.to_string())
+            })
+        })?;
+        Ok(())
+    }
+
+    /// Reads and checks a light-field manifest without loading the slabs.
+    pub fn read_manifest(path: &Path) -> Result<Manifest, SlabError> {
+        let mpath = path.join(MANIFEST);
+        if !path.is_dir() {
+            return Err(corrupt(
+                path,
+                "not a light-field directory (build one with `lf build-slabs`)",
+            ));
+        }
+        let meta = std::fs::metadata(&mpath).map_err(|e| corrupt(&mpath, format!("cannot read the manifest ({e})")))?;
+        if meta.len() > MAX_MANIFEST_BYTES {
+            return Err(corrupt(
+                &mpath,
+                format!("manifest is {} bytes, larger than any valid one", meta.len()),
+            ));
+        }
+        let text =
+            std::fs::read_to_string(&mpath).map_err(|e| corrupt(&mpath, format!("cannot read the manifest ({e})")))?;
+        let de = &mut serde_json::Deserializer::from_str(&text);
+        let manifest: Manifest = serde_path_to_error::deserialize(de).map_err(|e| {
+            let p = e.path().to_string();
+            corrupt(&mpath, format!("invalid manifest at `{p}`: {}", e.into_inner()))
+        })?;
+        if manifest.format != FORMAT_NAME {
+            return Err(corrupt(
+                &mpath,
+                format!("format is `{}`, expected `{FORMAT_NAME}`", manifest.format),
+            ));
+        }
+        if manifest.version != FORMAT_VERSION {
+            return Err(corrupt(
+                &mpath,
+                format!(
+                    "format version {} is not supported (this build reads version {FORMAT_VERSION})",
+                    manifest.version
+                ),
+            ));
+        }
+        manifest
+            .params()
+            .map_err(|e| corrupt(&mpath, e.to_string()))?
+            .validate()
+            .map_err(|e| corrupt(&mpath, e.to_string()))?;
+        let (lo, hi) = (Vec3::from_array(manifest.box_min), Vec3::from_array(manifest.box_max));
+        if !(lo.is_finite() && hi.is_finite() && hi.cmpgt(lo).all()) {
+            return Err(corrupt(&mpath, "the scene box is empty or not finite"));
+        }
+        Ok(manifest)
+    }
+
+    /// Loads a light field written by [`LightField::save`]. Every file is
+    /// checked (size, checksum, image dimensions, channels) and the memory
+    /// need is checked before the samples are allocated; a bad file gives an
+    /// error that names it, never a panic.
+    pub fn load(path: &Path) -> Result<LightField, SlabError> {
+        let manifest = Self::read_manifest(path)?;
+        let params = manifest.params().map_err(|e| corrupt(path, e.to_string()))?;
+        lf_core::check_memory(params.memory_bytes(), "loading this light field")?;
+        let bounds = Bounds {
+            min: Vec3::from_array(manifest.box_min),
+            max: Vec3::from_array(manifest.box_max),
+        };
+        let (m, n) = (manifest.st as usize, manifest.uv as usize);
+        let side = m * n;
+        let mut slabs = Vec::new();
+        for (entry, &id) in manifest.slabs.iter().zip(&params.slabs) {
+            let g = SlabGeometry::new(id, bounds, manifest.st, manifest.uv);
+            let stored = [
+                (Vec3::from_array(entry.center), g.center),
+                (Vec3::from_array(entry.e1), g.e1),
+                (Vec3::from_array(entry.e2), g.e2),
+                (Vec3::from_array(entry.normal), g.normal),
+                (
+                    Vec3::new(entry.st_distance, entry.st_half[0], entry.st_half[1]),
+                    Vec3::new(g.st_distance, g.st_half.x, g.st_half.y),
+                ),
+                (
+                    Vec3::new(entry.uv_half[0], entry.uv_half[1], 0.0),
+                    Vec3::new(g.uv_half.x, g.uv_half.y, 0.0),
+                ),
+            ];
+            let scale = (bounds.max - bounds.min).max_element();
+            if stored.iter().any(|(a, b)| {
+                (*a - *b).abs().max_element().partial_cmp(&(1e-4 * scale)) != Some(std::cmp::Ordering::Less)
+            }) {
+                return Err(corrupt(
+                    path,
+                    format!("slab {}: geometry in the manifest does not match its box", entry.id),
+                ));
+            }
+            if entry.file.contains(['/', '\\']) || entry.file.starts_with('.') {
+                return Err(corrupt(
+                    path,
+                    format!("slab {}: file name `{}` is not a plain file name", entry.id, entry.file),
+                ));
+            }
+            let file = path.join(&entry.file);
+            let bytes = std::fs::read(&file).map_err(|e| corrupt(&file, format!("cannot read ({e})")))?;
+            if bytes.len() as u64 != entry.bytes {
+                return Err(corrupt(
+                    &file,
+                    format!(
+                        "truncated or altered: {} bytes, the manifest says {}",
+                        bytes.len(),
+                        entry.bytes
+                    ),
+                ));
+            }
+            if crc32fast::hash(&bytes) != entry.crc32 {
+                return Err(corrupt(&file, "checksum mismatch: the file is corrupted"));
+            }
+            let mut image = lf_core::decode_exr_channels(&bytes, &file)?;
+            drop(bytes);
+            if (image.width, image.height) != (side, side) {
+                return Err(corrupt(
+                    &file,
+                    format!(
+                        "image is {}×{}, expected {side}×{side} (st {m} × uv {n})",
+                        image.width, image.height
+                    ),
+                ));
+            }
+            let as_f32 = |c: ExrChannel| match c {
+                ExrChannel::F16(v) => v.into_iter().map(f16::to_f32).collect::<Vec<f32>>(),
+                ExrChannel::F32(v) => v,
+            };
+            let r = as_f32(image.take("R", &file)?);
+            let gr = as_f32(image.take("G", &file)?);
+            let b = as_f32(image.take("B", &file)?);
+            let z = as_f32(image.take("Z", &file)?);
+            let mut rgb = vec![[0.0f32; 3]; g.sample_count()];
+            let mut depth = vec![0.0f32; g.sample_count()];
+            for j in 0..m {
+                for i in 0..m {
+                    for l in 0..n {
+                        for k in 0..n {
+                            let dst = g.index(i as u32, j as u32, k as u32, l as u32);
+                            let src = ((m - 1 - j) * n + (n - 1 - l)) * side + i * n + k;
+                            rgb[dst] = [r[src], gr[src], b[src]];
+                            depth[dst] = z[src];
+                        }
+                    }
+                }
+            }
+            slabs.push(LightSlab {
+                geometry: g,
+                rgb,
+                depth,
+            });
+        }
+        Ok(LightField { params, bounds, slabs })
+    }
+
+    /// A summary for `lf info`, from the directory at `path` (file sizes
+    /// are read from disk).
+    pub fn info(path: &Path) -> Result<LightFieldInfo, SlabError> {
+        let m = Self::read_manifest(path)?;
+        let params = m.params().map_err(|e| corrupt(path, e.to_string()))?;
+        let samples = params.samples_per_slab() * params.slabs.len() as u64;
+        let manifest_bytes = std::fs::metadata(path.join(MANIFEST)).map(|x| x.len()).unwrap_or(0);
+        let slab_file_bytes: Vec<u64> = m.slabs.iter().map(|e| e.bytes).collect();
+        Ok(LightFieldInfo {
+            version: m.version,
+            scene: m.scene.clone(),
+            st: m.st,
+            uv: m.uv,
+            spp: m.spp,
+            seed: m.seed,
+            max_depth: m.max_depth,
+            slabs: m.slabs.iter().map(|e| e.id.clone()).collect(),
+            samples,
+            total_file_bytes: slab_file_bytes.iter().sum::<u64>() + manifest_bytes,
+            slab_file_bytes,
+            memory_bytes: params.memory_bytes(),
+            raw_rgb24_bytes: samples * 3,
+            box_min: m.box_min,
+            box_max: m.box_max,
+        })
+    }
+}
+
+impl Manifest {
+    /// The build parameters recorded in the manifest.
+    pub fn params(&self) -> Result<SlabParams, String> {
+        let mut slabs = Vec::new();
+        for e in &self.slabs {
+            let id = SlabId::parse(&e.id).ok_or_else(|| format!("unknown slab id `{}`", e.id))?;
+            if slabs.contains(&id) {
+                return Err(format!("slab {} listed twice", e.id));
+            }
+            slabs.push(id);
+        }
+        if slabs.windows(2).any(|w| w[0].index() > w[1].index()) {
+            return Err("slabs are not in +x,-x,+y,-y,+z,-z order".into());
+        }
+        Ok(SlabParams {
+            st: self.st,
+            uv: self.uv,
+            spp: self.spp,
+            seed: self.seed,
+            trace: TraceParams {
+                max_depth: self.max_depth,
+                rr_depth: self.rr_depth,
+            },
+            slabs,
+        })
+    }
+}
+
+/// Where a slab file lives (for tests and tools).
+pub fn slab_file(path: &Path, id: SlabId) -> PathBuf {
+    path.join(file_name(id))
+}

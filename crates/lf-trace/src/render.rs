@@ -1,0 +1,81 @@
+use glam::Vec2;
+use lf_core::{Camera, Film, Progress, Rgb, Rng};
+use rayon::prelude::*;
+
+use crate::{PathStats, PathTracer};
+
+/// Largest accepted samples per pixel.
+pub const MAX_SPP: u32 = 1 << 20;
+
+/// Parameters of an image render.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RenderParams {
+    /// Paths per pixel, jittered over the pixel (box filter) and the lens.
+    pub spp: u32,
+    /// Seed: the image is a function of (scene, camera, params) alone.
+    pub seed: u64,
+}
+
+impl Default for RenderParams {
+    fn default() -> Self {
+        RenderParams { spp: 64, seed: 0 }
+    }
+}
+
+/// Renders an image with the path tracer, in parallel over rows. Sample k of
+/// pixel p uses the random stream (seed, p, k), so the image is bit-identical
+/// at any thread count. Depth is the distance to the first surface along the
+/// pixel-centre ray. Returns the film and the work counts.
+pub fn render(
+    tracer: &PathTracer<'_>,
+    camera: &Camera,
+    params: &RenderParams,
+    progress: &dyn Progress,
+) -> (Film, PathStats) {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let spp = params.spp.max(1);
+    progress.start("render", h as u64);
+    let rows: Vec<(Vec<Rgb>, Vec<f32>, PathStats)> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut stats = PathStats::default();
+            let mut row = Vec::with_capacity(w);
+            let mut drow = Vec::with_capacity(w);
+            for x in 0..w {
+                let pixel = (y * w + x) as u64;
+                let mut sum = Rgb::ZERO;
+                for k in 0..spp {
+                    let mut rng = Rng::new(params.seed, pixel, k as u64);
+                    let jitter = rng.next_2d();
+                    let lens = rng.next_2d();
+                    let ray = camera.ray(x as f32 + jitter.x, y as f32 + jitter.y, lens);
+                    sum += tracer.trace(&ray, &mut rng, &mut stats).0;
+                }
+                let centre = camera.ray(x as f32 + 0.5, y as f32 + 0.5, Vec2::splat(0.5));
+                stats.rays += 1;
+                drow.push(
+                    tracer
+                        .scene()
+                        .intersect(&centre, f32::INFINITY)
+                        .map_or(f32::INFINITY, |h| h.t),
+                );
+                row.push(sum / spp as f32);
+            }
+            progress.advance(1);
+            (row, drow, stats)
+        })
+        .collect();
+    progress.finish();
+    let mut film = Film::new(camera.width, camera.height);
+    let mut depth = Vec::with_capacity(w * h);
+    let mut total = PathStats::default();
+    film.rgb.clear();
+    for (row, drow, s) in rows {
+        film.rgb.extend(row);
+        depth.extend(drow);
+        total.paths += s.paths;
+        total.rays += s.rays;
+    }
+    film.depth = Some(depth);
+    (film, total)
+}
