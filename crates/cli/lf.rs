@@ -118,10 +118,10 @@ struct BuildArgs {
     #[arg(long, default_value_t = 16)]
     st: u32,
     /// uv grid resolution N (pixels per side of each st image).
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 128)]
     uv: u32,
     /// Paths per sample, jittered over the sample's 4D footprint.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 8)]
     spp: u32,
     /// Slabs to build: a comma-separated list of +x,-x,+y,-y,+z,-z, or `all`.
     #[arg(long, default_value = "all", value_parser = parse_slabs)]

@@ -39,8 +39,8 @@ impl Default for SlabParams {
     fn default() -> Self {
         SlabParams {
             st: 16,
-            uv: 64,
-            spp: 4,
+            uv: 128,
+            spp: 8,
             seed: 0,
             trace: TraceParams::default(),
             slabs: SlabId::ALL.to_vec(),

@@ -348,14 +348,16 @@ impl LightField {
                     ),
                 ));
             }
-            let as_f32 = |c: ExrChannel| match c {
-                ExrChannel::F16(v) => v.into_iter().map(f16::to_f32).collect::<Vec<f32>>(),
-                ExrChannel::F32(v) => v,
+            // Read the channels in place (no f32 copies of whole images), so
+            // that loading needs little beyond the light field itself.
+            let r = image.take("R", &file)?;
+            let gr = image.take("G", &file)?;
+            let b = image.take("B", &file)?;
+            let z = image.take("Z", &file)?;
+            let at = |c: &ExrChannel, i: usize| match c {
+                ExrChannel::F16(v) => v[i].to_f32(),
+                ExrChannel::F32(v) => v[i],
             };
-            let r = as_f32(image.take("R", &file)?);
-            let gr = as_f32(image.take("G", &file)?);
-            let b = as_f32(image.take("B", &file)?);
-            let z = as_f32(image.take("Z", &file)?);
             let mut rgb = vec![[0.0f32; 3]; g.sample_count()];
             let mut depth = vec![0.0f32; g.sample_count()];
             for j in 0..m {
@@ -364,8 +366,8 @@ impl LightField {
                         for k in 0..n {
                             let dst = g.index(i as u32, j as u32, k as u32, l as u32);
                             let src = ((m - 1 - j) * n + (n - 1 - l)) * side + i * n + k;
-                            rgb[dst] = [r[src], gr[src], b[src]];
-                            depth[dst] = z[src];
+                            rgb[dst] = [at(&r, src), at(&gr, src), at(&b, src)].map(to_half_precision);
+                            depth[dst] = at(&z, src);
                         }
                     }
                 }

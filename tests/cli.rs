@@ -1,0 +1,442 @@
+//! End-to-end runs of the `lf` binary on temporary directories: the whole
+//! pipeline against the path tracer, determinism across thread counts, and
+//! every kind of bad input giving its error and a non-zero exit status.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use lightfield::core::{read_exr_channels, ExrChannel, Film};
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join(name)
+}
+
+fn lf(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lf"))
+        .args(args)
+        .output()
+        .expect("lf runs")
+}
+
+fn ok(args: &[&str]) -> Output {
+    let out = lf(args);
+    assert!(
+        out.status.success(),
+        "lf {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Runs lf expecting failure; returns stderr.
+fn fails(args: &[&str]) -> String {
+    let out = lf(args);
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!out.status.success(), "lf {args:?} should fail");
+    assert!(!err.contains("panicked"), "lf {args:?} panicked:\n{err}");
+    err
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn read_film(path: &Path) -> Film {
+    let mut ch = read_exr_channels(path).unwrap();
+    let mut get = |n: &str| match ch.take(n, path).unwrap() {
+        ExrChannel::F32(v) => v,
+        ExrChannel::F16(v) => v.into_iter().map(|x| x.to_f32()).collect(),
+    };
+    let (r, g, b) = (get("R"), get("G"), get("B"));
+    let rgb = r
+        .iter()
+        .zip(&g)
+        .zip(&b)
+        .map(|((r, g), b)| glam::Vec3::new(*r, *g, *b))
+        .collect();
+    Film {
+        width: ch.width as u32,
+        height: ch.height as u32,
+        rgb,
+        depth: None,
+    }
+}
+
+#[test]
+fn build_info_view_matches_the_path_tracer() {
+    let dir = tempfile::tempdir().unwrap();
+    let lfp = dir.path().join("cornell.lf");
+    let cam = data("cornell-box.camera.json");
+    ok(&[
+        "build-slabs",
+        s(&data("cornell-box.obj")),
+        "-o",
+        s(&lfp),
+        "--st",
+        "16",
+        "--uv",
+        "64",
+        "--spp",
+        "4",
+        "--slabs",
+        "+z",
+        "-q",
+    ]);
+
+    let info = ok(&["info", s(&lfp), "--json"]);
+    let j: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(j["st"], 16);
+    assert_eq!(j["uv"], 64);
+    assert_eq!(j["slabs"], serde_json::json!(["+z"]));
+    assert_eq!(j["samples"], 16 * 16 * 64 * 64);
+    assert_eq!(j["memory_bytes"], 16 * 16 * 64 * 64 * 16);
+    let human = ok(&["info", s(&lfp)]);
+    assert!(String::from_utf8_lossy(&human.stdout).contains("st × uv"));
+
+    let view = dir.path().join("view.exr");
+    let truth = dir.path().join("truth.exr");
+    for filter in ["nearest", "quadrilinear"] {
+        ok(&[
+            "view",
+            s(&lfp),
+            "--camera",
+            s(&cam),
+            "--size",
+            "64x64",
+            "--interp",
+            filter,
+            "-o",
+            s(&view),
+            "-q",
+        ]);
+        ok(&[
+            "render",
+            s(&data("cornell-box.obj")),
+            "--camera",
+            s(&cam),
+            "--size",
+            "64x64",
+            "--spp",
+            "256",
+            "-o",
+            s(&truth),
+            "-q",
+        ]);
+        let (v, t) = (read_film(&view), read_film(&truth));
+        let psnr = v.psnr(&t);
+        // A baseline that knows only the mean colour of the true image: any
+        // geometric error (a flipped, shifted or wrongly blended view) falls
+        // to about its level.
+        let mean = t.rgb.iter().copied().sum::<glam::Vec3>() / t.rgb.len() as f32;
+        let flat = Film {
+            rgb: vec![mean; t.rgb.len()],
+            ..t.clone()
+        };
+        let baseline = flat.psnr(&t);
+        // The same view mirrored left–right (red and green walls swapped).
+        let w = v.width as usize;
+        let mirrored = Film {
+            rgb: (0..v.rgb.len()).map(|i| v.rgb[i - i % w + (w - 1 - i % w)]).collect(),
+            ..v.clone()
+        };
+        let wrong = mirrored.psnr(&t);
+        eprintln!("{filter}: PSNR {psnr:.2} dB, flat {baseline:.2} dB, mirrored {wrong:.2} dB");
+        assert!(
+            psnr > 22.0 && psnr > baseline + 4.0 && psnr > wrong + 2.0,
+            "{filter}: PSNR {psnr:.2} dB (flat {baseline:.2} dB, mirrored {wrong:.2} dB)"
+        );
+    }
+    ok(&[
+        "view",
+        s(&lfp),
+        "--camera",
+        s(&cam),
+        "--size",
+        "32x32",
+        "-o",
+        s(&dir.path().join("v.png")),
+        "-q",
+    ]);
+    assert!(image::open(dir.path().join("v.png")).unwrap().width() == 32);
+}
+
+#[test]
+fn builds_are_bit_identical_with_one_and_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.lf"), dir.path().join("b.lf"));
+    for (threads, out) in [("1", &a), ("2", &b)] {
+        ok(&[
+            "build-slabs",
+            s(&data("cornell-box-mirror.obj")),
+            "-o",
+            s(out),
+            "--st",
+            "4",
+            "--uv",
+            "16",
+            "--spp",
+            "2",
+            "--threads",
+            threads,
+            "-q",
+        ]);
+    }
+    for entry in std::fs::read_dir(&a).unwrap() {
+        let name = entry.unwrap().file_name();
+        assert_eq!(
+            std::fs::read(a.join(&name)).unwrap(),
+            std::fs::read(b.join(&name)).unwrap(),
+            "{name:?} differs"
+        );
+    }
+    assert_eq!(std::fs::read_dir(&a).unwrap().count(), 7, "manifest + 6 slabs");
+}
+
+#[test]
+fn bad_scenes_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = s(&d.join("x.lf")).to_string();
+    let e = fails(&["build-slabs", s(&d.join("missing.obj")), "-o", &out]);
+    assert!(e.contains("missing.obj"), "{e}");
+
+    std::fs::write(d.join("bad.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 zero\nf 1 2 3\n").unwrap();
+    let e = fails(&["build-slabs", s(&d.join("bad.obj")), "-o", &out]);
+    assert!(e.contains("bad.obj:3:"), "{e}");
+
+    std::fs::write(d.join("nan.obj"), "v 0 0 0\nv 1 NaN 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let e = fails(&[
+        "render",
+        s(&d.join("nan.obj")),
+        "--eye",
+        "0,0,3",
+        "--target",
+        "0,0,0",
+        "-o",
+        s(&d.join("a.png")),
+    ]);
+    assert!(e.contains("nan.obj:2:") && e.contains("not finite"), "{e}");
+
+    // Missing MTL and no emitters: warnings, then the job runs.
+    std::fs::write(
+        d.join("nomtl.obj"),
+        "mtllib gone.mtl\nv -1 -1 0\nv 1 -1 0\nv 0 1 0\nv 5 5 5\nusemtl a\nf 1 2 3\nf 4 4 4\n",
+    )
+    .unwrap();
+    let o = ok(&[
+        "render",
+        s(&d.join("nomtl.obj")),
+        "--eye",
+        "0,0,3",
+        "--target",
+        "0,0,0",
+        "--size",
+        "8x8",
+        "--spp",
+        "1",
+        "-o",
+        s(&d.join("a.png")),
+    ]);
+    let w = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        w.contains("gone.mtl") && w.contains("no emitters") && w.contains("1 degenerate"),
+        "{w}"
+    );
+}
+
+#[test]
+fn bad_parameters_and_cameras_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scene = data("cornell-box.obj");
+    let out = s(&d.join("x.lf")).to_string();
+    for (flag, value, range) in [
+        ("--st", "0", "1..=256"),
+        ("--uv", "100000", "1..=4096"),
+        ("--spp", "0", "1..=65536"),
+    ] {
+        let e = fails(&["build-slabs", s(&scene), "-o", &out, flag, value]);
+        assert!(e.contains(flag) && e.contains(range), "{e}");
+    }
+    // 6 slabs × 256² × 4096² samples × 16 B: far beyond this machine.
+    let e = fails(&["build-slabs", s(&scene), "-o", &out, "--st", "256", "--uv", "4096"]);
+    assert!(e.contains("needs about") && e.contains("available"), "{e}");
+    assert!(!d.join("x.lf").exists());
+
+    std::fs::write(d.join("nofield.json"), r#"{"target": [0, 0, 0], "vfov_deg": 40}"#).unwrap();
+    let e = fails(&[
+        "render",
+        s(&scene),
+        "--camera",
+        s(&d.join("nofield.json")),
+        "-o",
+        s(&d.join("a.png")),
+    ]);
+    assert!(e.contains("eye") && e.contains("missing"), "{e}");
+    std::fs::write(
+        d.join("wrongtype.json"),
+        r#"{"eye": [0, 0, 3], "target": [0, 0, 0], "width": "wide"}"#,
+    )
+    .unwrap();
+    let e = fails(&[
+        "render",
+        s(&scene),
+        "--camera",
+        s(&d.join("wrongtype.json")),
+        "-o",
+        s(&d.join("a.png")),
+    ]);
+    assert!(e.contains("width"), "{e}");
+    let e = fails(&[
+        "render",
+        s(&scene),
+        "--eye",
+        "0,0,3",
+        "--target",
+        "0,0,0",
+        "--size",
+        "0x10",
+        "-o",
+        s(&d.join("a.png")),
+    ]);
+    assert!(e.contains("width") && e.contains("1..=16384"), "{e}");
+    let e = fails(&[
+        "render",
+        s(&scene),
+        "--eye",
+        "0,0,3",
+        "--target",
+        "0,0,0",
+        "-o",
+        s(&d.join("a.jpg")),
+    ]);
+    assert!(e.contains(".exr") && e.contains(".png"), "{e}");
+    let e = fails(&[
+        "render",
+        s(&scene),
+        "--eye",
+        "0,0,3",
+        "--target",
+        "0,0,0",
+        "-o",
+        s(&d.join("no/such/dir/a.png")),
+    ]);
+    assert!(e.contains("does not exist"), "{e}");
+}
+
+#[test]
+fn damaged_light_fields_are_errors_not_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let good = d.join("good.lf");
+    ok(&[
+        "build-slabs",
+        s(&data("cornell-box.obj")),
+        "-o",
+        s(&good),
+        "--st",
+        "4",
+        "--uv",
+        "8",
+        "--spp",
+        "1",
+        "--slabs",
+        "+z,-z",
+        "-q",
+    ]);
+    let cam = data("cornell-box.camera.json");
+    let copy = |name: &str| {
+        let p = d.join(name);
+        std::fs::create_dir(&p).unwrap();
+        for e in std::fs::read_dir(&good).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), p.join(e.file_name())).unwrap();
+        }
+        p
+    };
+    let view = |p: &Path| {
+        fails(&[
+            "view",
+            s(p),
+            "--camera",
+            s(&cam),
+            "--size",
+            "8x8",
+            "-o",
+            s(&d.join("v.png")),
+        ])
+    };
+
+    let t = copy("truncated.lf");
+    let f = t.join("slab+z.exr");
+    let bytes = std::fs::read(&f).unwrap();
+    std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
+    let e = view(&t);
+    assert!(e.contains("slab+z.exr") && e.contains("truncated"), "{e}");
+
+    let c = copy("corrupt.lf");
+    let f = c.join("slab-z.exr");
+    let mut bytes = std::fs::read(&f).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x5a;
+    std::fs::write(&f, &bytes).unwrap();
+    let e = view(&c);
+    assert!(e.contains("checksum"), "{e}");
+
+    let m = copy("manifest.lf");
+    std::fs::write(
+        m.join("manifest.json"),
+        "{\"format\": \"lf-slabs\", \"version\": 1, \"st\": ",
+    )
+    .unwrap();
+    let e = view(&m);
+    assert!(e.contains("manifest"), "{e}");
+
+    let v = copy("version.lf");
+    let text = std::fs::read_to_string(v.join("manifest.json"))
+        .unwrap()
+        .replace("\"version\": 1", "\"version\": 99");
+    std::fs::write(v.join("manifest.json"), text).unwrap();
+    let e = fails(&["info", s(&v)]);
+    assert!(e.contains("version 99"), "{e}");
+
+    let e = view(&d.join("nothing.lf"));
+    assert!(e.contains("not a light-field directory"), "{e}");
+
+    // A camera inside the scene's box is warned about, not silently accepted.
+    let o = ok(&[
+        "view",
+        s(&good),
+        "--eye",
+        "0,0,0.2",
+        "--target",
+        "0,0,-1",
+        "--size",
+        "8x8",
+        "-o",
+        s(&d.join("in.png")),
+    ]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("inside the scene's box"));
+}
+
+#[test]
+fn failed_writes_leave_existing_outputs_intact() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let img = d.join("a.png");
+    std::fs::write(&img, b"previous").unwrap();
+    // The scene fails to load after the output check: nothing is written.
+    fails(&[
+        "render",
+        s(&d.join("none.obj")),
+        "--eye",
+        "0,0,3",
+        "--target",
+        "0,0,0",
+        "-o",
+        s(&img),
+    ]);
+    assert_eq!(std::fs::read(&img).unwrap(), b"previous");
+    let names: Vec<_> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names.len(), 1, "stray files: {names:?}");
+}
