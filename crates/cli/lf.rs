@@ -303,6 +303,8 @@ fn render(ctx: &Ctx, a: &RenderArgs) -> Result<()> {
     ImageFormat::from_path(&a.output)?;
     check_output_dir(&a.output)?;
     let camera = resolve_camera(&a.camera)?;
+    // Film and per-row buffers: radiance and depth, twice.
+    lf_core::check_memory(camera.width as u64 * camera.height as u64 * 32, "this image")?;
     let scene = load_scene(&a.scene)?;
     let tracer = PathTracer::new(
         &scene,
@@ -408,6 +410,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     ImageFormat::from_path(&a.output)?;
     check_output_dir(&a.output)?;
     let camera = resolve_camera(&a.camera)?;
+    lf_core::check_memory(camera.width as u64 * camera.height as u64 * 16, "this image")?;
     let field = LightField::load(&a.light_field)?;
     if !field.represents_viewpoint(camera.eye) {
         warn(format!(
