@@ -288,8 +288,6 @@ impl LightField {
             min: Vec3::from_array(manifest.box_min),
             max: Vec3::from_array(manifest.box_max),
         };
-        let (m, n) = (manifest.st as usize, manifest.uv as usize);
-        let side = m * n;
         let mut slabs = Vec::new();
         for (entry, &id) in manifest.slabs.iter().zip(&params.slabs) {
             let g = SlabGeometry::new(id, bounds, manifest.st, manifest.uv);
@@ -322,61 +320,7 @@ impl LightField {
                     format!("slab {}: file name `{}` is not a plain file name", entry.id, entry.file),
                 ));
             }
-            let file = path.join(&entry.file);
-            let bytes = std::fs::read(&file).map_err(|e| corrupt(&file, format!("cannot read ({e})")))?;
-            if bytes.len() as u64 != entry.bytes {
-                return Err(corrupt(
-                    &file,
-                    format!(
-                        "truncated or altered: {} bytes, the manifest says {}",
-                        bytes.len(),
-                        entry.bytes
-                    ),
-                ));
-            }
-            if crc32fast::hash(&bytes) != entry.crc32 {
-                return Err(corrupt(&file, "checksum mismatch: the file is corrupted"));
-            }
-            let mut image = lf_core::decode_exr_channels(&bytes, &file)?;
-            drop(bytes);
-            if (image.width, image.height) != (side, side) {
-                return Err(corrupt(
-                    &file,
-                    format!(
-                        "image is {}×{}, expected {side}×{side} (st {m} × uv {n})",
-                        image.width, image.height
-                    ),
-                ));
-            }
-            // Read the channels in place (no f32 copies of whole images), so
-            // that loading needs little beyond the light field itself.
-            let r = image.take("R", &file)?;
-            let gr = image.take("G", &file)?;
-            let b = image.take("B", &file)?;
-            let z = image.take("Z", &file)?;
-            let at = |c: &ExrChannel, i: usize| match c {
-                ExrChannel::F16(v) => v[i].to_f32(),
-                ExrChannel::F32(v) => v[i],
-            };
-            let mut rgb = vec![[0.0f32; 3]; g.sample_count()];
-            let mut depth = vec![0.0f32; g.sample_count()];
-            for j in 0..m {
-                for i in 0..m {
-                    for l in 0..n {
-                        for k in 0..n {
-                            let dst = g.index(i as u32, j as u32, k as u32, l as u32);
-                            let src = ((m - 1 - j) * n + (n - 1 - l)) * side + i * n + k;
-                            rgb[dst] = [at(&r, src), at(&gr, src), at(&b, src)].map(to_half_precision);
-                            depth[dst] = at(&z, src);
-                        }
-                    }
-                }
-            }
-            slabs.push(LightSlab {
-                geometry: g,
-                rgb,
-                depth,
-            });
+            slabs.push(read_slab(&path.join(&entry.file), entry, g)?);
         }
         Ok(LightField { params, bounds, slabs })
     }
@@ -407,6 +351,89 @@ impl LightField {
             box_max: m.box_max,
         })
     }
+}
+
+/// Reads one slab file: size and checksum first (streamed), then the header
+/// (dimensions, channels), then the pixels, decoded block by block straight
+/// into the slab's sample arrays, so that loading needs little memory beyond
+/// the light field itself.
+fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSlab, SlabError> {
+    use exr::prelude::{read, ReadChannels, ReadLayers, ReadSpecificChannel};
+    use std::io::Read;
+
+    let (m, n) = (g.m as usize, g.n as usize);
+    let side = m * n;
+    let mut f = std::fs::File::open(file).map_err(|e| corrupt(file, format!("cannot read ({e})")))?;
+    let mut hasher = crc32fast::Hasher::new();
+    let mut len = 0u64;
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let k = f
+            .read(&mut buf)
+            .map_err(|e| corrupt(file, format!("cannot read ({e})")))?;
+        if k == 0 {
+            break;
+        }
+        hasher.update(&buf[..k]);
+        len += k as u64;
+    }
+    if len != entry.bytes {
+        return Err(corrupt(
+            file,
+            format!("truncated or altered: {len} bytes, the manifest says {}", entry.bytes),
+        ));
+    }
+    if hasher.finalize() != entry.crc32 {
+        return Err(corrupt(file, "checksum mismatch: the file is corrupted"));
+    }
+    let meta = exr::meta::MetaData::read_from_file(file, false)
+        .map_err(|e| corrupt(file, format!("not a readable EXR image ({e})")))?;
+    let header = meta
+        .headers
+        .first()
+        .ok_or_else(|| corrupt(file, "the EXR file has no layer"))?;
+    let (w, h) = (header.layer_size.width(), header.layer_size.height());
+    if (w, h) != (side, side) {
+        return Err(corrupt(
+            file,
+            format!("image is {w}×{h}, expected {side}×{side} (st {m} × uv {n})"),
+        ));
+    }
+    for name in ["R", "G", "B", "Z"] {
+        if !header.channels.list.iter().any(|c| c.name.to_string() == name) {
+            return Err(corrupt(file, format!("missing channel `{name}`")));
+        }
+    }
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .specific_channels()
+        .required("R")
+        .required("G")
+        .required("B")
+        .required("Z")
+        .collect_pixels(
+            move |_, _| (vec![[0.0f32; 3]; g.sample_count()], vec![0.0f32; g.sample_count()]),
+            move |(rgb, depth): &mut (Vec<[f32; 3]>, Vec<f32>), pos, (r, gr, b, z): (f32, f32, f32, f32)| {
+                // Inverse of the mosaic layout of docs/FORMAT.md.
+                let (x, y) = (pos.x(), pos.y());
+                let (i, k) = (x / n, x % n);
+                let (j, l) = (m - 1 - y / n, n - 1 - y % n);
+                let dst = g.index(i as u32, j as u32, k as u32, l as u32);
+                rgb[dst] = [r, gr, b].map(to_half_precision);
+                depth[dst] = z;
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(file)
+        .map_err(|e| corrupt(file, format!("not a readable EXR image ({e})")))?;
+    let (rgb, depth) = image.layer_data.channel_data.pixels;
+    Ok(LightSlab {
+        geometry: g,
+        rgb,
+        depth,
+    })
 }
 
 impl Manifest {
@@ -440,4 +467,53 @@ impl Manifest {
 /// Where a slab file lives (for tests and tools).
 pub fn slab_file(path: &Path, id: SlabId) -> PathBuf {
     path.join(file_name(id))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lf_core::NoProgress;
+    use lf_scene::{Material, Scene};
+
+    #[test]
+    fn save_then_load_gives_the_same_light_field() {
+        // A lit quad in front of a grey one: radiance, and finite and
+        // infinite depths, all present.
+        let q = |z: f32, s: f32| {
+            let (a, b, c, d) = (
+                Vec3::new(-s, -s, z),
+                Vec3::new(s, -s, z),
+                Vec3::new(s, s, z),
+                Vec3::new(-s, s, z),
+            );
+            vec![[a, b, c], [a, c, d]]
+        };
+        let mut tris = q(0.0, 1.0);
+        tris.extend(q(0.5, 0.3));
+        let light = Material {
+            ke: Vec3::new(2.0, 1.0, 0.5),
+            ..Material::default()
+        };
+        let scene = Scene::from_triangles(tris, vec![0, 0, 1, 1], vec![Material::default(), light]).unwrap();
+        let params = SlabParams {
+            st: 3,
+            uv: 5,
+            spp: 2,
+            slabs: vec![SlabId::ALL[4], SlabId::ALL[5]],
+            ..SlabParams::default()
+        };
+        let (built, _) = crate::build_light_field(&scene, &params, &NoProgress).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("q.lf");
+        built.save(&path, "quads").unwrap();
+        let loaded = LightField::load(&path).unwrap();
+        assert_eq!(loaded, built);
+        assert!(
+            built.slabs[0].depth.iter().any(|d| d.is_finite()) && built.slabs[0].depth.iter().any(|d| d.is_infinite())
+        );
+        assert!(built.slabs[0].rgb.iter().any(|c| c[0] > 0.0));
+        let info = LightField::info(&path).unwrap();
+        assert_eq!(info.samples, 2 * 9 * 25);
+        assert_eq!(info.scene, "quads");
+    }
 }
