@@ -25,11 +25,17 @@ fn camera(file: &Path, size: u32) -> Camera {
         height: Some(size),
         ..CameraSpec::default()
     });
-    Camera::new(&spec.resolve().unwrap()).unwrap()
+    Camera::new(&spec.resolve().unwrap())
 }
 
 fn pool(n: usize) -> rayon::ThreadPool {
     rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()
+}
+
+/// Pools made once, outside every timed region (starting threads inside it
+/// would be measured as part of the frame).
+fn pools() -> [rayon::ThreadPool; 2] {
+    [pool(1), pool(2)]
 }
 
 fn main() {
@@ -39,6 +45,7 @@ fn main() {
     let front = camera(&root.join("data/cornell-box.camera.json"), 256);
     let oblique = camera(&root.join("data/cornell-box-oblique.camera.json"), 256);
     let reps = if quick { 1 } else { 3 };
+    let pools = pools();
     let mut out = serde_json::Map::new();
     out.insert(
         "machine".into(),
@@ -59,7 +66,7 @@ fn main() {
         for _ in 0..reps {
             let t = Instant::now();
             let (_, stats) =
-                pool(threads).install(|| render(&tracer, &front, &RenderParams { spp: 16, seed: 1 }, &NoProgress));
+                pools[threads - 1].install(|| render(&tracer, &front, &RenderParams { spp: 16, seed: 1 }, &NoProgress));
             let s = t.elapsed().as_secs_f64();
             pps.push(stats.paths as f64 / s);
             rps.push(stats.rays as f64 / s);
@@ -82,7 +89,7 @@ fn main() {
         let (mut pps, mut rps) = (Vec::new(), Vec::new());
         for _ in 0..reps {
             let t = Instant::now();
-            let (_, stats) = pool(threads).install(|| build_light_field(&scene, &bp, &NoProgress).unwrap());
+            let (_, stats) = pools[threads - 1].install(|| build_light_field(&scene, &bp, &NoProgress).unwrap());
             let s = t.elapsed().as_secs_f64();
             pps.push(stats.paths as f64 / s);
             rps.push(stats.rays as f64 / s);
@@ -112,7 +119,7 @@ fn main() {
             let frames: Vec<f64> = (0..if quick { 5 } else { 30 })
                 .map(|_| {
                     let t = Instant::now();
-                    let f = pool(2).install(|| {
+                    let f = pools[1].install(|| {
                         render_field(
                             &lf,
                             cam,

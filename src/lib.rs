@@ -22,7 +22,7 @@
 //!
 //! let spec = core::CameraSpec::from_file(&root.join("data/cornell-box.camera.json")).unwrap();
 //! let small = spec.overridden_by(&core::CameraSpec { width: Some(32), height: Some(32), ..Default::default() });
-//! let camera = core::Camera::new(&small.resolve().unwrap()).unwrap();
+//! let camera = core::Camera::new(&small.resolve().unwrap());
 //! let film = core::render_field(&field, &camera, &core::ViewOptions::default());
 //! assert_eq!(film.rgb.len(), 32 * 32);
 //! ```

@@ -17,7 +17,7 @@ fn camera(eye: [f32; 3], target: [f32; 3], fov: f32, size: u32) -> Camera {
         height: Some(size),
         ..CameraSpec::default()
     };
-    Camera::new(&spec.resolve().unwrap()).unwrap()
+    Camera::new(&spec.resolve().unwrap())
 }
 
 #[test]

@@ -263,65 +263,39 @@ fn bad_parameters_and_cameras_are_reported() {
     assert!(e.contains("needs about") && e.contains("available"), "{e}");
     assert!(!d.join("x.lf").exists());
 
-    std::fs::write(d.join("nofield.json"), r#"{"target": [0, 0, 0], "vfov_deg": 40}"#).unwrap();
-    let e = fails(&[
-        "render",
-        s(&scene),
-        "--camera",
-        s(&d.join("nofield.json")),
-        "-o",
-        s(&d.join("a.png")),
-    ]);
-    assert!(e.contains("eye") && e.contains("missing"), "{e}");
-    std::fs::write(
-        d.join("wrongtype.json"),
-        r#"{"eye": [0, 0, 3], "target": [0, 0, 0], "width": "wide"}"#,
-    )
-    .unwrap();
-    let e = fails(&[
-        "render",
-        s(&scene),
-        "--camera",
-        s(&d.join("wrongtype.json")),
-        "-o",
-        s(&d.join("a.png")),
-    ]);
-    assert!(e.contains("width"), "{e}");
-    let e = fails(&[
-        "render",
-        s(&scene),
-        "--eye",
-        "0,0,3",
-        "--target",
-        "0,0,0",
-        "--size",
-        "0x10",
-        "-o",
-        s(&d.join("a.png")),
-    ]);
-    assert!(e.contains("width") && e.contains("1..=16384"), "{e}");
-    let e = fails(&[
-        "render",
-        s(&scene),
-        "--eye",
-        "0,0,3",
-        "--target",
-        "0,0,0",
-        "-o",
-        s(&d.join("a.jpg")),
-    ]);
-    assert!(e.contains(".exr") && e.contains(".png"), "{e}");
-    let e = fails(&[
-        "render",
-        s(&scene),
-        "--eye",
-        "0,0,3",
-        "--target",
-        "0,0,0",
-        "-o",
-        s(&d.join("no/such/dir/a.png")),
-    ]);
-    assert!(e.contains("does not exist"), "{e}");
+    // Camera files: a missing field, a field of the wrong type.
+    for (name, text, expect) in [
+        (
+            "nofield.json",
+            r#"{"target": [0, 0, 0], "vfov_deg": 40}"#,
+            ["eye", "missing"],
+        ),
+        (
+            "wrongtype.json",
+            r#"{"eye": [0, 0, 3], "target": [0, 0, 0], "width": "wide"}"#,
+            ["width", "string"],
+        ),
+    ] {
+        std::fs::write(d.join(name), text).unwrap();
+        let png = d.join("a.png");
+        let e = fails(&["render", s(&scene), "--camera", s(&d.join(name)), "-o", s(&png)]);
+        assert!(expect.iter().all(|x| e.contains(x)), "{name}: {e}");
+    }
+    // Camera flags and outputs.
+    let no_dir = d.join("no/such/dir/a.png");
+    for (extra, expect) in [
+        (
+            vec!["--size", "0x10", "-o", s(&d.join("a.png"))],
+            vec!["width", "1..=16384"],
+        ),
+        (vec!["-o", s(&d.join("a.jpg"))], vec![".exr", ".png"]),
+        (vec!["-o", s(&no_dir)], vec!["does not exist"]),
+    ] {
+        let mut args = vec!["render", s(&scene), "--eye", "0,0,3", "--target", "0,0,0"];
+        args.extend(&extra);
+        let e = fails(&args);
+        assert!(expect.iter().all(|x| e.contains(x)), "{extra:?}: {e}");
+    }
 }
 
 #[test]

@@ -288,7 +288,7 @@ fn resolve_camera(args: &CameraArgs) -> Result<Camera> {
     if spec.eye.is_none() && args.camera.is_none() {
         bail!("no camera: give --camera FILE, or at least --eye X,Y,Z and --target X,Y,Z");
     }
-    Ok(Camera::new(&spec.resolve()?)?)
+    Ok(Camera::new(&spec.resolve()?))
 }
 
 fn load_scene(path: &Path) -> Result<Scene> {

@@ -243,11 +243,11 @@ pub struct Camera {
 
 impl Camera {
     /// Builds the camera frame from a validated description.
-    pub fn new(c: &ResolvedCamera) -> Result<Camera, CoreError> {
+    pub fn new(c: &ResolvedCamera) -> Camera {
         let forward = (c.target - c.eye).normalize();
         let right = forward.cross(c.up).normalize();
         let up = right.cross(forward);
-        Ok(Camera {
+        Camera {
             eye: c.eye,
             forward,
             right,
@@ -257,7 +257,7 @@ impl Camera {
             height: c.height,
             aperture: c.aperture,
             focus_distance: c.focus_distance,
-        })
+        }
     }
 
     /// True where the lens has a non-zero radius.
@@ -335,7 +335,7 @@ mod tests {
     #[test]
     fn centre_ray_looks_at_target_and_corners_follow_convention() {
         let c = spec(r#"{"eye":[1,2,3],"target":[1,2,0],"up":[0,1,0],"vfov_deg":90,"width":4,"height":2}"#);
-        let cam = Camera::new(&c.resolve().unwrap()).unwrap();
+        let cam = Camera::new(&c.resolve().unwrap());
         let r = cam.ray(2.0, 1.0, Vec2::ZERO);
         assert!((r.dir - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-6);
         // Top-left corner: left (−x) and up (+y), with tan(45°) = 1 and aspect 2.
@@ -348,7 +348,7 @@ mod tests {
     #[test]
     fn thin_lens_rays_meet_on_the_focal_plane() {
         let c = spec(r#"{"eye":[0,0,5],"target":[0,0,0],"aperture":0.3,"focus_distance":4,"width":10,"height":10}"#);
-        let cam = Camera::new(&c.resolve().unwrap()).unwrap();
+        let cam = Camera::new(&c.resolve().unwrap());
         let a = cam.ray(3.5, 6.5, Vec2::new(0.1, 0.9));
         let b = cam.ray(3.5, 6.5, Vec2::new(0.8, 0.3));
         // Intersect both with the plane z = 1 (4 units in front of the eye).

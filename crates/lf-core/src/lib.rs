@@ -32,7 +32,7 @@
 //! let spec: CameraSpec = serde_json::from_str(
 //!     r#"{"eye": [0, 0, 3], "target": [0, 0, 0], "up": [0, 1, 0],
 //!         "vfov_deg": 40, "width": 8, "height": 6}"#).unwrap();
-//! let camera = Camera::new(&spec.resolve().unwrap()).unwrap();
+//! let camera = Camera::new(&spec.resolve().unwrap());
 //! let film = render_field(&Sky, &camera, &ViewOptions { filter: Filter::Nearest, ..Default::default() });
 //! assert_eq!((film.width, film.height), (8, 6));
 //! assert_eq!(film.pixel(3, 2), Rgb::new(0.2, 0.4, 0.8));

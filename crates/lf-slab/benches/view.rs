@@ -25,7 +25,7 @@ fn lookups(c: &mut Criterion) {
         height: Some(128),
         ..CameraSpec::default()
     });
-    let cam = Camera::new(&small.resolve().unwrap()).unwrap();
+    let cam = Camera::new(&small.resolve().unwrap());
     let rays: Vec<_> = (0..128 * 128)
         .map(|i| cam.ray((i % 128) as f32 + 0.5, (i / 128) as f32 + 0.5, Vec2::ZERO))
         .collect();

@@ -26,7 +26,7 @@
 //! let (field, _stats) = build_light_field(&scene, &params, &NoProgress).unwrap();
 //!
 //! let spec = CameraSpec { eye: Some([0.1, 0.0, 3.0]), target: Some([0.0, 0.0, 0.0]), width: Some(16), height: Some(16), vfov_deg: Some(20.0), ..CameraSpec::default() };
-//! let camera = Camera::new(&spec.resolve().unwrap()).unwrap();
+//! let camera = Camera::new(&spec.resolve().unwrap());
 //! let film = render_field(&field, &camera, &ViewOptions { filter: Filter::Linear, ..ViewOptions::default() });
 //! assert!((film.pixel(8, 8) - Vec3::new(1.0, 0.5, 0.25)).abs().max_element() < 1e-5);
 //! ```

@@ -11,7 +11,7 @@ fn paths(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
     let scene = Scene::load(&root.join("cornell-box.obj")).unwrap();
     let spec = CameraSpec::from_file(&root.join("cornell-box.camera.json")).unwrap();
-    let cam = Camera::new(&spec.resolve().unwrap()).unwrap();
+    let cam = Camera::new(&spec.resolve().unwrap());
     let tracer = PathTracer::new(
         &scene,
         TraceParams {

@@ -66,16 +66,20 @@ pub fn render(
         })
         .collect();
     progress.finish();
-    let mut film = Film::new(camera.width, camera.height);
+    let mut rgb = Vec::with_capacity(w * h);
     let mut depth = Vec::with_capacity(w * h);
     let mut total = PathStats::default();
-    film.rgb.clear();
     for (row, drow, s) in rows {
-        film.rgb.extend(row);
+        rgb.extend(row);
         depth.extend(drow);
         total.paths += s.paths;
         total.rays += s.rays;
     }
-    film.depth = Some(depth);
+    let film = Film {
+        width: camera.width,
+        height: camera.height,
+        rgb,
+        depth: Some(depth),
+    };
     (film, total)
 }
