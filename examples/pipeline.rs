@@ -1,8 +1,14 @@
 //! Whole-pipeline benchmark harness: prints one JSON object with path-tracer
 //! and slab-builder throughput (1 and 2 threads), view synthesis frames/s at
-//! 512×512 for each filter, and the reconstruction-quality table (PSNR of
-//! light-field views against the path tracer). Run with
-//! `cargo run --release --example pipeline [-- --quick]`.
+//! 512×512 for each filter and for synthetic apertures covering 1, 4 and 16
+//! st samples, and the reconstruction-quality table (PSNR and SSIM of
+//! light-field views against the path tracer, per filter, resolution, scene
+//! and camera). Run with
+//! `cargo run --release --example pipeline [-- --quick] [--write-docs]`;
+//! `--write-docs` also rewrites the generated sections of
+//! `docs/benchmarks.md` (between `<!-- BEGIN generated: NAME -->` and
+//! `<!-- END generated: NAME -->`) from these results, so the tables there
+//! are never typed in.
 
 use std::path::Path;
 use std::time::Instant;
@@ -40,10 +46,10 @@ fn pools() -> [rayon::ThreadPool; 2] {
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
+    let write_docs = std::env::args().any(|a| a == "--write-docs");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let scene = Scene::load(&root.join("data/cornell-box.obj")).unwrap();
     let front = camera(&root.join("data/cornell-box.camera.json"), 256);
-    let oblique = camera(&root.join("data/cornell-box-oblique.camera.json"), 256);
     let reps = if quick { 1 } else { 3 };
     let pools = pools();
     let mut out = serde_json::Map::new();
@@ -114,88 +120,257 @@ fn main() {
     .0;
     let view_cam = camera(&root.join("data/cornell-box.camera.json"), 512);
     let obl_cam = camera(&root.join("data/cornell-box-oblique.camera.json"), 512);
-    for (name, filter) in [("nearest", Filter::Nearest), ("quadrilinear", Filter::Linear)] {
+    let time_view = |cam: &Camera, filter: Filter| {
+        let frames: Vec<f64> = (0..if quick { 5 } else { 30 })
+            .map(|_| {
+                let t = Instant::now();
+                let f = pools[1].install(|| {
+                    render_field(
+                        &lf,
+                        cam,
+                        &ViewOptions {
+                            filter,
+                            ..ViewOptions::default()
+                        },
+                    )
+                });
+                std::hint::black_box(f);
+                1.0 / t.elapsed().as_secs_f64()
+            })
+            .collect();
+        median(frames)
+    };
+    for (name, filter) in [
+        ("nearest", Filter::Nearest),
+        ("quadrilinear", Filter::Linear),
+        ("depth", Filter::DepthCorrected),
+    ] {
         for (cname, cam) in [("front", &view_cam), ("oblique", &obl_cam)] {
-            let frames: Vec<f64> = (0..if quick { 5 } else { 30 })
-                .map(|_| {
-                    let t = Instant::now();
-                    let f = pools[1].install(|| {
-                        render_field(
-                            &lf,
-                            cam,
-                            &ViewOptions {
-                                filter,
-                                ..ViewOptions::default()
-                            },
-                        )
-                    });
-                    std::hint::black_box(f);
-                    1.0 / t.elapsed().as_secs_f64()
-                })
-                .collect();
-            out.insert(format!("view_fps_512_{name}_{cname}_2t"), json!(median(frames)));
+            out.insert(format!("view_fps_512_{name}_{cname}_2t"), json!(time_view(cam, filter)));
         }
+    }
+    // Synthetic aperture: lens radii whose footprint on the st plane covers
+    // about 1, 4 and 16 st samples (area π r² = k cells), focused on the
+    // scene centre, front camera.
+    let g = &lf.slabs[SlabId::parse("+z").unwrap().index()].geometry;
+    let cell = 2.0 * g.st_half.x / g.m as f32;
+    let to_focus = view_cam.eye.z - g.center.z;
+    let st_to_focus = g.st_distance;
+    for k in [1.0f32, 4.0, 16.0] {
+        let r_st = (k / std::f32::consts::PI).sqrt() * cell;
+        // Lines through the focus and the lens disc cover a disc of radius
+        // r·(distance st → focus)/(distance lens → focus) on the st plane.
+        let aperture = r_st * to_focus / st_to_focus;
+        let cam = Camera {
+            aperture,
+            focus_distance: to_focus,
+            ..view_cam
+        };
+        out.insert(
+            format!("view_fps_512_aperture_{k}_st_samples_2t"),
+            json!({"aperture": aperture, "fps": time_view(&cam, Filter::Linear)}),
+        );
     }
     drop(lf);
 
-    // Quality: PSNR of views against the path tracer (1024 spp), front and
-    // oblique cameras, light fields of the slabs those cameras use.
+    // Quality: PSNR and SSIM of views against the path tracer (1024 spp)
+    // for cameras near, far, in front of and oblique to the +z slab, on both
+    // Cornell boxes, from +z-slab light fields at three resolutions (8 paths
+    // per sample, so sample noise is alike at every resolution).
     let spp_truth = if quick { 64 } else { 1024 };
-    let truths: Vec<(&str, &Camera, Film)> = [("front", &front), ("oblique", &oblique)]
-        .into_iter()
-        .map(|(n, c)| {
-            (
-                n,
-                c,
-                render(
-                    &tracer,
-                    c,
-                    &RenderParams {
-                        spp: spp_truth,
-                        seed: 7,
-                    },
-                    &NoProgress,
-                )
-                .0,
-            )
-        })
-        .collect();
+    let cams = [
+        (
+            "front",
+            CameraSpec {
+                eye: Some([0.0, 0.0, 2.226]),
+                target: Some([0.0, 0.0, 0.0]),
+                ..CameraSpec::default()
+            },
+        ),
+        (
+            "near",
+            CameraSpec {
+                eye: Some([0.1, 0.05, 1.85]),
+                target: Some([0.0, 0.0, 0.0]),
+                vfov_deg: Some(45.0),
+                ..CameraSpec::default()
+            },
+        ),
+        (
+            "far",
+            CameraSpec {
+                eye: Some([0.0, 0.0, 3.6]),
+                target: Some([0.0, 0.0, 0.0]),
+                vfov_deg: Some(25.0),
+                ..CameraSpec::default()
+            },
+        ),
+        (
+            "oblique",
+            CameraSpec {
+                eye: Some([0.9, 0.35, 2.0]),
+                target: Some([0.0, -0.05, 0.0]),
+                vfov_deg: Some(42.0),
+                ..CameraSpec::default()
+            },
+        ),
+    ];
     let mut table = Vec::new();
     let res: &[(u32, u32)] = if quick {
         &[(8, 64)]
     } else {
         &[(8, 64), (16, 128), (32, 256)]
     };
-    for &(st, uv) in res {
-        let spp = 4;
-        let p = SlabParams {
-            st,
-            uv,
-            spp,
-            trace,
-            slabs: vec![SlabId::parse("+x").unwrap(), plus_z],
-            ..SlabParams::default()
-        };
-        let t = Instant::now();
-        let lf: LightField = build_light_field(&scene, &p, &NoProgress).unwrap().0;
-        let build_s = t.elapsed().as_secs_f64();
-        for (cname, cam, truth) in &truths {
-            for (fname, filter) in [("nearest", Filter::Nearest), ("quadrilinear", Filter::Linear)] {
-                let v = render_field(
-                    &lf,
-                    cam,
-                    &ViewOptions {
-                        filter,
-                        ..ViewOptions::default()
+    for scene_name in ["cornell-box", "cornell-box-mirror"] {
+        let scene = Scene::load(&root.join(format!("data/{scene_name}.obj"))).unwrap();
+        let tracer = PathTracer::new(&scene, trace);
+        let truths: Vec<(&str, Camera, Film)> = cams
+            .iter()
+            .map(|(n, spec)| {
+                let spec = spec.overridden_by(&CameraSpec {
+                    width: Some(256),
+                    height: Some(256),
+                    ..CameraSpec::default()
+                });
+                let c = Camera::new(&spec.resolve().unwrap());
+                let truth = render(
+                    &tracer,
+                    &c,
+                    &RenderParams {
+                        spp: spp_truth,
+                        seed: 7,
                     },
-                );
-                table.push(json!({"st": st, "uv": uv, "spp": spp, "camera": cname, "filter": fname, "psnr_db": v.psnr(truth), "build_s": build_s}));
+                    &NoProgress,
+                )
+                .0;
+                (*n, c, truth)
+            })
+            .collect();
+        for &(st, uv) in res {
+            let spp = 8;
+            let p = SlabParams {
+                st,
+                uv,
+                spp,
+                trace,
+                slabs: vec![plus_z],
+                ..SlabParams::default()
+            };
+            let t = Instant::now();
+            let lf: LightField = build_light_field(&scene, &p, &NoProgress).unwrap().0;
+            let build_s = t.elapsed().as_secs_f64();
+            for (cname, cam, truth) in &truths {
+                for filter in [Filter::Nearest, Filter::Linear, Filter::DepthCorrected] {
+                    let v = render_field(
+                        &lf,
+                        cam,
+                        &ViewOptions {
+                            filter,
+                            ..ViewOptions::default()
+                        },
+                    );
+                    table.push(
+                        json!({"scene": scene_name, "st": st, "uv": uv, "spp": spp, "camera": cname,
+                        "filter": filter.name(), "psnr_db": v.psnr(truth), "ssim": v.ssim(truth), "build_s": build_s}),
+                    );
+                }
             }
         }
     }
     out.insert("quality".into(), json!(table));
-    println!(
-        "{}",
-        serde_json::to_string_pretty(&serde_json::Value::Object(out)).unwrap()
+    let out = serde_json::Value::Object(out);
+    println!("{}", serde_json::to_string_pretty(&out).unwrap());
+    if write_docs {
+        let path = root.join("docs/benchmarks.md");
+        let mut text = std::fs::read_to_string(&path).unwrap();
+        text = replace_section(&text, "views", &views_markdown(&out));
+        text = replace_section(&text, "quality", &quality_markdown(&out));
+        std::fs::write(&path, text).unwrap();
+        eprintln!("rewrote the generated sections of {}", path.display());
+    }
+}
+
+/// Replaces the text between the markers of section `name`.
+fn replace_section(text: &str, name: &str, body: &str) -> String {
+    let (begin, end) = (
+        format!("<!-- BEGIN generated: {name} -->\n"),
+        format!("<!-- END generated: {name} -->"),
     );
+    let a = text
+        .find(&begin)
+        .unwrap_or_else(|| panic!("docs/benchmarks.md lacks {begin}"))
+        + begin.len();
+    let b = text
+        .find(&end)
+        .unwrap_or_else(|| panic!("docs/benchmarks.md lacks {end}"));
+    format!("{}{body}{}", &text[..a], &text[b..])
+}
+
+fn views_markdown(out: &serde_json::Value) -> String {
+    let fps = |k: String| out[&k].as_f64().unwrap();
+    let mut md = String::from("| filter | front camera | oblique camera |\n|---|---|---|\n");
+    for f in ["nearest", "quadrilinear", "depth"] {
+        md += &format!(
+            "| {f} | {:.1} fps | {:.1} fps |\n",
+            fps(format!("view_fps_512_{f}_front_2t")),
+            fps(format!("view_fps_512_{f}_oblique_2t"))
+        );
+    }
+    md +=
+        "\n| synthetic aperture (front camera, focused on the box centre) | lens radius | frames/s |\n|---|---|---|\n";
+    for k in [1, 4, 16] {
+        let v = &out[format!("view_fps_512_aperture_{k}_st_samples_2t")];
+        md += &format!(
+            "| covers about {k} st sample{} | {:.3} | {:.1} fps |\n",
+            if k == 1 { "" } else { "s" },
+            v["aperture"].as_f64().unwrap(),
+            v["fps"].as_f64().unwrap()
+        );
+    }
+    md
+}
+
+fn quality_markdown(out: &serde_json::Value) -> String {
+    let rows = out["quality"].as_array().unwrap();
+    let get = |scene: &str, st: u64, cam: &str, filter: &str| {
+        rows.iter()
+            .find(|r| r["scene"] == scene && r["st"] == st && r["camera"] == cam && r["filter"] == filter)
+            .map(|r| {
+                (
+                    r["psnr_db"].as_f64().unwrap(),
+                    r["ssim"].as_f64().unwrap(),
+                    r["uv"].as_u64().unwrap(),
+                )
+            })
+    };
+    let mut md = String::new();
+    for scene in ["cornell-box", "cornell-box-mirror"] {
+        md += &format!(
+            "\n**{scene}** — PSNR (dB) / SSIM against `lf render` at 1024 spp\n\n\
+             | st / uv | camera | nearest | quadrilinear | depth | depth − quadrilinear |\n|---|---|---|---|---|---|\n"
+        );
+        for st in [8u64, 16, 32] {
+            for cam in ["front", "near", "far", "oblique"] {
+                let cells: Vec<_> = ["nearest", "quadrilinear", "depth"]
+                    .iter()
+                    .map(|f| get(scene, st, cam, f))
+                    .collect();
+                let (Some(n), Some(q), Some(d)) = (cells[0], cells[1], cells[2]) else {
+                    continue;
+                };
+                md += &format!(
+                    "| {st} / {} | {cam} | {:.2} / {:.3} | {:.2} / {:.3} | {:.2} / {:.3} | {:+.2} dB |\n",
+                    n.2,
+                    n.0,
+                    n.1,
+                    q.0,
+                    q.1,
+                    d.0,
+                    d.1,
+                    d.0 - q.0
+                );
+            }
+        }
+    }
+    md
 }

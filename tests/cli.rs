@@ -95,7 +95,20 @@ fn build_info_view_matches_the_path_tracer() {
 
     let view = dir.path().join("view.exr");
     let truth = dir.path().join("truth.exr");
-    for filter in ["nearest", "quadrilinear"] {
+    ok(&[
+        "render",
+        s(&data("cornell-box.obj")),
+        "--camera",
+        s(&cam),
+        "--size",
+        "64x64",
+        "--spp",
+        "256",
+        "-o",
+        s(&truth),
+        "-q",
+    ]);
+    for filter in ["nearest", "quadrilinear", "depth"] {
         ok(&[
             "view",
             s(&lfp),
@@ -107,19 +120,6 @@ fn build_info_view_matches_the_path_tracer() {
             filter,
             "-o",
             s(&view),
-            "-q",
-        ]);
-        ok(&[
-            "render",
-            s(&data("cornell-box.obj")),
-            "--camera",
-            s(&cam),
-            "--size",
-            "64x64",
-            "--spp",
-            "256",
-            "-o",
-            s(&truth),
             "-q",
         ]);
         let (v, t) = (read_film(&view), read_film(&truth));
@@ -413,4 +413,259 @@ fn failed_writes_leave_existing_outputs_intact() {
     assert_eq!(std::fs::read(&img).unwrap(), b"previous");
     let names: Vec<_> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(names.len(), 1, "stray files: {names:?}");
+}
+
+/// A small +z light field of the Cornell box, built once per test.
+fn small_light_field(dir: &Path) -> PathBuf {
+    let lfp = dir.join("small.lf");
+    ok(&[
+        "build-slabs",
+        s(&data("cornell-box.obj")),
+        "-o",
+        s(&lfp),
+        "--st",
+        "4",
+        "--uv",
+        "32",
+        "--spp",
+        "1",
+        "--slabs",
+        "+z",
+        "-q",
+    ]);
+    lfp
+}
+
+fn pixels(path: &Path) -> Vec<u8> {
+    image::open(path).unwrap().to_rgb8().into_raw()
+}
+
+#[test]
+fn camera_paths_render_frames_that_pass_through_every_keyframe() {
+    let dir = tempfile::tempdir().unwrap();
+    let lfp = small_light_field(dir.path());
+    let path = dir.path().join("path.json");
+    std::fs::write(
+        &path,
+        r#"{"fps": 4, "width": 24, "height": 20, "keyframes": [
+            {"time": 0, "eye": [-0.5, 0.1, 2.4], "target": [0, 0, 0]},
+            {"time": 1, "eye": [0.3, 0.2, 2.2], "target": [0, 0.05, 0], "vfov_deg": 30},
+            {"time": 1.5, "eye": [0.6, 0.0, 2.6], "target": [0, 0, 0]}]}"#,
+    )
+    .unwrap();
+    let frames = dir.path().join("frames");
+    let out = ok(&["view", s(&lfp), "--path", s(&path), "-o", s(&frames)]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("frames/s"));
+    // 1.5 s at 4 frames/s: frames at 0, 0.25, …, 1.5.
+    let mut names: Vec<String> = std::fs::read_dir(&frames)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    let expect: Vec<String> = (0..7)
+        .map(|n| format!("frame-{n:05}.png"))
+        .chain(["preview.gif".to_string()])
+        .collect();
+    assert_eq!(names, expect);
+    let gif = std::fs::File::open(frames.join("preview.gif")).unwrap();
+    let decoder = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(gif)).unwrap();
+    assert_eq!(image::AnimationDecoder::into_frames(decoder).count(), 7);
+    // Frame 4 is at t = 1: keyframe 1 exactly, as `lf view` renders it.
+    let k1 = dir.path().join("k1.png");
+    ok(&[
+        "view",
+        s(&lfp),
+        "--eye",
+        "0.3,0.2,2.2",
+        "--target",
+        "0,0.05,0",
+        "--fov",
+        "30",
+        "--size",
+        "24x20",
+        "-o",
+        s(&k1),
+        "-q",
+    ]);
+    assert_eq!(pixels(&frames.join("frame-00004.png")), pixels(&k1));
+    assert_ne!(pixels(&frames.join("frame-00003.png")), pixels(&k1));
+
+    // An existing, non-empty output directory needs --force.
+    let err = fails(&["view", s(&lfp), "--path", s(&path), "-o", s(&frames), "-q"]);
+    assert!(err.contains("not empty") && err.contains("--force"), "{err}");
+    ok(&["view", s(&lfp), "--path", s(&path), "-o", s(&frames), "-q", "--force"]);
+
+    // Two identical keyframes: every frame the same.
+    std::fs::write(
+        &path,
+        r#"{"fps": 3, "width": 16, "height": 16, "keyframes": [
+            {"time": 0, "eye": [0.2, 0.1, 2.4], "target": [0, 0, 0]},
+            {"time": 1, "eye": [0.2, 0.1, 2.4], "target": [0, 0, 0]}]}"#,
+    )
+    .unwrap();
+    let still = dir.path().join("still");
+    ok(&["view", s(&lfp), "--path", s(&path), "-o", s(&still), "-q"]);
+    let first = pixels(&still.join("frame-00000.png"));
+    for n in 1..4 {
+        assert_eq!(pixels(&still.join(format!("frame-{n:05}.png"))), first, "frame {n}");
+    }
+
+    // Bad path files name the keyframe and field.
+    for (json, want) in [
+        (
+            r#"{"keyframes": [{"time": 0, "eye": [0,0,3], "target": [0,0,0]}]}"#,
+            "at least two keyframes",
+        ),
+        (
+            r#"{"keyframes": [{"time": 1, "eye": [0,0,3], "target": [0,0,0]}, {"time": 0.5, "eye": [0,0,3], "target": [0,0,0]}]}"#,
+            "keyframe 1: time 0.5 is not after",
+        ),
+        (
+            r#"{"keyframes": [{"time": 0, "eye": [0,0,3], "target": [0,0,0]}, {"time": 1, "target": [0,0,0]}]}"#,
+            "keyframe 1: field `eye` is missing",
+        ),
+        ("{\"keyframes\": [", "path.json"),
+    ] {
+        std::fs::write(&path, json).unwrap();
+        let err = fails(&[
+            "view",
+            s(&lfp),
+            "--path",
+            s(&path),
+            "-o",
+            s(&dir.path().join("bad")),
+            "-q",
+        ]);
+        assert!(err.contains(want), "{json}: {err}");
+        assert!(!dir.path().join("bad").exists());
+    }
+}
+
+#[test]
+fn apertures_refocus_and_their_bad_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let lfp = small_light_field(dir.path());
+    let cam = data("cornell-box.camera.json");
+    let stack = dir.path().join("stack");
+    ok(&[
+        "refocus",
+        s(&lfp),
+        "--camera",
+        s(&cam),
+        "--size",
+        "24x24",
+        "--aperture",
+        "0.1",
+        "--focus-sweep",
+        "1.8:2.6:3",
+        "-o",
+        s(&stack),
+        "-q",
+    ]);
+    let index: serde_json::Value = serde_json::from_slice(&std::fs::read(stack.join("stack.json")).unwrap()).unwrap();
+    let entries = index.as_array().unwrap();
+    assert_eq!(entries.len(), 3);
+    for (n, (e, f)) in entries.iter().zip([1.8, 2.2, 2.6]).enumerate() {
+        assert_eq!(e["file"], format!("focus-{n:03}.png"));
+        assert!((e["focus_distance"].as_f64().unwrap() - f).abs() < 1e-5);
+        assert_eq!(
+            image::open(stack.join(format!("focus-{n:03}.png"))).unwrap().width(),
+            24
+        );
+    }
+    // Refocusing moves the sharp plane: the images differ.
+    assert_ne!(
+        pixels(&stack.join("focus-000.png")),
+        pixels(&stack.join("focus-002.png"))
+    );
+
+    let bad = dir.path().join("bad");
+    let err = fails(&[
+        "refocus",
+        s(&lfp),
+        "--camera",
+        s(&cam),
+        "--focus-sweep",
+        "1:2:3",
+        "-o",
+        s(&bad),
+        "-q",
+    ]);
+    assert!(err.contains("--aperture"), "{err}");
+    for sweep in ["1:2", "1:x:3", "-1:2:3", "1:2:0"] {
+        let err = fails(&[
+            "refocus",
+            s(&lfp),
+            "--camera",
+            s(&cam),
+            "--aperture",
+            "0.1",
+            "--focus-sweep",
+            sweep,
+            "-o",
+            s(&bad),
+            "-q",
+        ]);
+        assert!(err.contains("focus-sweep") || err.contains(sweep), "{sweep}: {err}");
+    }
+    let v = dir.path().join("v.png");
+    for (flag, value, want) in [
+        ("--aperture", "-0.1", "aperture"),
+        ("--aperture", "inf", "aperture"),
+        ("--focus", "0", "focus_distance"),
+        ("--focus", "nan", "focus_distance"),
+    ] {
+        let err = fails(&["view", s(&lfp), "--camera", s(&cam), flag, value, "-o", s(&v), "-q"]);
+        assert!(err.contains(want), "{flag} {value}: {err}");
+    }
+    assert!(!bad.exists() && !v.exists());
+    // A valid aperture renders.
+    ok(&[
+        "view",
+        s(&lfp),
+        "--camera",
+        s(&cam),
+        "--size",
+        "16x16",
+        "--aperture",
+        "0.05",
+        "--focus",
+        "2.2",
+        "-o",
+        s(&v),
+        "-q",
+    ]);
+}
+
+#[test]
+fn depth_correction_needs_depth_and_is_otherwise_the_default() {
+    let dir = tempfile::tempdir().unwrap();
+    let lfp = small_light_field(dir.path());
+    let cam = data("cornell-box.camera.json");
+    let (a, b) = (dir.path().join("a.png"), dir.path().join("b.png"));
+    // `lf view FIELD --camera CAM --size 24x24 EXTRA... -o OUT -q`.
+    let view = |field: &Path, extra: &[&str], out: &Path| {
+        let mut args = vec!["view", s(field), "--camera", s(&cam), "--size", "24x24"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["-o", s(out), "-q"]);
+        args.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let run_ok = |args: Vec<String>| ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    run_ok(view(&lfp, &[], &a));
+    run_ok(view(&lfp, &["--interp", "depth"], &b));
+    assert_eq!(pixels(&a), pixels(&b), "depth correction is the default");
+
+    let mut field = lightfield::slab::LightField::load(&lfp).unwrap();
+    for slab in &mut field.slabs {
+        slab.depth.clear();
+    }
+    let flat = dir.path().join("flat.lf");
+    field.save(&flat, "cornell-box.obj").unwrap();
+    let args = view(&flat, &["--interp", "depth"], &a);
+    let err = fails(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(err.contains("no depth") && err.contains("quadrilinear"), "{err}");
+    let out = ok(&["view", s(&flat), "--camera", s(&cam), "--size", "24x24", "-o", s(&a)]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("quadrilinear"));
+    run_ok(view(&flat, &["--interp", "quadrilinear"], &b));
+    assert_eq!(pixels(&a), pixels(&b), "without depth the default is quadrilinear");
 }

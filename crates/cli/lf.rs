@@ -24,6 +24,8 @@ use lf_trace::{PathTracer, RenderParams, TraceParams};
 Typical use on the bundled Cornell box:\n  \
 lf build-slabs data/cornell-box.obj -o cornell.lf\n  \
 lf view cornell.lf --camera data/cornell-box.camera.json -o view.png\n  \
+lf view cornell.lf --camera data/cornell-box.camera.json --aperture 0.08 --focus 2.0 -o dof.png\n  \
+lf view cornell.lf --path data/cornell-box.path.json -o walk/\n  \
 lf render data/cornell-box.obj --camera data/cornell-box.camera.json -o truth.png"
 )]
 struct Cli {
@@ -45,8 +47,10 @@ enum Command {
     BuildSlabs(BuildArgs),
     /// Print a light field's parameters, file sizes and memory need.
     Info(InfoArgs),
-    /// Synthesise a novel view from a light field.
+    /// Synthesise a novel view (or a camera-path walkthrough) from a light field.
     View(ViewArgs),
+    /// Render a focal stack: one view per focus distance, through a synthetic aperture.
+    Refocus(RefocusArgs),
 }
 
 /// A camera from a file and/or flags (flags override the file).
@@ -70,11 +74,11 @@ struct CameraArgs {
     /// Image size WIDTHxHEIGHT (default 512x512).
     #[arg(long, value_parser = parse_size)]
     size: Option<(u32, u32)>,
-    /// Lens radius for depth of field (0: pinhole).
-    #[arg(long)]
+    /// Lens radius for depth of field, scene units (0: pinhole).
+    #[arg(long, allow_negative_numbers = true)]
     aperture: Option<f32>,
-    /// Distance of the plane in focus (default: eye to target).
-    #[arg(long)]
+    /// Distance of the plane in focus, along the view direction (default: eye to target).
+    #[arg(long, allow_negative_numbers = true)]
     focus: Option<f32>,
 }
 
@@ -120,7 +124,7 @@ struct BuildArgs {
     /// uv grid resolution N (pixels per side of each st image).
     #[arg(long, default_value_t = 128)]
     uv: u32,
-    /// Paths per sample, jittered over the sample's 4D footprint.
+    /// Paths per sample, from the st node through points jittered over the uv cell.
     #[arg(long, default_value_t = 8)]
     spp: u32,
     /// Slabs to build: a comma-separated list of +x,-x,+y,-y,+z,-z, or `all`.
@@ -139,32 +143,108 @@ struct InfoArgs {
     json: bool,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Interp {
     /// The nearest stored sample.
     Nearest,
     /// Quadrilinear over the 16 neighbouring samples in (s, t, u, v).
     Quadrilinear,
+    /// Depth-corrected (the lumigraph): each st sample looks up the uv of its
+    /// own line through the surface point, found from the stored depth.
+    Depth,
+}
+
+impl Interp {
+    fn filter(self) -> Filter {
+        match self {
+            Interp::Nearest => Filter::Nearest,
+            Interp::Quadrilinear => Filter::Linear,
+            Interp::Depth => Filter::DepthCorrected,
+        }
+    }
 }
 
 #[derive(Args)]
+#[command(
+    after_help = "Filters: `depth` (the default where the light field has depth) is the sharpest; \
+`quadrilinear` blends 16 samples and ghosts objects far from the uv plane; `nearest` is blocky.\n\n\
+Depth of field: --aperture R (lens radius, scene units) and --focus D (distance of the plane in focus) \
+integrate over the st samples the aperture covers; the focal plane stays sharp, the rest blurs.\n\n\
+Walkthroughs: --path path.json -o frames/ renders every frame of a keyframed camera path \
+(docs/FORMAT.md) to frames/frame-00000.png... plus frames/preview.gif."
+)]
 struct ViewArgs {
     /// Light field directory (from `lf build-slabs`).
     light_field: PathBuf,
     #[command(flatten)]
     camera: CameraArgs,
-    /// Output image: .exr (linear RGB + Z) or .png (8-bit sRGB).
+    /// Camera path (JSON keyframes) to render as a frame sequence instead of one view.
+    #[arg(long, conflicts_with_all = ["camera", "eye", "target", "up", "fov", "aperture", "focus"])]
+    path: Option<PathBuf>,
+    /// Output: an image (.exr linear RGB + Z, or .png 8-bit sRGB); with --path, a directory.
     #[arg(short, long)]
     output: PathBuf,
-    /// Reconstruction filter.
-    #[arg(long, value_enum, default_value = "quadrilinear")]
-    interp: Interp,
-    /// Lens samples per pixel when the camera has an aperture.
-    #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u32).range(1..=4096))]
-    lens_samples: u32,
+    /// Reconstruction filter [default: depth where the light field has depth, else quadrilinear].
+    #[arg(long, value_enum)]
+    interp: Option<Interp>,
     /// Exposure multiplier for PNG output.
     #[arg(long, default_value_t = 1.0)]
     exposure: f32,
+    /// Replace an output directory that exists and is not empty (with --path).
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Args)]
+#[command(after_help = "Example: a stack of 8 images focused from 1.6 to 2.9 scene units:\n  \
+lf refocus cornell.lf --camera data/cornell-box.camera.json --aperture 0.1 --focus-sweep 1.6:2.9:8 -o stack/")]
+struct RefocusArgs {
+    /// Light field directory (from `lf build-slabs`).
+    light_field: PathBuf,
+    #[command(flatten)]
+    camera: CameraArgs,
+    /// Focus distances NEAR:FAR:COUNT, evenly spaced, inclusive.
+    #[arg(long, value_parser = parse_sweep)]
+    focus_sweep: (f32, f32, usize),
+    /// Output directory: focus-000.png... and stack.json (focus distance of each image).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Image format of the stack.
+    #[arg(long, value_enum, default_value = "png")]
+    format: StackFormat,
+    /// uv lookup of each st sample: nearest or bilinear (quadrilinear and depth both mean bilinear here).
+    #[arg(long, value_enum, default_value = "quadrilinear")]
+    interp: Interp,
+    /// Exposure multiplier for PNG output.
+    #[arg(long, default_value_t = 1.0)]
+    exposure: f32,
+    /// Replace an output directory that exists and is not empty.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum StackFormat {
+    /// 8-bit sRGB.
+    Png,
+    /// Linear RGB + Z.
+    Exr,
+}
+
+fn parse_sweep(s: &str) -> Result<(f32, f32, usize), String> {
+    let bad = || format!("`{s}` is not NEAR:FAR:COUNT (for example 1.5:3:8)");
+    let parts: Vec<&str> = s.split(':').collect();
+    let [a, b, k] = parts.as_slice() else { return Err(bad()) };
+    let a: f32 = a.trim().parse().map_err(|_| bad())?;
+    let b: f32 = b.trim().parse().map_err(|_| bad())?;
+    let k: usize = k.trim().parse().map_err(|_| bad())?;
+    if !(a.is_finite() && b.is_finite() && a > 0.0 && b > 0.0) {
+        return Err(format!("`{s}`: focus distances must be finite and > 0"));
+    }
+    if k == 0 || k > lf_core::MAX_STACK {
+        return Err(format!("`{s}`: COUNT must be 1..={}", lf_core::MAX_STACK));
+    }
+    Ok((a, b, k))
 }
 
 fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
@@ -270,6 +350,10 @@ fn check_output_dir(path: &Path) -> Result<()> {
 }
 
 fn resolve_camera(args: &CameraArgs) -> Result<Camera> {
+    Ok(Camera::new(&resolve_camera_spec(args)?))
+}
+
+fn resolve_camera_spec(args: &CameraArgs) -> Result<lf_core::ResolvedCamera> {
     let base = match &args.camera {
         Some(p) => CameraSpec::from_file(p)?,
         None => CameraSpec::default(),
@@ -288,7 +372,7 @@ fn resolve_camera(args: &CameraArgs) -> Result<Camera> {
     if spec.eye.is_none() && args.camera.is_none() {
         bail!("no camera: give --camera FILE, or at least --eye X,Y,Z and --target X,Y,Z");
     }
-    Ok(Camera::new(&spec.resolve()?))
+    Ok(spec.resolve()?)
 }
 
 fn load_scene(path: &Path) -> Result<Scene> {
@@ -406,40 +490,188 @@ fn info(a: &InfoArgs) -> Result<()> {
     Ok(())
 }
 
+/// Fails early if `dir` (an output directory) exists and is not empty,
+/// unless `force`.
+fn check_output_tree(dir: &Path, force: bool) -> Result<()> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            bail!("cannot write {}: it exists and is not a directory", dir.display());
+        }
+        let empty = std::fs::read_dir(dir)
+            .with_context(|| format!("cannot read {}", dir.display()))?
+            .next()
+            .is_none();
+        if !empty && !force {
+            bail!(
+                "{} exists and is not empty; choose another directory or give --force to replace it",
+                dir.display()
+            );
+        }
+    }
+    check_output_dir(dir)
+}
+
+fn load_light_field(path: &Path) -> Result<LightField> {
+    Ok(LightField::load(path)?)
+}
+
+/// The filter asked for, or the best one the light field offers.
+fn choose_filter(ctx: &Ctx, field: &LightField, asked: Option<Interp>, path: &Path) -> Result<Filter> {
+    match asked {
+        Some(Interp::Depth) if !field.has_depth() => bail!(
+            "{} carries no depth (Z) channel, so --interp depth is not available; use --interp quadrilinear or nearest",
+            path.display()
+        ),
+        Some(i) => Ok(i.filter()),
+        None if field.has_depth() => Ok(Filter::DepthCorrected),
+        None => {
+            ctx.note(format!(
+                "{} carries no depth: using quadrilinear reconstruction",
+                path.display()
+            ));
+            Ok(Filter::Linear)
+        }
+    }
+}
+
+fn warn_inside(field: &LightField, eye: glam::Vec3) {
+    if !field.represents_viewpoint(eye) {
+        warn(format!(
+            "the camera eye {} is inside the scene's box {:?}..{:?}: a light field only represents views from outside the scene's convex hull, so this view is not valid",
+            eye, field.bounds.min, field.bounds.max
+        ));
+    }
+}
+
 fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
+    if let Some(path_file) = &a.path {
+        return view_path(ctx, a, path_file);
+    }
     ImageFormat::from_path(&a.output)?;
     check_output_dir(&a.output)?;
     let camera = resolve_camera(&a.camera)?;
     lf_core::check_memory(camera.width as u64 * camera.height as u64 * 16, "this image")?;
-    let field = LightField::load(&a.light_field)?;
-    if !field.represents_viewpoint(camera.eye) {
-        warn(format!(
-            "the camera eye {} is inside the scene's box {:?}..{:?}: a light field only represents views from outside the scene's convex hull, so this view is not valid",
-            camera.eye, field.bounds.min, field.bounds.max
-        ));
-    }
-    let filter = match a.interp {
-        Interp::Nearest => Filter::Nearest,
-        Interp::Quadrilinear => Filter::Linear,
-    };
+    let field = load_light_field(&a.light_field)?;
+    warn_inside(&field, camera.eye);
+    let filter = choose_filter(ctx, &field, a.interp, &a.light_field)?;
     let start = Instant::now();
     let film = lf_core::render_field(
         &field,
         &camera,
         &ViewOptions {
             filter,
-            lens_samples: a.lens_samples,
             ..ViewOptions::default()
         },
     );
     let secs = start.elapsed().as_secs_f64();
     film.write(&a.output, a.exposure)?;
+    let lens = if camera.is_thin_lens() {
+        format!(", aperture {} focused at {}", camera.aperture, camera.focus_distance)
+    } else {
+        String::new()
+    };
     ctx.note(format!(
-        "view {}x{} ({}) in {:.1} ms -> {}",
+        "view {}x{} ({}{lens}) in {:.1} ms -> {}",
         camera.width,
         camera.height,
         filter.name(),
         secs * 1e3,
+        a.output.display()
+    ));
+    Ok(())
+}
+
+fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path) -> Result<()> {
+    check_output_tree(&a.output, a.force)?;
+    let mut path = lf_core::CameraPath::from_file(path_file)?;
+    if let Some((w, h)) = a.camera.size {
+        // Check the size as any camera's, then apply it to every keyframe.
+        lf_core::CameraSpec {
+            width: Some(w),
+            height: Some(h),
+            ..path.keyframes[0].camera.to_spec()
+        }
+        .resolve()?;
+        path = path.with_size(w, h);
+    }
+    let first = path.keyframes[0].camera;
+    lf_core::check_memory(first.width as u64 * first.height as u64 * 32, "these frames")?;
+    let field = load_light_field(&a.light_field)?;
+    if let Some((t, c)) = path.frames().find(|(_, c)| !field.represents_viewpoint(c.eye)) {
+        warn(format!(
+            "the camera path enters the scene's box (first at t = {t:.3} s, eye {}): a light field only represents views from outside it",
+            c.eye
+        ));
+    }
+    let filter = choose_filter(ctx, &field, a.interp, &a.light_field)?;
+    ctx.note(format!(
+        "rendering {} frames of {}x{} ({}, {} s at {} frames/s)",
+        path.frame_count(),
+        first.width,
+        first.height,
+        filter.name(),
+        path.duration(),
+        path.fps
+    ));
+    let stats = lf_core::render_path(
+        &field,
+        &path,
+        &ViewOptions {
+            filter,
+            ..ViewOptions::default()
+        },
+        a.exposure,
+        &a.output,
+        &Bar::new(ctx.quiet),
+    )
+    .with_context(|| format!("writing {}", a.output.display()))?;
+    ctx.note(format!(
+        "{} frames in {:.2} s: {:.1} frames/s synthesised, {:.1} frames/s with PNG and GIF encoding -> {}",
+        stats.frames,
+        stats.total_seconds,
+        stats.render_fps(),
+        stats.overall_fps(),
+        a.output.display()
+    ));
+    Ok(())
+}
+
+fn refocus(ctx: &Ctx, a: &RefocusArgs) -> Result<()> {
+    check_output_tree(&a.output, a.force)?;
+    let camera = resolve_camera_spec(&a.camera)?;
+    if camera.aperture <= 0.0 {
+        bail!("a focal stack needs a lens: give --aperture R (lens radius, scene units, > 0) or `aperture` in the camera file");
+    }
+    lf_core::check_memory(camera.width as u64 * camera.height as u64 * 32, "these images")?;
+    let field = load_light_field(&a.light_field)?;
+    warn_inside(&field, camera.eye);
+    let (near, far, count) = a.focus_sweep;
+    let focus = lf_core::focus_sweep(near, far, count);
+    let stats = lf_core::render_focal_stack(
+        &field,
+        &camera,
+        &focus,
+        &ViewOptions {
+            filter: a.interp.filter(),
+            ..ViewOptions::default()
+        },
+        &lf_core::StackOutput {
+            dir: &a.output,
+            format: match a.format {
+                StackFormat::Png => ImageFormat::Png,
+                StackFormat::Exr => ImageFormat::Exr,
+            },
+            exposure: a.exposure,
+        },
+        &Bar::new(ctx.quiet),
+    )
+    .with_context(|| format!("writing {}", a.output.display()))?;
+    ctx.note(format!(
+        "{} images focused from {near} to {far}, aperture {}, in {:.2} s ({:.1} views/s) -> {}",
+        stats.frames,
+        camera.aperture,
+        stats.total_seconds,
+        stats.render_fps(),
         a.output.display()
     ));
     Ok(())
@@ -459,6 +691,7 @@ fn main() -> ExitCode {
         Command::BuildSlabs(a) => build_slabs(&ctx, a),
         Command::Info(a) => info(a),
         Command::View(a) => view(&ctx, a),
+        Command::Refocus(a) => refocus(&ctx, a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,7 +3,7 @@ use std::path::Path;
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-use crate::{concentric_disk, CoreError, Ray};
+use crate::{concentric_disk, Aperture, CoreError, Ray};
 
 /// Largest accepted image side, in pixels.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
@@ -275,20 +275,31 @@ impl Camera {
         self.forward + sx * self.right + sy * self.up
     }
 
+    /// The thin lens as seen from continuous pixel position (x, y): the lens
+    /// disc and the point of the focal plane (at `focus_distance` along
+    /// `forward`) on which every ray through the pixel converges.
+    #[inline]
+    pub fn aperture(&self, x: f32, y: f32) -> Aperture {
+        Aperture {
+            center: self.eye,
+            right: self.right,
+            up: self.up,
+            radius: self.aperture,
+            focus: self.eye + self.pinhole_direction(x, y) * self.focus_distance,
+        }
+    }
+
     /// The ray through continuous pixel position (x, y) (pixel centres at
-    /// +0.5). `lens` in [0,1)² picks the point on the lens; it is ignored by a
-    /// pinhole. A thin lens focuses every ray through the same pixel onto one
-    /// point of the plane at `focus_distance`.
+    /// +0.5). `lens` in [0,1)² picks the point on the lens (mapped to the
+    /// disc by [`concentric_disk`]); it is ignored by a pinhole. A thin lens
+    /// focuses every ray through the same pixel onto one point of the plane
+    /// at `focus_distance`.
     #[inline]
     pub fn ray(&self, x: f32, y: f32, lens: Vec2) -> Ray {
-        let d = self.pinhole_direction(x, y);
         if self.aperture <= 0.0 {
-            return Ray::new(self.eye, d);
+            return Ray::new(self.eye, self.pinhole_direction(x, y));
         }
-        let focus = self.eye + d * self.focus_distance;
-        let l = concentric_disk(lens) * self.aperture;
-        let origin = self.eye + l.x * self.right + l.y * self.up;
-        Ray::new(origin, focus - origin)
+        self.aperture(x, y).ray(concentric_disk(lens))
     }
 
     /// The continuous pixel position at which the world point `p` appears,

@@ -28,6 +28,14 @@ pub enum CoreError {
         /// What is wrong and what is accepted.
         message: String,
     },
+    /// A camera path file is unreadable, malformed or inconsistent.
+    #[error("camera path {path}: {message}")]
+    CameraPath {
+        /// The path file.
+        path: PathBuf,
+        /// What is wrong, naming the keyframe and field.
+        message: String,
+    },
     /// An image path has an extension no writer supports.
     #[error("unsupported image extension for {path}: use .exr (linear RGB + Z) or .png (8-bit sRGB)")]
     UnsupportedImage {

@@ -1,7 +1,9 @@
-use glam::Vec2;
+use std::sync::OnceLock;
+
+use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use crate::{Camera, Film, Ray, Rgb, Rng};
+use crate::{Camera, Film, Ray, Rgb};
 
 /// Reconstruction filters a [`RadianceField`] may offer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -60,6 +62,106 @@ pub trait RadianceField: Sync {
     fn radiance(&self, ray: &Ray, filter: Filter) -> Option<FieldSample>;
     /// Whether `filter` is offered.
     fn supports(&self, filter: Filter) -> bool;
+
+    /// Radiance reaching one pixel through a thin lens: the mean over the
+    /// lens disc of the radiance along the rays from the lens towards the
+    /// pixel's point of focus (depth of field, refocusing). Rays the field
+    /// does not represent contribute `background`; `None` where it represents
+    /// none of them. `depth` is that of the lens centre's ray.
+    ///
+    /// The default averages [`RadianceField::radiance`] over the rays through
+    /// the points `lens` of the unit disc. A field may integrate its own
+    /// discrete samples instead (a light field sums over the st samples that
+    /// the aperture covers, as Isaksen, McMillan and Gortler do).
+    fn radiance_through_aperture(
+        &self,
+        aperture: &Aperture,
+        filter: Filter,
+        lens: &[Vec2],
+        background: Rgb,
+    ) -> Option<FieldSample> {
+        let mut sum = Rgb::ZERO;
+        let mut hit = false;
+        for &p in lens {
+            match self.radiance(&aperture.ray(p), filter) {
+                Some(s) => {
+                    sum += s.radiance;
+                    hit = true;
+                }
+                None => sum += background,
+            }
+        }
+        hit.then(|| FieldSample {
+            radiance: sum / lens.len().max(1) as f32,
+            depth: self
+                .radiance(&aperture.central_ray(), Filter::Nearest)
+                .map_or(f32::INFINITY, |s| s.depth),
+        })
+    }
+}
+
+/// The thin lens as one pixel sees it: a disc of radius `radius` centred on
+/// the eye, spanned by the camera's right and up vectors, and the point of
+/// the focal plane on which every ray through this pixel converges.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aperture {
+    /// Centre of the lens (the eye).
+    pub center: Vec3,
+    /// Unit vector of the lens plane (the camera's right).
+    pub right: Vec3,
+    /// Unit vector of the lens plane (the camera's true up).
+    pub up: Vec3,
+    /// Lens radius, > 0.
+    pub radius: f32,
+    /// The pixel's point on the focal plane.
+    pub focus: Vec3,
+}
+
+impl Aperture {
+    /// The point of the lens at `p` in the unit disc.
+    #[inline]
+    pub fn lens_point(&self, p: Vec2) -> Vec3 {
+        self.center + self.radius * (p.x * self.right + p.y * self.up)
+    }
+
+    /// The ray from the lens point `p` (in the unit disc) through the focus.
+    #[inline]
+    pub fn ray(&self, p: Vec2) -> Ray {
+        let o = self.lens_point(p);
+        Ray::new(o, self.focus - o)
+    }
+
+    /// The ray from the lens centre through the focus (the pinhole ray).
+    #[inline]
+    pub fn central_ray(&self) -> Ray {
+        Ray::new(self.center, self.focus - self.center)
+    }
+}
+
+/// Largest point count of [`disc_pattern`].
+pub const MAX_DISC_POINTS: usize = 4096;
+
+fn spiral() -> &'static [Vec2] {
+    static SPIRAL: OnceLock<Vec<Vec2>> = OnceLock::new();
+    SPIRAL.get_or_init(|| {
+        let golden = std::f32::consts::PI * (3.0 - 5.0f32.sqrt());
+        (0..MAX_DISC_POINTS)
+            .map(|i| {
+                let (s, c) = (i as f32 * golden).sin_cos();
+                (i as f32 + 0.5).sqrt() * Vec2::new(c, s)
+            })
+            .collect()
+    })
+}
+
+/// `n` points spread evenly over the unit disc (a Vogel sunflower spiral:
+/// point i at radius √((i+½)/n), angle i·137.5°), each standing for an equal
+/// area; `n` is clamped to 1..=[`MAX_DISC_POINTS`], and a single point is the
+/// centre. Deterministic, so every pixel and every run uses the same pattern.
+pub fn disc_pattern(n: usize) -> impl ExactSizeIterator<Item = Vec2> + Clone {
+    let n = n.clamp(1, MAX_DISC_POINTS);
+    let scale = if n == 1 { 0.0 } else { 1.0 / (n as f32).sqrt() };
+    spiral()[..n].iter().map(move |&p| p * scale)
 }
 
 /// How to image a radiance field.
@@ -67,11 +169,11 @@ pub trait RadianceField: Sync {
 pub struct ViewOptions {
     /// Reconstruction filter.
     pub filter: Filter,
-    /// Lens samples per pixel for a thin-lens camera (a pinhole always uses
-    /// one ray through the pixel centre).
+    /// Lens points per pixel for a thin-lens camera, where the field has no
+    /// integration of its own over the aperture (see
+    /// [`RadianceField::radiance_through_aperture`]); a pinhole always uses
+    /// one ray through the pixel centre.
     pub lens_samples: u32,
-    /// Seed of the lens sample pattern.
-    pub seed: u64,
     /// Radiance given to rays that the field does not represent.
     pub background: Rgb,
 }
@@ -81,33 +183,20 @@ impl Default for ViewOptions {
         ViewOptions {
             filter: Filter::Linear,
             lens_samples: 16,
-            seed: 0,
             background: Rgb::ZERO,
         }
     }
 }
 
 /// Images a radiance field through a camera, in parallel over rows. A pinhole
-/// looks up one ray through each pixel centre; a thin lens averages
-/// `lens_samples` rays over the lens (the same pattern at every pixel, so
-/// the result is deterministic). Depth is written where the field knows it.
+/// looks up one ray through each pixel centre; a thin lens asks the field for
+/// the radiance through the aperture
+/// ([`RadianceField::radiance_through_aperture`]). Every pixel is computed
+/// alone, so the image is the same bit for bit at any thread count. Depth is
+/// written where the field knows it.
 pub fn render_field<F: RadianceField + ?Sized>(field: &F, camera: &Camera, opts: &ViewOptions) -> Film {
     let (w, h) = (camera.width as usize, camera.height as usize);
-    let lens: Vec<Vec2> = if camera.is_thin_lens() {
-        let mut rng = Rng::new(opts.seed, 0x1e45, 0);
-        let n = opts.lens_samples.max(1);
-        // Stratified over a √n × √n grid where n is square, jittered otherwise.
-        let k = (n as f32).sqrt() as u32;
-        if k * k == n {
-            (0..n)
-                .map(|i| (Vec2::new((i % k) as f32, (i / k) as f32) + rng.next_2d()) / k as f32)
-                .collect()
-        } else {
-            (0..n).map(|_| rng.next_2d()).collect()
-        }
-    } else {
-        vec![Vec2::ZERO]
-    };
+    let lens: Vec<Vec2> = disc_pattern(opts.lens_samples as usize).collect();
     let mut rgb = vec![Rgb::ZERO; w * h];
     let mut depth = vec![f32::INFINITY; w * h];
     rgb.par_chunks_mut(w)
@@ -115,22 +204,16 @@ pub fn render_field<F: RadianceField + ?Sized>(field: &F, camera: &Camera, opts:
         .enumerate()
         .for_each(|(y, (row, drow))| {
             for x in 0..w {
-                let mut sum = Rgb::ZERO;
-                let mut dsum = f32::INFINITY;
-                for &l in &lens {
-                    let ray = camera.ray(x as f32 + 0.5, y as f32 + 0.5, l);
-                    match field.radiance(&ray, opts.filter) {
-                        Some(s) => {
-                            sum += s.radiance;
-                            if dsum.is_infinite() && s.depth.is_finite() {
-                                dsum = s.depth;
-                            }
-                        }
-                        None => sum += opts.background,
-                    }
-                }
-                row[x] = sum / lens.len() as f32;
-                drow[x] = dsum;
+                let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
+                let sample = if camera.is_thin_lens() {
+                    field.radiance_through_aperture(&camera.aperture(px, py), opts.filter, &lens, opts.background)
+                } else {
+                    field.radiance(&camera.ray(px, py, Vec2::ZERO), opts.filter)
+                };
+                (row[x], drow[x]) = match sample {
+                    Some(s) => (s.radiance, s.depth),
+                    None => (opts.background, f32::INFINITY),
+                };
             }
         });
     Film {
@@ -138,5 +221,27 @@ pub fn render_field<F: RadianceField + ?Sized>(field: &F, camera: &Camera, opts:
         height: camera.height,
         rgb,
         depth: Some(depth),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn disc_pattern_covers_the_disc_evenly() {
+        let n = 1000;
+        let pts: Vec<Vec2> = disc_pattern(n).collect();
+        assert_eq!(pts.len(), n);
+        assert!(pts.iter().all(|p| p.length() < 1.0));
+        // Equal-area points: the fraction inside radius r is r².
+        for r in [0.3f32, 0.5, 0.8] {
+            let inside = pts.iter().filter(|p| p.length() < r).count() as f32 / n as f32;
+            assert!((inside - r * r).abs() < 0.01, "r {r}: {inside}");
+        }
+        // The centroid is the centre.
+        let mean = pts.iter().sum::<Vec2>() / n as f32;
+        assert!(mean.length() < 0.01, "{mean}");
+        assert_eq!(disc_pattern(1).collect::<Vec<_>>(), vec![Vec2::ZERO]);
     }
 }

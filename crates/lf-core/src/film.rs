@@ -145,6 +145,25 @@ impl Film {
         }
     }
 
+    /// Structural similarity (SSIM, 1 = identical) of this film against
+    /// `reference`, both shown as 8-bit sRGB at exposure 1, on the luma of
+    /// the displayed image (the `image-compare` crate's mean SSIM over 8×8
+    /// windows).
+    pub fn ssim(&self, reference: &Film) -> f64 {
+        assert_eq!(
+            (self.width, self.height),
+            (reference.width, reference.height),
+            "SSIM of films of different sizes"
+        );
+        let luma = |f: &Film| {
+            let rgb = image::RgbImage::from_raw(f.width, f.height, f.to_srgb8(1.0)).expect("film size matches");
+            image::DynamicImage::ImageRgb8(rgb).to_luma8()
+        };
+        image_compare::gray_similarity_structure(&image_compare::Algorithm::MSSIMSimple, &luma(self), &luma(reference))
+            .expect("same dimensions")
+            .score
+    }
+
     /// Mean squared error against `reference` on radiance clamped to [0, 1].
     pub fn mse(&self, reference: &Film) -> f64 {
         let mut sum = 0.0f64;
@@ -159,6 +178,23 @@ impl Film {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ssim_is_one_for_identical_films_and_falls_with_noise() {
+        let mut a = Film::new(32, 32);
+        for (i, c) in a.rgb.iter_mut().enumerate() {
+            *c = Vec3::splat(((i % 32) as f32 / 32.0 + (i / 32) as f32 / 64.0) % 1.0);
+        }
+        assert!((a.ssim(&a) - 1.0).abs() < 1e-9);
+        let mut b = a.clone();
+        let mut rng = crate::Rng::new(1, 2, 3);
+        for c in &mut b.rgb {
+            *c += Vec3::splat(0.3 * (rng.next_f32() - 0.5));
+        }
+        let (s, p) = (b.ssim(&a), b.psnr(&a));
+        assert!(s < 0.9 && s > 0.0, "ssim {s}");
+        assert!(p < 30.0, "psnr {p}");
+    }
 
     #[test]
     fn writes_png_and_exr_and_rejects_others() {

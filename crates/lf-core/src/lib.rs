@@ -12,7 +12,10 @@
 //!   discrete ray of any real ray.
 //! * [`RadianceField`] — radiance along a query ray, with a reconstruction
 //!   [`Filter`] chosen by the caller; [`render_field`] images any radiance
-//!   field through any camera.
+//!   field through any camera, pinhole or thin lens ([`Aperture`]).
+//! * [`CameraPath`] — keyframed walkthroughs; [`render_path`] writes one as
+//!   numbered frames plus an animated preview, [`render_focal_stack`] a
+//!   focal stack.
 //!
 //! # Example
 //!
@@ -46,16 +49,25 @@ mod exrio;
 mod field;
 mod film;
 pub mod fsio;
+mod path;
 mod ray;
 mod rng;
+mod sequence;
 
 pub use camera::{Camera, CameraSpec, ResolvedCamera, MAX_IMAGE_SIDE};
 pub use error::CoreError;
 pub use exrio::{decode_exr_channels, read_exr_channels, write_exr_channels, ExrChannel, ExrChannels};
-pub use field::{render_field, FieldSample, Filter, RadianceField, RaySpace, ViewOptions};
+pub use field::{
+    disc_pattern, render_field, Aperture, FieldSample, Filter, RadianceField, RaySpace, ViewOptions, MAX_DISC_POINTS,
+};
 pub use film::{Film, ImageFormat};
+pub use path::{CameraPath, CameraPathSpec, Keyframe, KeyframeSpec, MAX_FPS, MAX_FRAMES};
 pub use ray::Ray;
 pub use rng::{concentric_disk, Rng};
+pub use sequence::{
+    focus_sweep, frame_file, render_focal_stack, render_path, SequenceStats, StackEntry, StackOutput, MAX_STACK,
+    PREVIEW_FILE, PREVIEW_SIDE, STACK_INDEX,
+};
 
 /// Linear RGB radiance. Linear throughout the code; the sRGB curve is applied
 /// only when writing 8-bit images.

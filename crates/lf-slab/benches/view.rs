@@ -1,5 +1,5 @@
 //! Kernel benchmarks of light-field reconstruction: radiance lookups along
-//! the pixel rays of a 128×128 view, nearest and quadrilinear.
+//! the pixel rays of a 128×128 view, nearest, quadrilinear and depth-corrected.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use glam::Vec2;
@@ -31,7 +31,11 @@ fn lookups(c: &mut Criterion) {
         .collect();
     let mut g = c.benchmark_group("slab_lookup");
     g.throughput(Throughput::Elements(rays.len() as u64));
-    for (name, filter) in [("nearest", Filter::Nearest), ("quadrilinear", Filter::Linear)] {
+    for (name, filter) in [
+        ("nearest", Filter::Nearest),
+        ("quadrilinear", Filter::Linear),
+        ("depth", Filter::DepthCorrected),
+    ] {
         g.bench_function(name, |b| {
             b.iter(|| rays.iter().filter_map(|r| field.radiance(r, filter)).count())
         });

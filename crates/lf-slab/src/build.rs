@@ -25,7 +25,7 @@ pub struct SlabParams {
     pub st: u32,
     /// uv grid resolution N (N×N pixels per st image).
     pub uv: u32,
-    /// Paths per sample, jittered over the sample's 4D footprint.
+    /// Paths per sample, from the st node, jittered over the sample's uv cell.
     pub spp: u32,
     /// Seed of every random number.
     pub seed: u64,
@@ -86,11 +86,46 @@ impl SlabParams {
     }
 }
 
+/// Most mirror reflections followed by [`unfolded_depth`].
+pub const MAX_UNFOLDED_MIRRORS: u32 = 8;
+
+/// The depth stored with a sample: the distance along `ray` to the first
+/// surface, where a surface that is mostly mirror (Ks above Kd, not
+/// emitting) is unfolded — the reflected ray is followed and its length
+/// added, up to [`MAX_UNFOLDED_MIRRORS`] times. What a sample sees in a
+/// planar mirror is the virtual image at that unfolded distance behind the
+/// mirror, so this is the depth at which depth correction must look for
+/// it; for diffuse surfaces it is the plain distance. Infinite where the
+/// ray escapes.
+pub fn unfolded_depth(scene: &Scene, mut ray: lf_core::Ray) -> f32 {
+    let mut total = 0.0;
+    for _ in 0..=MAX_UNFOLDED_MIRRORS {
+        let Some(h) = scene.intersect(&ray, f32::INFINITY) else {
+            return f32::INFINITY;
+        };
+        total += h.t;
+        let m = scene.material_of(&h);
+        if m.ks.max_element() <= m.kd.max_element() || m.ke != glam::Vec3::ZERO {
+            return total;
+        }
+        let ns = if ray.dir.dot(h.normal) < 0.0 {
+            h.normal
+        } else {
+            -h.normal
+        };
+        let dir = ray.dir - 2.0 * ray.dir.dot(ns) * ns;
+        ray = lf_core::Ray::new(h.point + ns * scene.epsilon(), dir);
+    }
+    total
+}
+
 /// Renders the light field of `scene` with the path tracer: every slab's
 /// M² st images of N² samples, in parallel over st images. Sample
-/// (slab, i, j, k, l) is the mean of `spp` paths along lines jittered
-/// uniformly over its cell in (s, t, u, v); its depth is that of the node's
-/// own line. Random stream (seed, global sample index, path), so the result
+/// (slab, i, j, k, l) is the mean of `spp` paths from the st node (s_i, t_j)
+/// through points jittered uniformly over the uv cell (u_k, v_l): st image
+/// (i, j) is a pinhole image centred on its st node, box-filtered over its
+/// pixels, as METHOD.md §2 and the lumigraph have it; its depth is that of
+/// the node's own line, unfolded through mirrors ([`unfolded_depth`]). Random stream (seed, global sample index, path), so the result
 /// is bit-identical at any thread count. Refuses, before allocating, a light
 /// field larger than the available memory.
 pub fn build_light_field(
@@ -127,16 +162,13 @@ pub fn build_light_field(
                         let mut sum = lf_core::Rgb::ZERO;
                         for p in 0..params.spp {
                             let mut rng = Rng::new(params.seed, sample, p as u64);
-                            let st = rng.next_2d() - Vec2::splat(0.5);
                             let uv = rng.next_2d() - Vec2::splat(0.5);
-                            let ray = g.line(i as f32 + st.x, j as f32 + st.y, k as f32 + uv.x, l as f32 + uv.y);
+                            let ray = g.line(i as f32, j as f32, k as f32 + uv.x, l as f32 + uv.y);
                             sum += tracer.trace(&ray, &mut rng, &mut stats).0;
                         }
                         rgb[local] = (sum / params.spp as f32).to_array().map(crate::io::to_half_precision);
                         stats.rays += 1;
-                        depth[local] = scene
-                            .intersect(&g.line(i as f32, j as f32, k as f32, l as f32), f32::INFINITY)
-                            .map_or(f32::INFINITY, |h| h.t);
+                        depth[local] = unfolded_depth(scene, g.line(i as f32, j as f32, k as f32, l as f32));
                     }
                 }
                 progress.advance(1);

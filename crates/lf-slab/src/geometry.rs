@@ -21,6 +21,15 @@ pub const ST_DISTANCE: f32 = 3.0;
 /// that no surface lies on a slab's st plane.
 pub const BOX_PADDING: f32 = 0.01;
 
+/// Depth-corrected reconstruction treats a sample as seeing the surface
+/// point it is asked about when its stored depth is within this fraction of
+/// the uv rectangle's half-diagonal of the expected distance (see
+/// [`SlabGeometry::depth_tolerance`]); samples that see something else (an
+/// occluder, or the background past an edge) are left out. Measured on the
+/// Cornell box at st/uv 8/64: 0.005–0.01 gives the best views (+3.5 dB over
+/// quadrilinear from the front), 0.03 loses 0.7 dB, 0.1 loses 2 dB.
+pub const DEPTH_TOLERANCE: f32 = 0.01;
+
 /// Which of the six slabs: the axis (0 = x, 1 = y, 2 = z) and the side of
 /// the box its st plane is on. Slab (a, +) holds the light travelling in
 /// the +a direction — what a camera on the +a side of the scene sees.
@@ -261,6 +270,52 @@ impl SlabGeometry {
             v: (p_uv.dot(self.e2) / self.uv_half.y + 1.0) * 0.5 * n - 0.5,
             t_st,
         })
+    }
+
+    /// Grid coordinates where the line through `origin` along `dir` (any
+    /// length, either orientation) meets the plane at height `offset` above
+    /// the uv plane, for a rectangle of half-size `half` and resolution `res`;
+    /// `None` for a line parallel to the planes.
+    #[inline]
+    fn plane_coords(&self, origin: Vec3, dir: Vec3, offset: f32, half: Vec2, res: u32) -> Option<Vec2> {
+        let dn = dir.dot(self.normal);
+        if dn.abs() < 1e-12 {
+            return None;
+        }
+        let rel = origin - self.center;
+        let p = rel + dir * ((offset - rel.dot(self.normal)) / dn);
+        let r = res as f32;
+        Some(Vec2::new(
+            (p.dot(self.e1) / half.x + 1.0) * 0.5 * r - 0.5,
+            (p.dot(self.e2) / half.y + 1.0) * 0.5 * r - 0.5,
+        ))
+    }
+
+    /// Continuous (s, t) of the line through `origin` along `dir`.
+    #[inline]
+    pub fn st_coords_of(&self, origin: Vec3, dir: Vec3) -> Option<Vec2> {
+        self.plane_coords(origin, dir, self.st_distance, self.st_half, self.m)
+    }
+
+    /// Continuous (u, v) of the line through `origin` along `dir`.
+    #[inline]
+    pub fn uv_coords_of(&self, origin: Vec3, dir: Vec3) -> Option<Vec2> {
+        self.plane_coords(origin, dir, 0.0, self.uv_half, self.n)
+    }
+
+    /// Height of a point above the uv plane, along the normal.
+    #[inline]
+    pub fn height(&self, p: Vec3) -> f32 {
+        (p - self.center).dot(self.normal)
+    }
+
+    /// Largest difference between a sample's stored depth and the distance
+    /// at which depth-corrected reconstruction expects the surface, for the
+    /// sample still to count as seeing that surface:
+    /// [`DEPTH_TOLERANCE`] of the uv rectangle's half-diagonal.
+    #[inline]
+    pub fn depth_tolerance(&self) -> f32 {
+        DEPTH_TOLERANCE * self.uv_half.length()
     }
 
     /// Blend weight of this slab for a viewing direction: 1 well inside its

@@ -152,7 +152,7 @@ impl LightField {
                 let mut r = vec![f16::ZERO; side * side];
                 let mut gch = vec![f16::ZERO; side * side];
                 let mut b = vec![f16::ZERO; side * side];
-                let mut z = vec![0.0f32; side * side];
+                let mut z = vec![0.0f32; if slab.has_depth() { side * side } else { 0 }];
                 for j in 0..m {
                     for i in 0..m {
                         for l in 0..n {
@@ -165,7 +165,9 @@ impl LightField {
                                 r[dst] = f16::from_f32(c[0]);
                                 gch[dst] = f16::from_f32(c[1]);
                                 b[dst] = f16::from_f32(c[2]);
-                                z[dst] = slab.depth[src];
+                                if let Some(d) = slab.depth.get(src) {
+                                    z[dst] = *d;
+                                }
                             }
                         }
                     }
@@ -177,12 +179,14 @@ impl LightField {
                     ExrChannels {
                         width: side,
                         height: side,
-                        channels: vec![
+                        channels: [
                             ("R".into(), ExrChannel::F16(r)),
                             ("G".into(), ExrChannel::F16(gch)),
                             ("B".into(), ExrChannel::F16(b)),
-                            ("Z".into(), ExrChannel::F32(z)),
-                        ],
+                        ]
+                        .into_iter()
+                        .chain((!z.is_empty()).then(|| ("Z".into(), ExrChannel::F32(z))))
+                        .collect(),
                     },
                 )?;
                 let bytes = std::fs::read(&file).map_err(|e| lf_core::CoreError::Write {
@@ -399,11 +403,15 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
             format!("image is {w}×{h}, expected {side}×{side} (st {m} × uv {n})"),
         ));
     }
-    for name in ["R", "G", "B", "Z"] {
-        if !header.channels.list.iter().any(|c| c.name.to_string() == name) {
+    let has = |name: &str| header.channels.list.iter().any(|c| c.name.to_string() == name);
+    for name in ["R", "G", "B"] {
+        if !has(name) {
             return Err(corrupt(file, format!("missing channel `{name}`")));
         }
     }
+    // Depth is optional: a slab without it supports every filter but depth
+    // correction.
+    let has_depth = has("Z");
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -411,7 +419,7 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
         .required("R")
         .required("G")
         .required("B")
-        .required("Z")
+        .optional("Z", f32::INFINITY)
         .collect_pixels(
             move |_, _| (vec![[0.0f32; 3]; g.sample_count()], vec![0.0f32; g.sample_count()]),
             move |(rgb, depth): &mut (Vec<[f32; 3]>, Vec<f32>), pos, (r, gr, b, z): (f32, f32, f32, f32)| {
@@ -428,7 +436,10 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
         .all_attributes()
         .from_file(file)
         .map_err(|e| corrupt(file, format!("not a readable EXR image ({e})")))?;
-    let (rgb, depth) = image.layer_data.channel_data.pixels;
+    let (rgb, mut depth) = image.layer_data.channel_data.pixels;
+    if !has_depth {
+        depth = Vec::new();
+    }
     Ok(LightSlab {
         geometry: g,
         rgb,

@@ -38,8 +38,13 @@ mod geometry;
 mod io;
 mod slab;
 
-pub use build::{build_light_field, SlabParams, BYTES_PER_SAMPLE, MAX_DEPTH, MAX_SPP, MAX_ST, MAX_UV};
-pub use geometry::{padded_box, GridCoords, SlabGeometry, SlabId, BLEND_SLOPE, BOX_PADDING, ST_DISTANCE};
+pub use build::{
+    build_light_field, unfolded_depth, SlabParams, BYTES_PER_SAMPLE, MAX_DEPTH, MAX_SPP, MAX_ST, MAX_UNFOLDED_MIRRORS,
+    MAX_UV,
+};
+pub use geometry::{
+    padded_box, GridCoords, SlabGeometry, SlabId, BLEND_SLOPE, BOX_PADDING, DEPTH_TOLERANCE, ST_DISTANCE,
+};
 pub use io::{slab_file, LightFieldInfo, Manifest, SlabEntry, FORMAT_NAME, FORMAT_VERSION, MANIFEST};
 pub use slab::{LightField, LightSlab, SlabRay};
 

@@ -1,19 +1,23 @@
-use lf_core::{FieldSample, Filter, RadianceField, Ray, RaySpace, Rgb};
+use std::cell::RefCell;
+
+use glam::{Vec2, Vec3};
+use lf_core::{disc_pattern, Aperture, FieldSample, Filter, RadianceField, Ray, RaySpace, Rgb, MAX_DISC_POINTS};
 
 use crate::geometry::{GridCoords, SlabGeometry, SlabId};
 use crate::SlabParams;
 
 /// One light slab in memory: its geometry and, for every sample (s_i, t_j,
-/// u_k, v_l), the radiance along that line (mean of the paths over the
-/// sample's 4D footprint) and the depth of the first surface along the
-/// node's line, measured from the st plane (infinite where nothing is hit).
+/// u_k, v_l), the radiance along that line (mean of the paths from the st
+/// node over the sample's uv cell) and the depth of the first surface along
+/// the node's line, measured from the st plane (infinite where nothing is
+/// hit). An empty `depth` means the slab carries none.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LightSlab {
     /// Placement and resolution.
     pub geometry: SlabGeometry,
     /// Radiance per sample, in [`SlabGeometry::index`] order.
     pub rgb: Vec<[f32; 3]>,
-    /// Depth per sample, same order.
+    /// Depth per sample, same order; empty where the light field has none.
     pub depth: Vec<f32>,
 }
 
@@ -34,7 +38,120 @@ fn nearest_index(x: f32, n: u32) -> u32 {
     (x + 0.5).clamp(0.0, (n - 1) as f32) as u32
 }
 
+/// Fixed-point refinements of each st sample's surface estimate in
+/// depth-corrected reconstruction (each re-reads the depth where the
+/// sample's line through the current estimate lands). Measured on the
+/// Cornell box at 8/64: one refinement instead of two costs 0.8 dB.
+const SURFACE_REFINEMENTS: usize = 2;
+
+/// Quadrature points per square st cell of the aperture's footprint in
+/// [`LightSlab::through_aperture`] (about 3.5 along each side of a cell, so
+/// the bilinear weights of every covered st sample are well resolved).
+const APERTURE_POINTS_PER_CELL: f32 = 12.0;
+
+struct ApertureScratch {
+    points: Vec<Vec2>,
+    weights: Vec<f32>,
+}
+
+thread_local! {
+    static SCRATCH: RefCell<ApertureScratch> = const { RefCell::new(ApertureScratch { points: Vec::new(), weights: Vec::new() }) };
+}
+
+/// A slab's frame for the arithmetic of depth correction: points as
+/// (along e1, along e2, height above the uv plane), a viewing ray in those
+/// coordinates, and the affine maps between plane positions and grid
+/// coordinates. Lines from an st point through a point P then meet the uv
+/// plane at st + (P.xy − st)·D/(D − P.z): no normalisation, one division.
+struct Local {
+    /// st distance D.
+    d: f32,
+    st_scale: Vec2,
+    st_offset: Vec2,
+    uv_scale: Vec2,
+    uv_offset: Vec2,
+    inv_uv_scale: Vec2,
+    tau: f32,
+    /// 1 / dir.z.
+    inv_dz: f32,
+    /// Ray origin and direction.
+    o: Vec3,
+    dir: Vec3,
+}
+
+impl Local {
+    #[inline]
+    fn new(g: &SlabGeometry, ray: &Ray) -> Local {
+        let (m, n) = (g.m as f32, g.n as f32);
+        let rel = ray.origin - g.center;
+        Local {
+            d: g.st_distance,
+            st_scale: 2.0 * g.st_half / m,
+            st_offset: (1.0 / m - 1.0) * g.st_half,
+            uv_scale: 2.0 * g.uv_half / n,
+            uv_offset: (1.0 / n - 1.0) * g.uv_half,
+            inv_uv_scale: n / (2.0 * g.uv_half),
+            tau: g.depth_tolerance(),
+            inv_dz: 1.0 / ray.dir.dot(g.normal),
+            o: Vec3::new(rel.dot(g.e1), rel.dot(g.e2), rel.dot(g.normal)),
+            dir: Vec3::new(ray.dir.dot(g.e1), ray.dir.dot(g.e2), ray.dir.dot(g.normal)),
+        }
+    }
+
+    /// Plane position of st sample (i, j).
+    #[inline(always)]
+    fn st(&self, i: u32, j: u32) -> Vec2 {
+        Vec2::new(i as f32, j as f32) * self.st_scale + self.st_offset
+    }
+
+    /// Plane position of uv sample (k, l).
+    #[inline(always)]
+    fn uv_local(&self, k: u32, l: u32) -> Vec2 {
+        Vec2::new(k as f32, l as f32) * self.uv_scale + self.uv_offset
+    }
+
+    /// The ray parameter and point at height `z`.
+    #[inline(always)]
+    fn at_height(&self, z: f32) -> (f32, Vec3) {
+        let t = (z - self.o.z) * self.inv_dz;
+        (t, self.o + self.dir * t)
+    }
+
+    /// uv grid coordinates of the line from st position `st` through `p`.
+    #[inline(always)]
+    fn uv_through(&self, st: Vec2, p: Vec3) -> Option<Vec2> {
+        let den = self.d - p.z;
+        if den.abs() < 1e-9 {
+            return None;
+        }
+        let x = st + (p.truncate() - st) * (self.d / den);
+        Some((x - self.uv_offset) * self.inv_uv_scale)
+    }
+
+    /// uv grid coordinates of the line from st position `st` parallel to
+    /// the ray (through a point at infinity).
+    #[inline(always)]
+    fn uv_parallel(&self, st: Vec2) -> Option<Vec2> {
+        if self.dir.z.abs() < 1e-12 {
+            return None;
+        }
+        let x = st + self.dir.truncate() * (-self.d * self.inv_dz);
+        Some((x - self.uv_offset) * self.inv_uv_scale)
+    }
+}
+
 impl LightSlab {
+    /// Whether the slab carries per-sample depth (`Z`).
+    #[inline]
+    pub fn has_depth(&self) -> bool {
+        !self.depth.is_empty()
+    }
+
+    #[inline(always)]
+    fn depth_at(&self, index: usize) -> f32 {
+        self.depth.get(index).copied().unwrap_or(f32::INFINITY)
+    }
+
     /// Whether the line with these coordinates lies inside both rectangles.
     #[inline]
     pub fn contains(&self, c: &GridCoords) -> bool {
@@ -54,46 +171,324 @@ impl LightSlab {
         )
     }
 
+    /// Bilinear (or nearest) radiance of st image (i, j) at continuous uv
+    /// coordinates, accumulated with weight `w`.
+    #[inline(always)]
+    fn sample_uv(&self, i: u32, j: u32, uv: Vec2, nearest: bool, w: f32, sum: &mut Rgb) {
+        let g = &self.geometry;
+        if nearest {
+            let idx = g.index(i, j, nearest_index(uv.x, g.n), nearest_index(uv.y, g.n));
+            *sum += w * Rgb::from_array(self.rgb[idx]);
+            return;
+        }
+        let (k0, fu) = lerp_index(uv.x, g.n);
+        let (l0, fv) = lerp_index(uv.y, g.n);
+        let base = g.index(i, j, k0, l0);
+        let n = g.n as usize;
+        let p = [base, base + 1, base + n, base + n + 1];
+        let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
+        for q in 0..4 {
+            if wq[q] != 0.0 {
+                *sum += (w * wq[q]) * Rgb::from_array(self.rgb[p[q]]);
+            }
+        }
+    }
+
     /// Reconstructed radiance and depth (from the st plane) at the
     /// coordinates: nearest sample, or quadrilinear over the 16 neighbours.
+    /// For depth correction, use [`LightSlab::reconstruct_depth_corrected`],
+    /// which needs the viewing ray itself; asked for it here, this falls
+    /// back to quadrilinear.
     #[inline]
     pub fn reconstruct(&self, c: &GridCoords, filter: Filter) -> (Rgb, f32) {
         let g = &self.geometry;
         let (i, j, k, l) = self.nearest(c);
         let near = g.index(i, j, k, l);
-        let depth = self.depth[near];
+        let depth = self.depth_at(near);
         if filter == Filter::Nearest {
             return (Rgb::from_array(self.rgb[near]), depth);
         }
         let (i0, fs) = lerp_index(c.s, g.m);
         let (j0, ft) = lerp_index(c.t, g.m);
-        let (k0, fu) = lerp_index(c.u, g.n);
-        let (l0, fv) = lerp_index(c.v, g.n);
-        let ws = [1.0 - fs, fs];
-        let wt = [1.0 - ft, ft];
-        let wu = [1.0 - fu, fu];
-        let wv = [1.0 - fv, fv];
+        let uv = Vec2::new(c.u, c.v);
         let mut sum = Rgb::ZERO;
-        for (dj, &wj) in wt.iter().enumerate() {
-            for (di, &wi) in ws.iter().enumerate() {
+        for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
+            for (di, wi) in [(0, 1.0 - fs), (1, fs)] {
+                let w = wi * wj;
+                if w != 0.0 {
+                    self.sample_uv(i0 + di, j0 + dj, uv, false, w, &mut sum);
+                }
+            }
+        }
+        (sum, depth)
+    }
+
+    /// Where `ray` (whose grid coordinates are `c`) first meets a surface,
+    /// as the stored depths place it: `Some(t)` along the ray, or `None`
+    /// where the samples see nothing (the surface is at infinity) or the
+    /// slab has no depth.
+    ///
+    /// Each of the (up to) four st samples around the ray gives an estimate
+    /// (a fixed-point search along its own depth image); the answer is the
+    /// nearest estimate that its own sample confirms (its line through the
+    /// point meets a surface there), since the viewing ray stops at the
+    /// first real surface. Where none is confirmed, the nearest finite
+    /// estimate; where every sample sees nothing, infinity.
+    pub fn surface_on_ray(&self, ray: &Ray, c: &GridCoords) -> Option<f32> {
+        if !self.has_depth() {
+            return None;
+        }
+        self.surface_local(&Local::new(&self.geometry, ray), c)
+    }
+
+    /// The surface estimates of the (up to) four st samples around the
+    /// viewing ray, computed in lockstep so that their dependent chains of
+    /// loads, square roots and divisions overlap. Each sample starts from
+    /// its line through the viewing ray's uv, takes the point of the viewing
+    /// ray at the height (above the uv plane) where that line's stored depth
+    /// puts the surface, and repeats with its line through that point until
+    /// the uv sample no longer changes (a fixed point, reached in one or two
+    /// steps on smooth surfaces). The nearest estimate that its own sample
+    /// confirms (its line through the point meets a surface there, within
+    /// τ) wins, since the viewing ray stops at the first real surface; where
+    /// none is confirmed, the nearest finite estimate; where every sample
+    /// sees nothing, infinity.
+    fn surface_local(&self, loc: &Local, c: &GridCoords) -> Option<f32> {
+        let g = &self.geometry;
+        let (i0, fs) = lerp_index(c.s, g.m);
+        let (j0, ft) = lerp_index(c.t, g.m);
+        let (k0, l0) = (nearest_index(c.u, g.n), nearest_index(c.v, g.n));
+        const RUNNING: u8 = 0;
+        const DONE: u8 = 1;
+        let mut state = [DONE; 4];
+        let mut st = [Vec2::ZERO; 4];
+        let mut image = [0usize; 4];
+        let mut kl = [(k0, l0); 4];
+        let mut t = [f32::INFINITY; 4];
+        let mut sees = [false; 4];
+        for (q, (di, dj)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
+            let w = if di == 0 { 1.0 - fs } else { fs } * if dj == 0 { 1.0 - ft } else { ft };
+            if w != 0.0 {
+                state[q] = RUNNING;
+                image[q] = g.index(i0 + di, j0 + dj, 0, 0);
+                st[q] = loc.st(i0 + di, j0 + dj);
+            }
+        }
+        for step in 0..=SURFACE_REFINEMENTS + 1 {
+            for q in 0..4 {
+                if state[q] != RUNNING {
+                    continue;
+                }
+                let (k, l) = kl[q];
+                let d = self.depth[image[q] + (l * g.n + k) as usize];
+                if step > 0 {
+                    // Does the sample's line through the estimate see it?
+                    let p = loc.o + loc.dir * t[q];
+                    sees[q] = (d - (p - st[q].extend(loc.d)).length()).abs() <= loc.tau;
+                    if sees[q] || step == SURFACE_REFINEMENTS + 1 {
+                        state[q] = DONE;
+                        continue;
+                    }
+                }
+                if !d.is_finite() {
+                    state[q] = DONE;
+                    t[q] = f32::INFINITY;
+                    continue;
+                }
+                // Height of the surface point on the sample's line (k, l):
+                // z = D·(1 − d/L), L the line's length between the planes.
+                let len = ((loc.uv_local(k, l) - st[q]).length_squared() + loc.d * loc.d).sqrt();
+                let (tq, p) = loc.at_height(loc.d * (1.0 - d / len));
+                t[q] = tq;
+                match loc.uv_through(st[q], p) {
+                    Some(uv) => kl[q] = (nearest_index(uv.x, g.n), nearest_index(uv.y, g.n)),
+                    None => state[q] = DONE,
+                }
+            }
+        }
+        let (mut confirmed, mut any) = (f32::INFINITY, f32::INFINITY);
+        for q in 0..4 {
+            if t[q] > 0.0 && t[q].is_finite() {
+                any = any.min(t[q]);
+                if sees[q] {
+                    confirmed = confirmed.min(t[q]);
+                }
+            }
+        }
+        if confirmed.is_finite() {
+            Some(confirmed)
+        } else if any.is_finite() {
+            Some(any)
+        } else {
+            None
+        }
+    }
+
+    /// Depth-corrected reconstruction (the lumigraph of Gortler et al.):
+    /// find the surface point P that `ray` meets
+    /// ([`LightSlab::surface_on_ray`]); for each of the four st samples
+    /// around the ray, take the uv of that sample's line through P (instead
+    /// of the viewing ray's uv) and interpolate bilinearly in uv there, with
+    /// the st weights of quadrilinear.
+    ///
+    /// Depth discontinuities: each of the 16 samples is also weighted by how
+    /// well its stored depth d agrees with its st point's distance e to P,
+    /// max(0, 1 − ((d − e)/τ)²) with τ = [`SlabGeometry::depth_tolerance`]
+    /// (both infinite counts as agreement). A sample that sees another
+    /// surface (an occluder in front of P, or the background past an
+    /// object's edge) drops out and the others are renormalised; where no
+    /// sample agrees, all 16 are used with their plain weights. So edges stay
+    /// sharp, with no mixing of foreground and background across them.
+    /// Returns radiance and the distance along the ray to P (infinite for
+    /// none). Without stored depth this is quadrilinear.
+    pub fn reconstruct_depth_corrected(&self, ray: &Ray, c: &GridCoords) -> (Rgb, f32) {
+        if !self.has_depth() {
+            let (l, d) = self.reconstruct(c, Filter::Linear);
+            return (l, c.t_st + d);
+        }
+        let g = &self.geometry;
+        let loc = Local::new(g, ray);
+        let surface = self.surface_local(&loc, c);
+        let p = surface.map(|t| loc.o + loc.dir * t);
+        let (i0, fs) = lerp_index(c.s, g.m);
+        let (j0, ft) = lerp_index(c.t, g.m);
+        let n = g.n as usize;
+        let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
+        let (mut all, mut all_w) = (Rgb::ZERO, 0.0f32);
+        let inv_tau = 1.0 / loc.tau;
+        for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
+            for (di, wi) in [(0, 1.0 - fs), (1, fs)] {
                 let w_st = wi * wj;
                 if w_st == 0.0 {
                     continue;
                 }
-                let base = g.index(i0 + di as u32, j0 + dj as u32, k0, l0);
-                let n = g.n as usize;
-                let p = [base, base + 1, base + n, base + n + 1];
-                let w = [wu[0] * wv[0], wu[1] * wv[0], wu[0] * wv[1], wu[1] * wv[1]];
-                let mut uv = Rgb::ZERO;
+                let (i, j) = (i0 + di, j0 + dj);
+                let st = loc.st(i, j);
+                let (uv, expected) = match p {
+                    Some(p) => (loc.uv_through(st, p), (p - st.extend(loc.d)).length()),
+                    None => (loc.uv_parallel(st), f32::INFINITY),
+                };
+                let Some(uv) = uv else { continue };
+                // The four bilinear uv weights sum to 1.
+                all_w += w_st;
+                let (k0, fu) = lerp_index(uv.x, g.n);
+                let (l0, fv) = lerp_index(uv.y, g.n);
+                let base = g.index(i, j, k0, l0);
+                let idx = [base, base + 1, base + n, base + n + 1];
+                let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
                 for q in 0..4 {
-                    if w[q] != 0.0 {
-                        uv += w[q] * Rgb::from_array(self.rgb[p[q]]);
+                    let w = w_st * wq[q];
+                    if w == 0.0 {
+                        continue;
+                    }
+                    let l = Rgb::from_array(self.rgb[idx[q]]);
+                    all += w * l;
+                    let d = self.depth[idx[q]];
+                    let sees_p = if expected.is_finite() {
+                        let x = (d - expected) * inv_tau;
+                        (1.0 - x * x).max(0.0)
+                    } else if d.is_infinite() {
+                        1.0
+                    } else {
+                        0.0
+                    };
+                    if sees_p > 0.0 {
+                        agree += (w * sees_p) * l;
+                        agree_w += w * sees_p;
                     }
                 }
-                sum += w_st * uv;
             }
         }
-        (sum, depth)
+        let depth = surface.unwrap_or(f32::INFINITY);
+        if agree_w > 0.0 {
+            (agree / agree_w, depth)
+        } else if all_w > 0.0 {
+            (all / all_w, depth)
+        } else {
+            let (l, _) = self.reconstruct(c, Filter::Linear);
+            (l, depth)
+        }
+    }
+
+    /// Radiance through a thin lens (the synthetic aperture of Isaksen,
+    /// McMillan and Gortler): the mean over the lens disc of the radiance
+    /// reconstructed along each lens ray, where for the lens rays the uv of
+    /// every st sample is that of the sample's line through the pixel's
+    /// focal point (so the focal plane is sharp and everything else blurs
+    /// with its distance from it), and the st samples are interpolated
+    /// bilinearly. That integral is a weighted sum over the st samples the
+    /// aperture's footprint covers: each sample's weight is the mean of its
+    /// bilinear weight over the footprint, computed with a quadrature of the
+    /// lens disc ([`lf_core::disc_pattern`]) fine enough to resolve the st
+    /// grid; each covered sample then costs one uv lookup (bilinear, or
+    /// nearest for [`Filter::Nearest`]). Lens rays that leave the slab's st
+    /// rectangle are left out. `None` where none is inside.
+    pub fn through_aperture(&self, a: &Aperture, filter: Filter) -> Option<Rgb> {
+        let g = &self.geometry;
+        let st_of = |p: Vec2| {
+            let o = a.lens_point(p);
+            g.st_coords_of(o, a.focus - o)
+        };
+        let c0 = st_of(Vec2::ZERO)?;
+        let reach = [Vec2::X, Vec2::Y, -Vec2::X, -Vec2::Y]
+            .into_iter()
+            .filter_map(|p| st_of(p).map(|c| (c - c0).length()))
+            .fold(0.0f32, f32::max);
+        let count = ((APERTURE_POINTS_PER_CELL * reach * reach).ceil() as usize).clamp(1, MAX_DISC_POINTS);
+        let (m, lim) = (g.m, g.m as f32 - 0.5);
+        SCRATCH.with_borrow_mut(|scratch| {
+            scratch.points.clear();
+            let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+            for p in disc_pattern(count) {
+                let Some(c) = st_of(p) else { continue };
+                if c.x < -0.5 || c.y < -0.5 || c.x > lim || c.y > lim {
+                    continue;
+                }
+                lo = lo.min(c);
+                hi = hi.max(c);
+                scratch.points.push(c);
+            }
+            if scratch.points.is_empty() {
+                return None;
+            }
+            // The st samples whose bilinear support the footprint touches.
+            let (i_lo, j_lo) = (lerp_index(lo.x, m).0, lerp_index(lo.y, m).0);
+            let (i_hi, j_hi) = (
+                (lerp_index(hi.x, m).0 + 1).min(m - 1),
+                (lerp_index(hi.y, m).0 + 1).min(m - 1),
+            );
+            let width = (i_hi - i_lo + 1) as usize;
+            scratch.weights.clear();
+            scratch.weights.resize(width * (j_hi - j_lo + 1) as usize, 0.0);
+            let w_point = 1.0 / scratch.points.len() as f32;
+            for c in &scratch.points {
+                let (i0, fs) = lerp_index(c.x, m);
+                let (j0, ft) = lerp_index(c.y, m);
+                let at = (j0 - j_lo) as usize * width + (i0 - i_lo) as usize;
+                scratch.weights[at] += w_point * (1.0 - fs) * (1.0 - ft);
+                if m > 1 {
+                    scratch.weights[at + 1] += w_point * fs * (1.0 - ft);
+                    scratch.weights[at + width] += w_point * (1.0 - fs) * ft;
+                    scratch.weights[at + width + 1] += w_point * fs * ft;
+                }
+            }
+            let nearest = filter == Filter::Nearest;
+            let mut sum = Rgb::ZERO;
+            let mut wsum = 0.0;
+            for (at, &w) in scratch.weights.iter().enumerate() {
+                if w == 0.0 {
+                    continue;
+                }
+                let (i, j) = (i_lo + (at % width) as u32, j_lo + (at / width) as u32);
+                let st = g.st_point(i as f32, j as f32);
+                let Some(uv) = g.uv_coords_of(st, a.focus - st) else {
+                    continue;
+                };
+                self.sample_uv(i, j, uv, nearest, w, &mut sum);
+                wsum += w;
+            }
+            (wsum > 0.0).then(|| sum / wsum)
+        })
     }
 }
 
@@ -138,6 +533,12 @@ impl LightField {
         self.slabs.iter().find(|s| s.geometry.id == id)
     }
 
+    /// Whether every slab carries per-sample depth, so that depth-corrected
+    /// reconstruction is available.
+    pub fn has_depth(&self) -> bool {
+        !self.slabs.is_empty() && self.slabs.iter().all(LightSlab::has_depth)
+    }
+
     /// Bytes of sample data held in memory.
     pub fn memory_bytes(&self) -> u64 {
         self.slabs
@@ -161,11 +562,16 @@ impl RadianceField for LightField {
             if !slab.contains(&c) {
                 continue;
             }
-            let (l, d) = slab.reconstruct(&c, filter);
+            let (l, depth) = if filter == Filter::DepthCorrected {
+                slab.reconstruct_depth_corrected(ray, &c)
+            } else {
+                let (l, d) = slab.reconstruct(&c, filter);
+                (l, c.t_st + d)
+            };
             sum += w * l;
             wsum += w;
             if w > best.0 {
-                best = (w, c.t_st + d);
+                best = (w, depth);
             }
         }
         (wsum > 0.0).then(|| FieldSample {
@@ -175,7 +581,42 @@ impl RadianceField for LightField {
     }
 
     fn supports(&self, filter: Filter) -> bool {
-        matches!(filter, Filter::Nearest | Filter::Linear)
+        match filter {
+            Filter::Nearest | Filter::Linear => true,
+            Filter::DepthCorrected => self.has_depth(),
+        }
+    }
+
+    /// The synthetic aperture of [`LightSlab::through_aperture`] in every
+    /// slab that the pixel's central ray weights, blended as views are;
+    /// `lens` is not needed (the st samples are summed exactly) and
+    /// `background` is not used (lens rays outside a slab are left out).
+    fn radiance_through_aperture(
+        &self,
+        aperture: &Aperture,
+        filter: Filter,
+        _lens: &[Vec2],
+        _background: Rgb,
+    ) -> Option<FieldSample> {
+        let central = aperture.central_ray();
+        let mut sum = Rgb::ZERO;
+        let mut wsum = 0.0;
+        for slab in &self.slabs {
+            let w = slab.geometry.weight(central.dir);
+            if w <= 0.0 {
+                continue;
+            }
+            if let Some(l) = slab.through_aperture(aperture, filter) {
+                sum += w * l;
+                wsum += w;
+            }
+        }
+        (wsum > 0.0).then(|| FieldSample {
+            radiance: sum / wsum,
+            depth: self
+                .radiance(&central, Filter::Nearest)
+                .map_or(f32::INFINITY, |s| s.depth),
+        })
     }
 }
 
@@ -237,7 +678,7 @@ mod tests {
     }
 
     #[test]
-    fn quadrilinear_is_exact_at_grid_nodes() {
+    fn every_filter_is_exact_at_grid_nodes() {
         for id in SlabId::ALL {
             let slab = random_slab(id);
             let g = slab.geometry;
@@ -253,6 +694,14 @@ mod tests {
                     );
                     assert_eq!(depth, slab.depth[g.index(i, j, k, l)]);
                 }
+                // Depth correction: the node's own line through its own
+                // surface point is the node's sample.
+                let (got, t) = slab.reconstruct_depth_corrected(&line, &c);
+                assert!(
+                    (got - stored).abs().max_element() < 1e-4,
+                    "{id:?} depth-corrected: {got} vs {stored}"
+                );
+                assert!((t - slab.depth[g.index(i, j, k, l)]).abs() < 1e-4, "{id:?}: depth {t}");
             }
         }
     }
