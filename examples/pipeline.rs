@@ -4,7 +4,7 @@
 //! st samples, and the reconstruction-quality table (PSNR and SSIM of
 //! light-field views against the path tracer, per filter, resolution, scene
 //! and camera). Run with
-//! `cargo run --release --example pipeline [-- --quick] [--write-docs]`;
+//! `cargo run --release --example pipeline [-- --quick] [--part main|compression] [--write-docs]`;
 //! `--write-docs` also rewrites the generated sections of
 //! `docs/benchmarks.md` (between `<!-- BEGIN generated: NAME -->` and
 //! `<!-- END generated: NAME -->`) from these results, so the tables there
@@ -17,6 +17,7 @@ use lightfield::core::{render_field, Camera, CameraSpec, Film, Filter, NoProgres
 use lightfield::scene::Scene;
 use lightfield::slab::{build_light_field, LightField, SlabId, SlabParams};
 use lightfield::trace::{render, PathTracer, RenderParams, TraceParams};
+use lightfield::vq::{compress, TileShape, VqParams};
 use serde_json::json;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -47,6 +48,12 @@ fn pools() -> [rayon::ThreadPool; 2] {
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let write_docs = std::env::args().any(|a| a == "--write-docs");
+    let args: Vec<String> = std::env::args().collect();
+    let part = args
+        .iter()
+        .position(|a| a == "--part")
+        .map_or("all", |i| args.get(i + 1).map_or("all", String::as_str))
+        .to_string();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let scene = Scene::load(&root.join("data/cornell-box.obj")).unwrap();
     let front = camera(&root.join("data/cornell-box.camera.json"), 256);
@@ -60,6 +67,19 @@ fn main() {
             std::thread::available_parallelism().map_or(0, |n| n.get())
         )),
     );
+
+    if part == "compression" {
+        let trace = TraceParams {
+            max_depth: 15,
+            rr_depth: 3,
+        };
+        out.insert(
+            "compression".into(),
+            json!(compression_sweep(root, trace, &pools, quick)),
+        );
+        finish(root, serde_json::Value::Object(out), write_docs);
+        return;
+    }
 
     // Path tracer throughput: Cornell box, 256×256, 16 spp, up to 15 bounces.
     let trace = TraceParams {
@@ -278,13 +298,29 @@ fn main() {
         }
     }
     out.insert("quality".into(), json!(table));
-    let out = serde_json::Value::Object(out);
+    if part != "main" {
+        out.insert(
+            "compression".into(),
+            json!(compression_sweep(root, trace, &pools, quick)),
+        );
+    }
+    finish(root, serde_json::Value::Object(out), write_docs);
+}
+
+/// Prints the results and, with `--write-docs`, rewrites the sections of
+/// docs/benchmarks.md that this run measured.
+fn finish(root: &Path, out: serde_json::Value, write_docs: bool) {
     println!("{}", serde_json::to_string_pretty(&out).unwrap());
     if write_docs {
         let path = root.join("docs/benchmarks.md");
         let mut text = std::fs::read_to_string(&path).unwrap();
-        text = replace_section(&text, "views", &views_markdown(&out));
-        text = replace_section(&text, "quality", &quality_markdown(&out));
+        if out.get("quality").is_some() {
+            text = replace_section(&text, "views", &views_markdown(&out));
+            text = replace_section(&text, "quality", &quality_markdown(&out));
+        }
+        if out.get("compression").is_some() {
+            text = replace_section(&text, "compression", &compression_markdown(&out));
+        }
         std::fs::write(&path, text).unwrap();
         eprintln!("rewrote the generated sections of {}", path.display());
     }
@@ -371,6 +407,161 @@ fn quality_markdown(out: &serde_json::Value) -> String {
                 );
             }
         }
+    }
+    md
+}
+
+/// Rate–distortion of vector quantisation on the quick-start light field
+/// (6 slabs, st 16, uv 128, 8 spp): for each tile shape and codebook size,
+/// the file size and ratios, the distortion of the samples and of views,
+/// training and encoding time, and view rates from the compressed form.
+fn compression_sweep(
+    root: &Path,
+    trace: TraceParams,
+    pools: &[rayon::ThreadPool; 2],
+    quick: bool,
+) -> Vec<serde_json::Value> {
+    let scene = Scene::load(&root.join("data/cornell-box.obj")).unwrap();
+    let (st, uv, spp) = if quick { (8, 64, 2) } else { (16, 128, 8) };
+    let p = SlabParams {
+        st,
+        uv,
+        spp,
+        trace,
+        ..SlabParams::default()
+    };
+    let lf = pools[1].install(|| build_light_field(&scene, &p, &NoProgress).unwrap().0);
+    let view_small = camera(&root.join("data/cornell-box.camera.json"), 256);
+    let view_big = camera(&root.join("data/cornell-box.camera.json"), 512);
+    let opts = ViewOptions {
+        filter: Filter::DepthCorrected,
+        ..ViewOptions::default()
+    };
+    let reference = pools[1].install(|| render_field(&lf, &view_small, &opts));
+    let tracer = PathTracer::new(&scene, trace);
+    let spp_truth = if quick { 64 } else { 1024 };
+    let truth = pools[1].install(|| {
+        render(
+            &tracer,
+            &view_small,
+            &RenderParams {
+                spp: spp_truth,
+                seed: 7,
+            },
+            &NoProgress,
+        )
+        .0
+    });
+    let raw_vs_truth = reference.psnr(&truth);
+    let fps = |f: &(dyn Fn() -> Film + Sync)| {
+        let frames: Vec<f64> = (0..if quick { 3 } else { 10 })
+            .map(|_| {
+                let t = Instant::now();
+                std::hint::black_box(pools[1].install(f));
+                1.0 / t.elapsed().as_secs_f64()
+            })
+            .collect();
+        median(frames)
+    };
+    let raw_fps = fps(&|| render_field(&lf, &view_big, &opts));
+    let sweep: Vec<(&str, Vec<usize>)> = if quick {
+        vec![("2x2x2x2", vec![256])]
+    } else {
+        vec![
+            ("2x2x2x2", vec![256, 1024, 4096, 16384]),
+            ("2x2x4x4", vec![256, 1024, 4096]),
+        ]
+    };
+    let mut rows = Vec::new();
+    for (tile, sizes) in sweep {
+        let tile = TileShape::parse(tile).unwrap();
+        for k in sizes {
+            let params = VqParams {
+                codebook: k,
+                tile,
+                train: (16 * k).min(if tile.samples() > 16 { 32_768 } else { 65_536 }),
+                iterations: if k >= 16_384 { 4 } else { 10 },
+                ..VqParams::default()
+            };
+            let t = Instant::now();
+            let (vq, stats) = match pools[1].install(|| compress(&lf, &params, &NoProgress)) {
+                Ok(r) => r,
+                Err(e) => {
+                    eprintln!("compression {} K={k}: {e}", tile.name());
+                    rows.push(json!({"tile": tile.name(), "codebook": k, "train_tiles": params.train, "error": e.to_string()}));
+                    continue;
+                }
+            };
+            let total_s = t.elapsed().as_secs_f64();
+            let enc = vq.to_bytes().unwrap();
+            let rgb_bytes = enc.total_bytes() - enc.depth_bytes;
+            let view = pools[1].install(|| render_field(&vq, &view_small, &opts));
+            let vq_fps = fps(&|| render_field(&vq, &view_big, &opts));
+            rows.push(json!({
+                "tile": tile.name(), "codebook": k, "train_tiles": stats.train_vectors,
+                "iterations": params.iterations,
+                "file_bytes": enc.total_bytes(), "depth_bytes": enc.depth_bytes,
+                "raw_rgb24_bytes": stats.raw_rgb24_bytes,
+                "ratio_total": stats.raw_rgb24_bytes as f64 / enc.total_bytes() as f64,
+                "ratio_rgb_only": stats.raw_rgb24_bytes as f64 / rgb_bytes as f64,
+                "slab_ratios": stats.slab_ratios,
+                "sample_psnr_db": stats.psnr_db,
+                "view_psnr_vs_raw_db": view.psnr(&reference),
+                "view_psnr_vs_truth_db": view.psnr(&truth),
+                "raw_view_psnr_vs_truth_db": raw_vs_truth,
+                "train_s": stats.train_seconds, "encode_s": stats.encode_seconds, "compress_total_s": total_s,
+                "view_fps_512_depth_2t": vq_fps, "raw_view_fps_512_depth_2t": raw_fps,
+                "memory_bytes": vq.memory_bytes(),
+            }));
+            eprintln!(
+                "compression {} K={k}: {:.1}:1, {:.1} s",
+                tile.name(),
+                stats.raw_rgb24_bytes as f64 / enc.total_bytes() as f64,
+                total_s
+            );
+        }
+    }
+    rows
+}
+
+fn compression_markdown(out: &serde_json::Value) -> String {
+    let mut md = String::from(
+        "| tile | K | file | total ratio | RGB-only ratio | per-slab ratios (+x −x +y −y +z −z) | sample PSNR | view PSNR vs raw view | view PSNR vs `lf render` (vq / raw) | train | encode | view fps (vq / raw) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in out["compression"].as_array().unwrap() {
+        if let Some(e) = r["error"].as_str() {
+            md += &format!(
+                "| {} | {} | — | refused: {} | | | | | | | | |\n",
+                r["tile"].as_str().unwrap(),
+                r["codebook"],
+                e.replace('|', "/")
+            );
+            continue;
+        }
+        let f = |k: &str| r[k].as_f64().unwrap();
+        let slabs: Vec<String> = r["slab_ratios"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| format!("{:.0}", x.as_f64().unwrap()))
+            .collect();
+        md += &format!(
+            "| {} | {} | {:.2} MiB | {:.1}:1 | {:.0}:1 | {} | {:.2} dB | {:.2} dB | {:.2} / {:.2} dB | {:.1} s | {:.1} s | {:.1} / {:.1} |\n",
+            r["tile"].as_str().unwrap(),
+            r["codebook"],
+            f("file_bytes") / 1048576.0,
+            f("ratio_total"),
+            f("ratio_rgb_only"),
+            slabs.join(" "),
+            f("sample_psnr_db"),
+            f("view_psnr_vs_raw_db"),
+            f("view_psnr_vs_truth_db"),
+            f("raw_view_psnr_vs_truth_db"),
+            f("train_s"),
+            f("encode_s"),
+            f("view_fps_512_depth_2t"),
+            f("raw_view_fps_512_depth_2t"),
+        );
     }
     md
 }

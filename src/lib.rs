@@ -5,6 +5,7 @@
 //! * [`scene`] — OBJ/MTL scenes, materials, the BVH.
 //! * [`trace`] — the path tracer (ground truth, and the slab renderer).
 //! * [`slab`] — two-plane light slabs: building, storage, reconstruction.
+//! * [`vq`] — vector-quantised light fields (`.lfz`), viewed without decompressing.
 //!
 //! # Example
 //!
@@ -31,3 +32,4 @@ pub use lf_core as core;
 pub use lf_scene as scene;
 pub use lf_slab as slab;
 pub use lf_trace as trace;
+pub use lf_vq as vq;

@@ -669,3 +669,65 @@ fn depth_correction_needs_depth_and_is_otherwise_the_default() {
     run_ok(view(&flat, &["--interp", "quadrilinear"], &b));
     assert_eq!(pixels(&a), pixels(&b), "without depth the default is quadrilinear");
 }
+
+#[test]
+fn compress_view_info_and_decompress() {
+    let dir = tempfile::tempdir().unwrap();
+    let lfp = small_light_field(dir.path());
+    let lfz = dir.path().join("small.lfz");
+    let out = ok(&[
+        "compress",
+        s(&lfp),
+        "-o",
+        s(&lfz),
+        "--codebook",
+        "64",
+        "--train",
+        "4096",
+    ]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains(":1 against raw 24-bit RGB"));
+    let info = ok(&["info", s(&lfz), "--json"]);
+    let j: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(j["codebook_size"], 64);
+    assert_eq!(j["tile"], "2x2x2x2");
+    assert!(j["ratio_rgb24"].as_f64().unwrap() > 1.0);
+    assert!(j["quality"]["psnr_db"].as_f64().unwrap() > 20.0);
+    assert!(String::from_utf8_lossy(&ok(&["info", s(&lfz)]).stdout).contains("codebook"));
+
+    // Views straight from the .lfz equal views of its decompressed form.
+    let raw = dir.path().join("back.lf");
+    ok(&["decompress", s(&lfz), "-o", s(&raw), "-q"]);
+    let cam = data("cornell-box.camera.json");
+    let (a, b) = (dir.path().join("a.png"), dir.path().join("b.png"));
+    for (field, out) in [(&lfz, &a), (&raw, &b)] {
+        ok(&[
+            "view",
+            s(field),
+            "--camera",
+            s(&cam),
+            "--size",
+            "32x32",
+            "-o",
+            s(out),
+            "-q",
+        ]);
+    }
+    assert_eq!(pixels(&a), pixels(&b));
+
+    // Bad input, and an existing output that a failed run leaves alone.
+    let again = dir.path().join("again.lfz");
+    std::fs::write(&again, b"previous").unwrap();
+    let err = fails(&["compress", s(&lfz), "-o", s(&again)]);
+    assert!(err.contains("already compressed"), "{err}");
+    let err = fails(&["compress", s(&lfp), "-o", s(&again), "--tile", "2x2"]);
+    assert!(err.contains("SxTxUxV"), "{err}");
+    let err = fails(&["compress", s(&lfp), "-o", s(&again), "--codebook", "1000000"]);
+    assert!(err.contains("--codebook"), "{err}");
+    assert_eq!(std::fs::read(&again).unwrap(), b"previous");
+    let mut bytes = std::fs::read(&lfz).unwrap();
+    let n = bytes.len();
+    bytes[n - 5] ^= 1;
+    std::fs::write(&again, &bytes).unwrap();
+    let err = fails(&["view", s(&again), "--camera", s(&cam), "-o", s(&a), "-q"]);
+    assert!(err.contains("checksum"), "{err}");
+}

@@ -12,6 +12,7 @@ use lf_core::{Camera, CameraSpec, Filter, ImageFormat, Progress, ViewOptions};
 use lf_scene::Scene;
 use lf_slab::{LightField, SlabId, SlabParams};
 use lf_trace::{PathTracer, RenderParams, TraceParams};
+use lf_vq::{AnyLightField, CompressedLightField};
 
 #[derive(Parser)]
 #[command(
@@ -51,6 +52,58 @@ enum Command {
     View(ViewArgs),
     /// Render a focal stack: one view per focus distance, through a synthetic aperture.
     Refocus(RefocusArgs),
+    /// Vector-quantise a light field into one .lfz file (views render straight from it).
+    Compress(CompressArgs),
+    /// Restore the raw light field (a directory of slabs) from a .lfz file.
+    Decompress(DecompressArgs),
+}
+
+#[derive(Args)]
+#[command(
+    after_help = "Every tile of SxTxUxV samples becomes the index of its nearest codeword; the index \
+stream and 16-bit depth are zstd-coded. `lf view`, `lf refocus` and `lf info` read the .lfz directly.\n\n\
+Example: lf compress cornell.lf -o cornell.lfz --codebook 4096 --tile 2x2x2x2"
+)]
+struct CompressArgs {
+    /// Raw light field directory (from `lf build-slabs`).
+    light_field: PathBuf,
+    /// Output file (.lfz).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Codewords K (1..=65536).
+    #[arg(long, default_value_t = 1024)]
+    codebook: usize,
+    /// Tile shape in samples along s, t, u, v.
+    #[arg(long, default_value = "2x2x2x2", value_parser = parse_tile)]
+    tile: lf_vq::TileShape,
+    /// Training tiles, drawn at random (seeded) from all slabs.
+    #[arg(long, default_value_t = 65_536)]
+    train: usize,
+    /// Seed of the training draw.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Most k-means (Lloyd) iterations.
+    #[arg(long, default_value_t = 20)]
+    iterations: u64,
+    /// Stop when codewords move less than this (RMS per coordinate).
+    #[arg(long, default_value_t = 1e-4)]
+    tolerance: f32,
+    /// Drop the depth: a file several times smaller, but views without depth correction.
+    #[arg(long)]
+    no_depth: bool,
+}
+
+#[derive(Args)]
+struct DecompressArgs {
+    /// Compressed light field (.lfz).
+    compressed: PathBuf,
+    /// Output light field directory.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+fn parse_tile(s: &str) -> Result<lf_vq::TileShape, String> {
+    lf_vq::TileShape::parse(s)
 }
 
 /// A camera from a file and/or flags (flags override the file).
@@ -136,7 +189,7 @@ struct BuildArgs {
 
 #[derive(Args)]
 struct InfoArgs {
-    /// Light field directory.
+    /// Light field: a directory or a .lfz file.
     light_field: PathBuf,
     /// Print JSON for scripts.
     #[arg(long)]
@@ -174,7 +227,7 @@ Walkthroughs: --path path.json -o frames/ renders every frame of a keyframed cam
 (docs/FORMAT.md) to frames/frame-00000.png... plus frames/preview.gif."
 )]
 struct ViewArgs {
-    /// Light field directory (from `lf build-slabs`).
+    /// Light field: a directory (from `lf build-slabs`) or a .lfz file (from `lf compress`).
     light_field: PathBuf,
     #[command(flatten)]
     camera: CameraArgs,
@@ -199,7 +252,7 @@ struct ViewArgs {
 #[command(after_help = "Example: a stack of 8 images focused from 1.6 to 2.9 scene units:\n  \
 lf refocus cornell.lf --camera data/cornell-box.camera.json --aperture 0.1 --focus-sweep 1.6:2.9:8 -o stack/")]
 struct RefocusArgs {
-    /// Light field directory (from `lf build-slabs`).
+    /// Light field: a directory (from `lf build-slabs`) or a .lfz file (from `lf compress`).
     light_field: PathBuf,
     #[command(flatten)]
     camera: CameraArgs,
@@ -462,7 +515,45 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
     Ok(())
 }
 
+fn info_lfz(a: &InfoArgs) -> Result<()> {
+    let i = CompressedLightField::info(&a.light_field)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&i)?);
+        return Ok(());
+    }
+    let hb = lf_core::human_bytes;
+    println!("light field   {}", a.light_field.display());
+    println!("format        lf-vq version {} (vector-quantised)", i.version);
+    println!("scene         {}", i.scene);
+    println!("st × uv       {}² × {}²", i.st, i.uv);
+    println!("slabs         {}", i.slabs.join(" "));
+    println!("tile          {}", i.tile);
+    println!("codebook      {} codewords", i.codebook_size);
+    println!("depth         {}", if i.depth { "16-bit" } else { "none" });
+    println!("on disk       {}", hb(i.file_bytes));
+    println!("in memory     {}", hb(i.memory_bytes));
+    println!(
+        "raw RGB24     {} ({:.1}:1 compression)",
+        hb(i.raw_rgb24_bytes),
+        i.ratio_rgb24
+    );
+    if let Some(q) = &i.quality {
+        println!("distortion    {:.2} dB PSNR of the samples", q.psnr_db);
+        println!(
+            "training      {} tiles, {:.1} s; encoding {:.1} s{}",
+            q.train_vectors,
+            q.train_seconds,
+            q.encode_seconds,
+            if q.padded { "; edge tiles padded" } else { "" }
+        );
+    }
+    Ok(())
+}
+
 fn info(a: &InfoArgs) -> Result<()> {
+    if CompressedLightField::is_lfz(&a.light_field) {
+        return info_lfz(a);
+    }
     let i = LightField::info(&a.light_field)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&i)?);
@@ -511,12 +602,13 @@ fn check_output_tree(dir: &Path, force: bool) -> Result<()> {
     check_output_dir(dir)
 }
 
-fn load_light_field(path: &Path) -> Result<LightField> {
-    Ok(LightField::load(path)?)
+/// A light field in either form: a raw directory or a compressed `.lfz`.
+fn load_light_field(path: &Path) -> Result<AnyLightField> {
+    Ok(AnyLightField::open(path)?)
 }
 
 /// The filter asked for, or the best one the light field offers.
-fn choose_filter(ctx: &Ctx, field: &LightField, asked: Option<Interp>, path: &Path) -> Result<Filter> {
+fn choose_filter(ctx: &Ctx, field: &AnyLightField, asked: Option<Interp>, path: &Path) -> Result<Filter> {
     match asked {
         Some(Interp::Depth) if !field.has_depth() => bail!(
             "{} carries no depth (Z) channel, so --interp depth is not available; use --interp quadrilinear or nearest",
@@ -534,13 +626,84 @@ fn choose_filter(ctx: &Ctx, field: &LightField, asked: Option<Interp>, path: &Pa
     }
 }
 
-fn warn_inside(field: &LightField, eye: glam::Vec3) {
+fn warn_inside(field: &AnyLightField, eye: glam::Vec3) {
     if !field.represents_viewpoint(eye) {
+        let b = field.bounds();
         warn(format!(
             "the camera eye {} is inside the scene's box {:?}..{:?}: a light field only represents views from outside the scene's convex hull, so this view is not valid",
-            eye, field.bounds.min, field.bounds.max
+            eye, b.min, b.max
         ));
     }
+}
+
+fn compress(ctx: &Ctx, a: &CompressArgs) -> Result<()> {
+    if CompressedLightField::is_lfz(&a.light_field) {
+        bail!(
+            "{} is already compressed (.lfz); compress the raw light field it came from, or `lf decompress` it first",
+            a.light_field.display()
+        );
+    }
+    if a.output.is_dir() {
+        bail!("cannot write {}: it is a directory", a.output.display());
+    }
+    check_output_dir(&a.output)?;
+    let params = lf_vq::VqParams {
+        codebook: a.codebook,
+        tile: a.tile,
+        train: a.train,
+        seed: a.seed,
+        iterations: a.iterations,
+        tolerance: a.tolerance,
+        keep_depth: !a.no_depth,
+    };
+    let field = LightField::load(&a.light_field)?;
+    lf_vq::validate(&field, &params)?;
+    let scene = LightField::read_manifest(&a.light_field)?.scene;
+    let grid = lf_vq::TileGrid::new(a.tile, field.params.st, field.params.uv);
+    if !grid.divides() {
+        warn(format!(
+            "tile {} does not divide st {} × uv {}: edge tiles are padded by repeating their last sample",
+            a.tile.name(),
+            field.params.st,
+            field.params.uv
+        ));
+    }
+    ctx.note(format!(
+        "compressing {} slab(s): {} tiles of {} into {} codewords (training on {})",
+        field.slabs.len(),
+        grid.len() * field.slabs.len(),
+        a.tile.name(),
+        a.codebook,
+        a.train.min(grid.len() * field.slabs.len())
+    ));
+    let (mut vq, stats) = lf_vq::compress(&field, &params, &Bar::new(ctx.quiet))?;
+    drop(field);
+    vq.scene = scene;
+    let bytes = vq
+        .save(&a.output)
+        .with_context(|| format!("writing {}", a.output.display()))?;
+    ctx.note(format!(
+        "trained in {:.1} s, encoded in {:.1} s; {} -> {} ({:.1}:1 against raw 24-bit RGB), samples at {:.2} dB PSNR -> {}",
+        stats.train_seconds,
+        stats.encode_seconds,
+        lf_core::human_bytes(stats.raw_rgb24_bytes),
+        lf_core::human_bytes(bytes),
+        stats.raw_rgb24_bytes as f64 / bytes as f64,
+        stats.psnr_db,
+        a.output.display()
+    ));
+    Ok(())
+}
+
+fn decompress(ctx: &Ctx, a: &DecompressArgs) -> Result<()> {
+    check_output_dir(&a.output)?;
+    let vq = CompressedLightField::load(&a.compressed)?;
+    let field = vq.decompress();
+    field
+        .save(&a.output, &vq.scene)
+        .with_context(|| format!("writing {}", a.output.display()))?;
+    ctx.note(format!("decompressed -> {}", a.output.display()));
+    Ok(())
 }
 
 fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
@@ -692,6 +855,8 @@ fn main() -> ExitCode {
         Command::Info(a) => info(a),
         Command::View(a) => view(&ctx, a),
         Command::Refocus(a) => refocus(&ctx, a),
+        Command::Compress(a) => compress(&ctx, a),
+        Command::Decompress(a) => decompress(&ctx, a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -29,15 +29,18 @@ where
     F: FnOnce(&mut BufWriter<&mut std::fs::File>) -> Result<(), String>,
 {
     let dir = parent_dir(path);
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".lf-partial-")
-        .tempfile_in(&dir)
-        .map_err(|e| {
-            write_err(
-                path,
-                format!("cannot create a temporary file in {}: {e}", dir.display()),
-            )
-        })?;
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".lf-partial-");
+    // Outputs get the usual permissions (0666 less the umask), not the
+    // owner-only ones temporary files are created with.
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+    let mut tmp = builder.tempfile_in(&dir).map_err(|e| {
+        write_err(
+            path,
+            format!("cannot create a temporary file in {}: {e}", dir.display()),
+        )
+    })?;
     {
         let mut w = BufWriter::new(tmp.as_file_mut());
         fill(&mut w).map_err(|e| write_err(path, e))?;
@@ -63,15 +66,16 @@ where
             "exists and is not a directory; remove it or choose another name",
         ));
     }
-    let tmp = tempfile::Builder::new()
-        .prefix(".lf-partial-")
-        .tempdir_in(&dir)
-        .map_err(|e| {
-            write_err(
-                path,
-                format!("cannot create a temporary directory in {}: {e}", dir.display()),
-            )
-        })?;
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".lf-partial-");
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o777));
+    let tmp = builder.tempdir_in(&dir).map_err(|e| {
+        write_err(
+            path,
+            format!("cannot create a temporary directory in {}: {e}", dir.display()),
+        )
+    })?;
     fill(tmp.path())?;
     let tmp_path = tmp.keep();
     let old = if path.exists() {
@@ -112,6 +116,24 @@ mod tests {
         assert_eq!(std::fs::read(&p).unwrap(), b"old");
         let leftovers = std::fs::read_dir(dir.path()).unwrap().count();
         assert_eq!(leftovers, 1, "temporary file left behind");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn outputs_get_ordinary_permissions() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let (f, d) = (dir.path().join("f"), dir.path().join("d"));
+        write_atomic(&f, |w| w.write_all(b"x").map_err(|e| e.to_string())).unwrap();
+        write_dir_atomic(&d, |_| Ok(())).unwrap();
+        // The same modes as a file and a directory created plainly (0666
+        // and 0777 less the umask).
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        let (pf, pd) = (dir.path().join("plain-f"), dir.path().join("plain-d"));
+        std::fs::File::create(&pf).unwrap();
+        std::fs::create_dir(&pd).unwrap();
+        assert_eq!(mode(&f), mode(&pf));
+        assert_eq!(mode(&d), mode(&pd));
     }
 
     #[test]

@@ -7,7 +7,7 @@ use lf_scene::Bounds;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{SlabGeometry, SlabId};
-use crate::{LightField, LightSlab, SlabError, SlabParams};
+use crate::{LightField, LightSlab, SlabError, SlabParams, SlabSamples};
 use lf_trace::TraceParams;
 
 /// The `format` field of every manifest.
@@ -132,7 +132,7 @@ fn file_name(id: SlabId) -> String {
 /// Rounds to the precision the files keep (half float), so that a light
 /// field in memory equals the same light field read back from disk.
 #[inline]
-pub(crate) fn to_half_precision(x: f32) -> f32 {
+pub fn to_half_precision(x: f32) -> f32 {
     f16::from_f32(x).to_f32()
 }
 

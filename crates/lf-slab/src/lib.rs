@@ -45,8 +45,10 @@ pub use build::{
 pub use geometry::{
     padded_box, GridCoords, SlabGeometry, SlabId, BLEND_SLOPE, BOX_PADDING, DEPTH_TOLERANCE, ST_DISTANCE,
 };
-pub use io::{slab_file, LightFieldInfo, Manifest, SlabEntry, FORMAT_NAME, FORMAT_VERSION, MANIFEST};
-pub use slab::{LightField, LightSlab, SlabRay};
+pub use io::{
+    slab_file, to_half_precision, LightFieldInfo, Manifest, SlabEntry, FORMAT_NAME, FORMAT_VERSION, MANIFEST,
+};
+pub use slab::{blend_aperture, blend_radiance, LightField, LightSlab, SlabRay, SlabSamples};
 
 use std::path::PathBuf;
 

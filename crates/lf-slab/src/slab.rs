@@ -140,29 +140,61 @@ impl Local {
     }
 }
 
-impl LightSlab {
-    /// Whether the slab carries per-sample depth (`Z`).
-    #[inline]
-    pub fn has_depth(&self) -> bool {
-        !self.depth.is_empty()
-    }
+/// Read access to the samples of one light slab, and every reconstruction
+/// filter built on it. [`LightSlab`] (samples in memory) implements it, and
+/// so does a vector-quantised slab (samples decoded from a codebook on
+/// demand): both run the same reconstruction code, so their views agree bit
+/// for bit wherever their samples do.
+pub trait SlabSamples: Sync {
+    /// Placement and resolution.
+    fn geometry(&self) -> &SlabGeometry;
+    /// Whether per-sample depth is present.
+    fn has_depth(&self) -> bool;
+    /// Radiance of sample (i, j, k, l).
+    fn rgb_at(&self, i: u32, j: u32, k: u32, l: u32) -> Rgb;
+    /// Depth of sample (i, j, k, l) from the st plane (infinite where the
+    /// line meets nothing or the slab has no depth).
+    fn depth_at(&self, i: u32, j: u32, k: u32, l: u32) -> f32;
 
+    /// Radiance of the 2×2 uv block (k, l), (k+1, l), (k, l+1), (k+1, l+1)
+    /// of st image (i, j), indices clamped to the grid. Implementations may
+    /// override it with a faster gather.
     #[inline(always)]
-    fn depth_at(&self, index: usize) -> f32 {
-        self.depth.get(index).copied().unwrap_or(f32::INFINITY)
+    fn rgb_block(&self, i: u32, j: u32, k: u32, l: u32) -> [Rgb; 4] {
+        let n = self.geometry().n - 1;
+        let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
+        [
+            self.rgb_at(i, j, k, l),
+            self.rgb_at(i, j, k1, l),
+            self.rgb_at(i, j, k, l1),
+            self.rgb_at(i, j, k1, l1),
+        ]
     }
 
+    /// Depth of the same 2×2 block as [`SlabSamples::rgb_block`].
+    #[inline(always)]
+    fn depth_block(&self, i: u32, j: u32, k: u32, l: u32) -> [f32; 4] {
+        let n = self.geometry().n - 1;
+        let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
+        [
+            self.depth_at(i, j, k, l),
+            self.depth_at(i, j, k1, l),
+            self.depth_at(i, j, k, l1),
+            self.depth_at(i, j, k1, l1),
+        ]
+    }
     /// Whether the line with these coordinates lies inside both rectangles.
     #[inline]
-    pub fn contains(&self, c: &GridCoords) -> bool {
-        let (m, n) = (self.geometry.m as f32 - 0.5, self.geometry.n as f32 - 0.5);
+    fn contains(&self, c: &GridCoords) -> bool {
+        let g = self.geometry();
+        let (m, n) = (g.m as f32 - 0.5, g.n as f32 - 0.5);
         c.s >= -0.5 && c.s <= m && c.t >= -0.5 && c.t <= m && c.u >= -0.5 && c.u <= n && c.v >= -0.5 && c.v <= n
     }
 
     /// The stored sample nearest to the coordinates.
     #[inline]
-    pub fn nearest(&self, c: &GridCoords) -> (u32, u32, u32, u32) {
-        let g = &self.geometry;
+    fn nearest(&self, c: &GridCoords) -> (u32, u32, u32, u32) {
+        let g = self.geometry();
         (
             nearest_index(c.s, g.m),
             nearest_index(c.t, g.m),
@@ -171,42 +203,18 @@ impl LightSlab {
         )
     }
 
-    /// Bilinear (or nearest) radiance of st image (i, j) at continuous uv
-    /// coordinates, accumulated with weight `w`.
-    #[inline(always)]
-    fn sample_uv(&self, i: u32, j: u32, uv: Vec2, nearest: bool, w: f32, sum: &mut Rgb) {
-        let g = &self.geometry;
-        if nearest {
-            let idx = g.index(i, j, nearest_index(uv.x, g.n), nearest_index(uv.y, g.n));
-            *sum += w * Rgb::from_array(self.rgb[idx]);
-            return;
-        }
-        let (k0, fu) = lerp_index(uv.x, g.n);
-        let (l0, fv) = lerp_index(uv.y, g.n);
-        let base = g.index(i, j, k0, l0);
-        let n = g.n as usize;
-        let p = [base, base + 1, base + n, base + n + 1];
-        let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
-        for q in 0..4 {
-            if wq[q] != 0.0 {
-                *sum += (w * wq[q]) * Rgb::from_array(self.rgb[p[q]]);
-            }
-        }
-    }
-
     /// Reconstructed radiance and depth (from the st plane) at the
     /// coordinates: nearest sample, or quadrilinear over the 16 neighbours.
     /// For depth correction, use [`LightSlab::reconstruct_depth_corrected`],
     /// which needs the viewing ray itself; asked for it here, this falls
     /// back to quadrilinear.
     #[inline]
-    pub fn reconstruct(&self, c: &GridCoords, filter: Filter) -> (Rgb, f32) {
-        let g = &self.geometry;
+    fn reconstruct(&self, c: &GridCoords, filter: Filter) -> (Rgb, f32) {
+        let g = self.geometry();
         let (i, j, k, l) = self.nearest(c);
-        let near = g.index(i, j, k, l);
-        let depth = self.depth_at(near);
+        let depth = self.depth_at(i, j, k, l);
         if filter == Filter::Nearest {
-            return (Rgb::from_array(self.rgb[near]), depth);
+            return (self.rgb_at(i, j, k, l), depth);
         }
         let (i0, fs) = lerp_index(c.s, g.m);
         let (j0, ft) = lerp_index(c.t, g.m);
@@ -216,7 +224,7 @@ impl LightSlab {
             for (di, wi) in [(0, 1.0 - fs), (1, fs)] {
                 let w = wi * wj;
                 if w != 0.0 {
-                    self.sample_uv(i0 + di, j0 + dj, uv, false, w, &mut sum);
+                    sample_uv(self, i0 + di, j0 + dj, uv, false, w, &mut sum);
                 }
             }
         }
@@ -234,94 +242,11 @@ impl LightSlab {
     /// point meets a surface there), since the viewing ray stops at the
     /// first real surface. Where none is confirmed, the nearest finite
     /// estimate; where every sample sees nothing, infinity.
-    pub fn surface_on_ray(&self, ray: &Ray, c: &GridCoords) -> Option<f32> {
+    fn surface_on_ray(&self, ray: &Ray, c: &GridCoords) -> Option<f32> {
         if !self.has_depth() {
             return None;
         }
-        self.surface_local(&Local::new(&self.geometry, ray), c)
-    }
-
-    /// The surface estimates of the (up to) four st samples around the
-    /// viewing ray, computed in lockstep so that their dependent chains of
-    /// loads, square roots and divisions overlap. Each sample starts from
-    /// its line through the viewing ray's uv, takes the point of the viewing
-    /// ray at the height (above the uv plane) where that line's stored depth
-    /// puts the surface, and repeats with its line through that point until
-    /// the uv sample no longer changes (a fixed point, reached in one or two
-    /// steps on smooth surfaces). The nearest estimate that its own sample
-    /// confirms (its line through the point meets a surface there, within
-    /// τ) wins, since the viewing ray stops at the first real surface; where
-    /// none is confirmed, the nearest finite estimate; where every sample
-    /// sees nothing, infinity.
-    fn surface_local(&self, loc: &Local, c: &GridCoords) -> Option<f32> {
-        let g = &self.geometry;
-        let (i0, fs) = lerp_index(c.s, g.m);
-        let (j0, ft) = lerp_index(c.t, g.m);
-        let (k0, l0) = (nearest_index(c.u, g.n), nearest_index(c.v, g.n));
-        const RUNNING: u8 = 0;
-        const DONE: u8 = 1;
-        let mut state = [DONE; 4];
-        let mut st = [Vec2::ZERO; 4];
-        let mut image = [0usize; 4];
-        let mut kl = [(k0, l0); 4];
-        let mut t = [f32::INFINITY; 4];
-        let mut sees = [false; 4];
-        for (q, (di, dj)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
-            let w = if di == 0 { 1.0 - fs } else { fs } * if dj == 0 { 1.0 - ft } else { ft };
-            if w != 0.0 {
-                state[q] = RUNNING;
-                image[q] = g.index(i0 + di, j0 + dj, 0, 0);
-                st[q] = loc.st(i0 + di, j0 + dj);
-            }
-        }
-        for step in 0..=SURFACE_REFINEMENTS + 1 {
-            for q in 0..4 {
-                if state[q] != RUNNING {
-                    continue;
-                }
-                let (k, l) = kl[q];
-                let d = self.depth[image[q] + (l * g.n + k) as usize];
-                if step > 0 {
-                    // Does the sample's line through the estimate see it?
-                    let p = loc.o + loc.dir * t[q];
-                    sees[q] = (d - (p - st[q].extend(loc.d)).length()).abs() <= loc.tau;
-                    if sees[q] || step == SURFACE_REFINEMENTS + 1 {
-                        state[q] = DONE;
-                        continue;
-                    }
-                }
-                if !d.is_finite() {
-                    state[q] = DONE;
-                    t[q] = f32::INFINITY;
-                    continue;
-                }
-                // Height of the surface point on the sample's line (k, l):
-                // z = D·(1 − d/L), L the line's length between the planes.
-                let len = ((loc.uv_local(k, l) - st[q]).length_squared() + loc.d * loc.d).sqrt();
-                let (tq, p) = loc.at_height(loc.d * (1.0 - d / len));
-                t[q] = tq;
-                match loc.uv_through(st[q], p) {
-                    Some(uv) => kl[q] = (nearest_index(uv.x, g.n), nearest_index(uv.y, g.n)),
-                    None => state[q] = DONE,
-                }
-            }
-        }
-        let (mut confirmed, mut any) = (f32::INFINITY, f32::INFINITY);
-        for q in 0..4 {
-            if t[q] > 0.0 && t[q].is_finite() {
-                any = any.min(t[q]);
-                if sees[q] {
-                    confirmed = confirmed.min(t[q]);
-                }
-            }
-        }
-        if confirmed.is_finite() {
-            Some(confirmed)
-        } else if any.is_finite() {
-            Some(any)
-        } else {
-            None
-        }
+        surface_local(self, &Local::new(self.geometry(), ray), c)
     }
 
     /// Depth-corrected reconstruction (the lumigraph of Gortler et al.):
@@ -341,18 +266,17 @@ impl LightSlab {
     /// sharp, with no mixing of foreground and background across them.
     /// Returns radiance and the distance along the ray to P (infinite for
     /// none). Without stored depth this is quadrilinear.
-    pub fn reconstruct_depth_corrected(&self, ray: &Ray, c: &GridCoords) -> (Rgb, f32) {
+    fn reconstruct_depth_corrected(&self, ray: &Ray, c: &GridCoords) -> (Rgb, f32) {
         if !self.has_depth() {
             let (l, d) = self.reconstruct(c, Filter::Linear);
             return (l, c.t_st + d);
         }
-        let g = &self.geometry;
+        let g = self.geometry();
         let loc = Local::new(g, ray);
-        let surface = self.surface_local(&loc, c);
+        let surface = surface_local(self, &loc, c);
         let p = surface.map(|t| loc.o + loc.dir * t);
         let (i0, fs) = lerp_index(c.s, g.m);
         let (j0, ft) = lerp_index(c.t, g.m);
-        let n = g.n as usize;
         let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
         let (mut all, mut all_w) = (Rgb::ZERO, 0.0f32);
         let inv_tau = 1.0 / loc.tau;
@@ -373,17 +297,17 @@ impl LightSlab {
                 all_w += w_st;
                 let (k0, fu) = lerp_index(uv.x, g.n);
                 let (l0, fv) = lerp_index(uv.y, g.n);
-                let base = g.index(i, j, k0, l0);
-                let idx = [base, base + 1, base + n, base + n + 1];
+                let rgb = self.rgb_block(i, j, k0, l0);
+                let depth = self.depth_block(i, j, k0, l0);
                 let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
                 for q in 0..4 {
                     let w = w_st * wq[q];
                     if w == 0.0 {
                         continue;
                     }
-                    let l = Rgb::from_array(self.rgb[idx[q]]);
-                    all += w * l;
-                    let d = self.depth[idx[q]];
+                    let radiance = rgb[q];
+                    all += w * radiance;
+                    let d = depth[q];
                     let sees_p = if expected.is_finite() {
                         let x = (d - expected) * inv_tau;
                         (1.0 - x * x).max(0.0)
@@ -393,7 +317,7 @@ impl LightSlab {
                         0.0
                     };
                     if sees_p > 0.0 {
-                        agree += (w * sees_p) * l;
+                        agree += (w * sees_p) * radiance;
                         agree_w += w * sees_p;
                     }
                 }
@@ -423,8 +347,8 @@ impl LightSlab {
     /// grid; each covered sample then costs one uv lookup (bilinear, or
     /// nearest for [`Filter::Nearest`]). Lens rays that leave the slab's st
     /// rectangle are left out. `None` where none is inside.
-    pub fn through_aperture(&self, a: &Aperture, filter: Filter) -> Option<Rgb> {
-        let g = &self.geometry;
+    fn through_aperture(&self, a: &Aperture, filter: Filter) -> Option<Rgb> {
+        let g = self.geometry();
         let st_of = |p: Vec2| {
             let o = a.lens_point(p);
             g.st_coords_of(o, a.focus - o)
@@ -484,11 +408,159 @@ impl LightSlab {
                 let Some(uv) = g.uv_coords_of(st, a.focus - st) else {
                     continue;
                 };
-                self.sample_uv(i, j, uv, nearest, w, &mut sum);
+                sample_uv(self, i, j, uv, nearest, w, &mut sum);
                 wsum += w;
             }
             (wsum > 0.0).then(|| sum / wsum)
         })
+    }
+}
+
+/// Bilinear (or nearest) radiance of st image (i, j) at continuous uv
+/// coordinates, accumulated with weight `w`.
+#[inline(always)]
+fn sample_uv<S: SlabSamples + ?Sized>(s: &S, i: u32, j: u32, uv: Vec2, nearest: bool, w: f32, sum: &mut Rgb) {
+    let g = s.geometry();
+    if nearest {
+        *sum += w * s.rgb_at(i, j, nearest_index(uv.x, g.n), nearest_index(uv.y, g.n));
+        return;
+    }
+    let (k0, fu) = lerp_index(uv.x, g.n);
+    let (l0, fv) = lerp_index(uv.y, g.n);
+    let rgb = s.rgb_block(i, j, k0, l0);
+    let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
+    for q in 0..4 {
+        if wq[q] != 0.0 {
+            *sum += (w * wq[q]) * rgb[q];
+        }
+    }
+}
+
+/// The surface estimates of the (up to) four st samples around the
+/// viewing ray, computed in lockstep so that their dependent chains of
+/// loads, square roots and divisions overlap. Each sample starts from
+/// its line through the viewing ray's uv, takes the point of the viewing
+/// ray at the height (above the uv plane) where that line's stored depth
+/// puts the surface, and repeats with its line through that point until
+/// the uv sample no longer changes (a fixed point, reached in one or two
+/// steps on smooth surfaces). The nearest estimate that its own sample
+/// confirms (its line through the point meets a surface there, within
+/// τ) wins, since the viewing ray stops at the first real surface; where
+/// none is confirmed, the nearest finite estimate; where every sample
+/// sees nothing, infinity.
+fn surface_local<S: SlabSamples + ?Sized>(s: &S, loc: &Local, c: &GridCoords) -> Option<f32> {
+    let g = s.geometry();
+    let (i0, fs) = lerp_index(c.s, g.m);
+    let (j0, ft) = lerp_index(c.t, g.m);
+    let (k0, l0) = (nearest_index(c.u, g.n), nearest_index(c.v, g.n));
+    const RUNNING: u8 = 0;
+    const DONE: u8 = 1;
+    let mut state = [DONE; 4];
+    let mut st = [Vec2::ZERO; 4];
+    let mut node = [(0u32, 0u32); 4];
+    let mut kl = [(k0, l0); 4];
+    let mut t = [f32::INFINITY; 4];
+    let mut sees = [false; 4];
+    for (q, (di, dj)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
+        let w = if di == 0 { 1.0 - fs } else { fs } * if dj == 0 { 1.0 - ft } else { ft };
+        if w != 0.0 {
+            state[q] = RUNNING;
+            node[q] = (i0 + di, j0 + dj);
+            st[q] = loc.st(i0 + di, j0 + dj);
+        }
+    }
+    for step in 0..=SURFACE_REFINEMENTS + 1 {
+        for q in 0..4 {
+            if state[q] != RUNNING {
+                continue;
+            }
+            let (k, l) = kl[q];
+            let d = s.depth_at(node[q].0, node[q].1, k, l);
+            if step > 0 {
+                // Does the sample's line through the estimate see it?
+                let p = loc.o + loc.dir * t[q];
+                sees[q] = (d - (p - st[q].extend(loc.d)).length()).abs() <= loc.tau;
+                if sees[q] || step == SURFACE_REFINEMENTS + 1 {
+                    state[q] = DONE;
+                    continue;
+                }
+            }
+            if !d.is_finite() {
+                state[q] = DONE;
+                t[q] = f32::INFINITY;
+                continue;
+            }
+            // Height of the surface point on the sample's line (k, l):
+            // z = D·(1 − d/L), L the line's length between the planes.
+            let len = ((loc.uv_local(k, l) - st[q]).length_squared() + loc.d * loc.d).sqrt();
+            let (tq, p) = loc.at_height(loc.d * (1.0 - d / len));
+            t[q] = tq;
+            match loc.uv_through(st[q], p) {
+                Some(uv) => kl[q] = (nearest_index(uv.x, g.n), nearest_index(uv.y, g.n)),
+                None => state[q] = DONE,
+            }
+        }
+    }
+    let (mut confirmed, mut any) = (f32::INFINITY, f32::INFINITY);
+    for q in 0..4 {
+        if t[q] > 0.0 && t[q].is_finite() {
+            any = any.min(t[q]);
+            if sees[q] {
+                confirmed = confirmed.min(t[q]);
+            }
+        }
+    }
+    if confirmed.is_finite() {
+        Some(confirmed)
+    } else if any.is_finite() {
+        Some(any)
+    } else {
+        None
+    }
+}
+
+impl LightSlab {
+    /// Flat indices of a clamped 2×2 uv block.
+    #[inline(always)]
+    fn block(&self, i: u32, j: u32, k: u32, l: u32) -> [usize; 4] {
+        let g = &self.geometry;
+        let base = g.index(i, j, k, l);
+        let dk = usize::from(k + 1 < g.n);
+        let dl = if l + 1 < g.n { g.n as usize } else { 0 };
+        [base, base + dk, base + dl, base + dl + dk]
+    }
+}
+
+impl SlabSamples for LightSlab {
+    #[inline(always)]
+    fn rgb_block(&self, i: u32, j: u32, k: u32, l: u32) -> [Rgb; 4] {
+        self.block(i, j, k, l).map(|x| Rgb::from_array(self.rgb[x]))
+    }
+    #[inline(always)]
+    fn depth_block(&self, i: u32, j: u32, k: u32, l: u32) -> [f32; 4] {
+        if self.depth.is_empty() {
+            return [f32::INFINITY; 4];
+        }
+        self.block(i, j, k, l).map(|x| self.depth[x])
+    }
+    #[inline(always)]
+    fn geometry(&self) -> &SlabGeometry {
+        &self.geometry
+    }
+    #[inline(always)]
+    fn has_depth(&self) -> bool {
+        !self.depth.is_empty()
+    }
+    #[inline(always)]
+    fn rgb_at(&self, i: u32, j: u32, k: u32, l: u32) -> Rgb {
+        Rgb::from_array(self.rgb[self.geometry.index(i, j, k, l)])
+    }
+    #[inline(always)]
+    fn depth_at(&self, i: u32, j: u32, k: u32, l: u32) -> f32 {
+        self.depth
+            .get(self.geometry.index(i, j, k, l))
+            .copied()
+            .unwrap_or(f32::INFINITY)
     }
 }
 
@@ -548,36 +620,68 @@ impl LightField {
     }
 }
 
-impl RadianceField for LightField {
-    fn radiance(&self, ray: &Ray, filter: Filter) -> Option<FieldSample> {
-        let mut sum = Rgb::ZERO;
-        let mut wsum = 0.0;
-        let mut best = (0.0f32, f32::INFINITY);
-        for slab in &self.slabs {
-            let w = slab.geometry.weight(ray.dir);
-            if w <= 0.0 {
-                continue;
-            }
-            let Some(c) = slab.geometry.coords(ray) else { continue };
-            if !slab.contains(&c) {
-                continue;
-            }
-            let (l, depth) = if filter == Filter::DepthCorrected {
-                slab.reconstruct_depth_corrected(ray, &c)
-            } else {
-                let (l, d) = slab.reconstruct(&c, filter);
-                (l, c.t_st + d)
-            };
+/// Radiance along `ray` from a set of slabs: each slab that faces the ray and
+/// contains its line reconstructs it with `filter`, and the results are
+/// blended by the slabs' direction weights. The depth returned is that of the
+/// slab with the largest weight. Shared by every light field whatever holds
+/// its samples.
+pub fn blend_radiance<S: SlabSamples>(slabs: &[S], ray: &Ray, filter: Filter) -> Option<FieldSample> {
+    let mut sum = Rgb::ZERO;
+    let mut wsum = 0.0;
+    let mut best = (0.0f32, f32::INFINITY);
+    for slab in slabs {
+        let g = slab.geometry();
+        let w = g.weight(ray.dir);
+        if w <= 0.0 {
+            continue;
+        }
+        let Some(c) = g.coords(ray) else { continue };
+        if !slab.contains(&c) {
+            continue;
+        }
+        let (l, depth) = if filter == Filter::DepthCorrected {
+            slab.reconstruct_depth_corrected(ray, &c)
+        } else {
+            let (l, d) = slab.reconstruct(&c, filter);
+            (l, c.t_st + d)
+        };
+        sum += w * l;
+        wsum += w;
+        if w > best.0 {
+            best = (w, depth);
+        }
+    }
+    (wsum > 0.0).then(|| FieldSample {
+        radiance: sum / wsum,
+        depth: best.1,
+    })
+}
+
+/// The synthetic aperture of [`SlabSamples::through_aperture`] in every slab
+/// that the pixel's central ray weights, blended as views are.
+pub fn blend_aperture<S: SlabSamples>(slabs: &[S], aperture: &Aperture, filter: Filter) -> Option<FieldSample> {
+    let central = aperture.central_ray();
+    let mut sum = Rgb::ZERO;
+    let mut wsum = 0.0;
+    for slab in slabs {
+        let w = slab.geometry().weight(central.dir);
+        if w <= 0.0 {
+            continue;
+        }
+        if let Some(l) = slab.through_aperture(aperture, filter) {
             sum += w * l;
             wsum += w;
-            if w > best.0 {
-                best = (w, depth);
-            }
         }
-        (wsum > 0.0).then(|| FieldSample {
-            radiance: sum / wsum,
-            depth: best.1,
-        })
+    }
+    (wsum > 0.0).then(|| FieldSample {
+        radiance: sum / wsum,
+        depth: blend_radiance(slabs, &central, Filter::Nearest).map_or(f32::INFINITY, |s| s.depth),
+    })
+}
+
+impl RadianceField for LightField {
+    fn radiance(&self, ray: &Ray, filter: Filter) -> Option<FieldSample> {
+        blend_radiance(&self.slabs, ray, filter)
     }
 
     fn supports(&self, filter: Filter) -> bool {
@@ -587,10 +691,9 @@ impl RadianceField for LightField {
         }
     }
 
-    /// The synthetic aperture of [`LightSlab::through_aperture`] in every
-    /// slab that the pixel's central ray weights, blended as views are;
-    /// `lens` is not needed (the st samples are summed exactly) and
-    /// `background` is not used (lens rays outside a slab are left out).
+    /// [`blend_aperture`]: `lens` is not needed (the st samples are summed
+    /// exactly) and `background` is not used (lens rays outside a slab are
+    /// left out).
     fn radiance_through_aperture(
         &self,
         aperture: &Aperture,
@@ -598,25 +701,7 @@ impl RadianceField for LightField {
         _lens: &[Vec2],
         _background: Rgb,
     ) -> Option<FieldSample> {
-        let central = aperture.central_ray();
-        let mut sum = Rgb::ZERO;
-        let mut wsum = 0.0;
-        for slab in &self.slabs {
-            let w = slab.geometry.weight(central.dir);
-            if w <= 0.0 {
-                continue;
-            }
-            if let Some(l) = slab.through_aperture(aperture, filter) {
-                sum += w * l;
-                wsum += w;
-            }
-        }
-        (wsum > 0.0).then(|| FieldSample {
-            radiance: sum / wsum,
-            depth: self
-                .radiance(&central, Filter::Nearest)
-                .map_or(f32::INFINITY, |s| s.depth),
-        })
+        blend_aperture(&self.slabs, aperture, filter)
     }
 }
 

@@ -1,0 +1,488 @@
+//! The `.lfz` container: magic, a JSON header, and zstd-compressed,
+//! checksummed sections (docs/FORMAT.md).
+
+use std::io::Write;
+use std::path::Path;
+
+use lf_scene::Bounds;
+use lf_slab::{SlabGeometry, SlabId, SlabParams};
+use lf_trace::TraceParams;
+use serde::{Deserialize, Serialize};
+
+use crate::field::Quality;
+use crate::{
+    Codebook, CompressedLightField, CompressedSlab, TileGrid, TileShape, VqError, DEPTH_INFINITY, DEPTH_LEVELS,
+    MAX_CODEBOOK,
+};
+
+/// The first 8 bytes of every `.lfz` file.
+pub const LFZ_MAGIC: &[u8; 8] = b"LFZ\0VQ\r\n";
+/// `format` in the header.
+pub const LFZ_FORMAT: &str = "lf-vq";
+/// Version written and the only one read.
+pub const LFZ_VERSION: u32 = 1;
+/// zstd level of every section.
+pub const ZSTD_LEVEL: i32 = 12;
+/// Largest accepted header, bytes.
+const MAX_HEADER: u64 = 1 << 20;
+
+/// Where one section lies in the data that follows the header.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Section {
+    /// Offset from the start of the data, bytes.
+    pub offset: u64,
+    /// Compressed size, bytes.
+    pub bytes: u64,
+    /// Size once decompressed, bytes.
+    pub raw_bytes: u64,
+    /// CRC-32 (IEEE) of the compressed bytes.
+    pub crc32: u32,
+}
+
+/// One slab's sections.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LfzSlab {
+    /// `+x` … `-z`.
+    pub id: String,
+    /// Codeword index per tile, u16 little-endian.
+    pub indices: Section,
+    /// Depth codes per sample (12-bit), u16 little-endian, each stored as
+    /// its wrapping difference from a linear prediction by the two samples
+    /// before it along u (absent: no depth).
+    pub depth: Option<Section>,
+    /// Depth of the largest code.
+    pub depth_max: f32,
+}
+
+/// The JSON header.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LfzHeader {
+    /// Always `lf-vq`.
+    pub format: String,
+    /// [`LFZ_VERSION`].
+    pub version: u32,
+    /// Program that wrote it.
+    pub created_by: String,
+    /// Scene it was built from.
+    pub scene: String,
+    /// st resolution M.
+    pub st: u32,
+    /// uv resolution N.
+    pub uv: u32,
+    /// Paths per sample of the raw light field.
+    pub spp: u32,
+    /// Its seed.
+    pub seed: u64,
+    /// Its path tracer's depth.
+    pub max_depth: u32,
+    /// Its first Russian-roulette bounce.
+    pub rr_depth: u32,
+    /// Padded scene box.
+    pub box_min: [f32; 3],
+    /// Padded scene box.
+    pub box_max: [f32; 3],
+    /// Tile shape.
+    pub tile: TileShape,
+    /// Codewords K.
+    pub codebook_size: usize,
+    /// The training-space map the codebook lives in.
+    pub transform: String,
+    /// The codebook: K × D f32 little-endian, training space.
+    pub codebook: Section,
+    /// Slabs in `+x,-x,+y,-y,+z,-z` order.
+    pub slabs: Vec<LfzSlab>,
+    /// Distortion and timings of the compression.
+    pub quality: Option<Quality>,
+}
+
+/// A serialised compressed light field and the sizes of its parts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Encoded {
+    /// The whole file.
+    pub bytes: Vec<u8>,
+    /// Per slab: compressed index and depth bytes.
+    pub slab_bytes: Vec<u64>,
+    /// Compressed depth bytes, all slabs.
+    pub depth_bytes: u64,
+}
+
+impl Encoded {
+    /// Size of the file.
+    pub fn total_bytes(&self) -> u64 {
+        self.bytes.len() as u64
+    }
+}
+
+/// What `lf info` shows of a `.lfz` file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LfzInfo {
+    /// Format version.
+    pub version: u32,
+    /// Scene.
+    pub scene: String,
+    /// st resolution.
+    pub st: u32,
+    /// uv resolution.
+    pub uv: u32,
+    /// Slabs present.
+    pub slabs: Vec<String>,
+    /// Tile shape, `SxTxUxV`.
+    pub tile: String,
+    /// Codewords.
+    pub codebook_size: usize,
+    /// Whether depth is present.
+    pub depth: bool,
+    /// File size.
+    pub file_bytes: u64,
+    /// The radiance as raw 24-bit RGB.
+    pub raw_rgb24_bytes: u64,
+    /// `raw_rgb24_bytes / file_bytes`.
+    pub ratio_rgb24: f64,
+    /// Memory once loaded (indices, depth codes, codebook).
+    pub memory_bytes: u64,
+    /// Distortion and timings recorded by `lf compress`.
+    pub quality: Option<Quality>,
+}
+
+fn corrupt(path: &Path, message: impl Into<String>) -> VqError {
+    VqError::Corrupt {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+fn zstd_err(e: std::io::Error) -> VqError {
+    VqError::Core(lf_core::CoreError::Write {
+        path: "(in memory)".into(),
+        message: format!("zstd: {e}"),
+    })
+}
+
+/// The linear prediction of a depth code from the two before it along u
+/// (rows of N samples; the first two of a row are predicted by the one
+/// before, or 0). Smooth surfaces leave residuals near zero.
+#[inline]
+fn prediction(codes: &[u16], x: usize, n: usize) -> u16 {
+    match x % n {
+        0 => 0,
+        1 => codes[x - 1],
+        _ => {
+            let (a, b) = (codes[x - 1], codes[x - 2]);
+            if a == DEPTH_INFINITY || b == DEPTH_INFINITY {
+                a
+            } else {
+                (2 * a as i32 - b as i32).clamp(0, DEPTH_LEVELS as i32) as u16
+            }
+        }
+    }
+}
+
+/// Depth codes to residuals against [`prediction`], wrapping.
+pub(crate) fn predict_depth(codes: &[u16], n: usize) -> Vec<u16> {
+    (0..codes.len())
+        .map(|x| codes[x].wrapping_sub(prediction(codes, x, n)))
+        .collect()
+}
+
+/// Residuals back to depth codes.
+pub(crate) fn unpredict_depth(residuals: &[u16], n: usize) -> Vec<u16> {
+    let mut out = Vec::with_capacity(residuals.len());
+    for (x, &r) in residuals.iter().enumerate() {
+        let p = prediction(&out, x, n);
+        out.push(r.wrapping_add(p));
+    }
+    out
+}
+
+fn u16_bytes(v: &[u16]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+impl CompressedLightField {
+    /// Serialises the light field as an `.lfz` file in memory.
+    pub fn to_bytes(&self) -> Result<Encoded, VqError> {
+        let mut data: Vec<u8> = Vec::new();
+        let mut add = |raw: &[u8]| -> Result<Section, VqError> {
+            let packed = zstd::bulk::compress(raw, ZSTD_LEVEL).map_err(zstd_err)?;
+            let s = Section {
+                offset: data.len() as u64,
+                bytes: packed.len() as u64,
+                raw_bytes: raw.len() as u64,
+                crc32: crc32fast::hash(&packed),
+            };
+            data.extend_from_slice(&packed);
+            Ok(s)
+        };
+        let codebook_raw: Vec<u8> = self.codebook.words.iter().flat_map(|x| x.to_le_bytes()).collect();
+        let codebook = add(&codebook_raw)?;
+        let mut slabs = Vec::new();
+        let (mut slab_bytes, mut depth_bytes) = (Vec::new(), 0);
+        for s in &self.slabs {
+            let indices = add(&u16_bytes(&s.indices))?;
+            let depth = if s.depth.is_empty() {
+                None
+            } else {
+                let deltas = predict_depth(&s.depth, s.geometry.n as usize);
+                Some(add(&u16_bytes(&deltas))?)
+            };
+            let db = depth.map_or(0, |d| d.bytes);
+            depth_bytes += db;
+            slab_bytes.push(indices.bytes + db);
+            slabs.push(LfzSlab {
+                id: s.geometry.id.name().to_string(),
+                indices,
+                depth,
+                depth_max: s.depth_max,
+            });
+        }
+        let header = LfzHeader {
+            format: LFZ_FORMAT.into(),
+            version: LFZ_VERSION,
+            created_by: format!("lf-vq {}", env!("CARGO_PKG_VERSION")),
+            scene: self.scene.clone(),
+            st: self.params.st,
+            uv: self.params.uv,
+            spp: self.params.spp,
+            seed: self.params.seed,
+            max_depth: self.params.trace.max_depth,
+            rr_depth: self.params.trace.rr_depth,
+            box_min: self.bounds.min.to_array(),
+            box_max: self.bounds.max.to_array(),
+            tile: self.tile,
+            codebook_size: self.codebook.len(),
+            transform: "x/(1+x)".into(),
+            codebook,
+            slabs,
+            quality: self.quality.clone(),
+        };
+        let json = serde_json::to_vec_pretty(&header).expect("plain data serialises");
+        let mut bytes = Vec::with_capacity(16 + json.len() + data.len());
+        bytes.extend_from_slice(LFZ_MAGIC);
+        bytes.extend_from_slice(&(json.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(&json);
+        bytes.extend_from_slice(&data);
+        Ok(Encoded {
+            bytes,
+            slab_bytes,
+            depth_bytes,
+        })
+    }
+
+    /// Writes the `.lfz` file atomically (beside `path`, renamed into place;
+    /// an existing file is replaced only when the new one is complete).
+    /// Returns its size.
+    pub fn save(&self, path: &Path) -> Result<u64, VqError> {
+        let enc = self.to_bytes()?;
+        lf_core::fsio::write_atomic(path, |w| w.write_all(&enc.bytes).map_err(|e| e.to_string()))?;
+        Ok(enc.total_bytes())
+    }
+
+    fn read_header(bytes: &[u8], path: &Path) -> Result<(LfzHeader, usize), VqError> {
+        if bytes.len() < 16 || &bytes[..8] != LFZ_MAGIC {
+            return Err(corrupt(
+                path,
+                "not a compressed light field (.lfz): the magic bytes are missing",
+            ));
+        }
+        let len = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes"));
+        if len > MAX_HEADER || 16 + len > bytes.len() as u64 {
+            return Err(corrupt(path, "truncated: the header runs past the end of the file"));
+        }
+        let start = 16 + len as usize;
+        let value: serde_json::Value =
+            serde_json::from_slice(&bytes[16..start]).map_err(|e| corrupt(path, format!("header is not JSON: {e}")))?;
+        if value.get("format").and_then(|f| f.as_str()) != Some(LFZ_FORMAT) {
+            return Err(corrupt(path, format!("header `format` is not \"{LFZ_FORMAT}\"")));
+        }
+        match value.get("version").and_then(|v| v.as_u64()) {
+            Some(v) if v == LFZ_VERSION as u64 => {}
+            Some(v) => {
+                return Err(corrupt(
+                    path,
+                    format!("version {v}, but this program reads version {LFZ_VERSION}"),
+                ))
+            }
+            None => return Err(corrupt(path, "header has no version")),
+        }
+        let header: LfzHeader = serde_json::from_value(value).map_err(|e| corrupt(path, format!("header: {e}")))?;
+        Ok((header, start))
+    }
+
+    /// Reads and checks an `.lfz` file: magic, version, header, every
+    /// section's bounds, checksum and decompressed size, and every codeword
+    /// index. Errors name the file and the problem; never a panic.
+    pub fn load(path: &Path) -> Result<CompressedLightField, VqError> {
+        let bytes = std::fs::read(path).map_err(|e| corrupt(path, format!("cannot read: {e}")))?;
+        let (h, start) = Self::read_header(&bytes, path)?;
+        let data = &bytes[start..];
+        let section = |s: &Section, what: &str, expect: u64| -> Result<Vec<u8>, VqError> {
+            let end = s.offset.checked_add(s.bytes).filter(|&e| e <= data.len() as u64);
+            let Some(end) = end else {
+                return Err(corrupt(
+                    path,
+                    format!("truncated: the {what} runs past the end of the file"),
+                ));
+            };
+            let packed = &data[s.offset as usize..end as usize];
+            if crc32fast::hash(packed) != s.crc32 {
+                return Err(corrupt(
+                    path,
+                    format!("checksum mismatch in the {what}: the file is corrupted"),
+                ));
+            }
+            if s.raw_bytes != expect {
+                return Err(corrupt(
+                    path,
+                    format!("the {what} should hold {expect} bytes, the header says {}", s.raw_bytes),
+                ));
+            }
+            let raw = zstd::bulk::decompress(packed, expect as usize)
+                .map_err(|e| corrupt(path, format!("the {what} does not decompress: {e}")))?;
+            if raw.len() as u64 != expect {
+                return Err(corrupt(
+                    path,
+                    format!("the {what} decompresses to {} bytes, not {expect}", raw.len()),
+                ));
+            }
+            Ok(raw)
+        };
+        let params = SlabParams {
+            st: h.st,
+            uv: h.uv,
+            spp: h.spp,
+            seed: h.seed,
+            trace: TraceParams {
+                max_depth: h.max_depth,
+                rr_depth: h.rr_depth,
+            },
+            slabs: h
+                .slabs
+                .iter()
+                .map(|s| SlabId::parse(&s.id).ok_or_else(|| corrupt(path, format!("unknown slab `{}`", s.id))))
+                .collect::<Result<_, _>>()?,
+        };
+        params.validate().map_err(|e| corrupt(path, e.to_string()))?;
+        let tile = TileShape::parse(&h.tile.name()).map_err(|e| corrupt(path, format!("tile: {e}")))?;
+        if h.codebook_size == 0 || h.codebook_size > MAX_CODEBOOK {
+            return Err(corrupt(
+                path,
+                format!("codebook size {} is out of range", h.codebook_size),
+            ));
+        }
+        let dim = tile.dim();
+        // Refuse, before allocating, what the machine cannot hold (a damaged
+        // header could claim any grid size).
+        let per_slab = {
+            let g = TileGrid::new(tile, h.st, h.uv);
+            g.len() as u64 * 2 + (h.st as u64 * h.uv as u64).pow(2) * 2
+        };
+        lf_core::check_memory(
+            per_slab * h.slabs.len() as u64 + (h.codebook_size * dim * 12) as u64,
+            "this compressed light field",
+        )?;
+        let cb = section(&h.codebook, "codebook", (h.codebook_size * dim * 4) as u64)?;
+        let words: Vec<f32> = cb
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")))
+            .collect();
+        if words.iter().any(|w| !w.is_finite()) {
+            return Err(corrupt(path, "the codebook holds a non-finite value"));
+        }
+        let codebook = Codebook { dim, words };
+        let decoded = Self::decode_codebook(&codebook, tile);
+        let (min, max) = (glam::Vec3::from_array(h.box_min), glam::Vec3::from_array(h.box_max));
+        if !(min.is_finite() && max.is_finite() && min.cmplt(max).all()) {
+            return Err(corrupt(path, "the scene box is empty or not finite"));
+        }
+        let bounds = Bounds { min, max };
+        let mut slabs = Vec::new();
+        for (s, &id) in h.slabs.iter().zip(&params.slabs) {
+            let geometry = SlabGeometry::new(id, bounds, h.st, h.uv);
+            let grid = TileGrid::new(tile, h.st, h.uv);
+            let raw = section(&s.indices, &format!("indices of slab {}", s.id), grid.len() as u64 * 2)?;
+            let indices: Vec<u16> = raw.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
+            if let Some(bad) = indices.iter().find(|&&x| x as usize >= h.codebook_size) {
+                return Err(corrupt(
+                    path,
+                    format!(
+                        "slab {}: codeword index {bad} ≥ the codebook size {}",
+                        s.id, h.codebook_size
+                    ),
+                ));
+            }
+            let depth = match &s.depth {
+                None => Vec::new(),
+                Some(d) => {
+                    let raw = section(
+                        d,
+                        &format!("depth of slab {}", s.id),
+                        geometry.sample_count() as u64 * 2,
+                    )?;
+                    let residuals: Vec<u16> = raw.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
+                    let out = unpredict_depth(&residuals, h.uv as usize);
+                    if out.iter().any(|&c| c > DEPTH_INFINITY) {
+                        return Err(corrupt(path, format!("slab {}: a depth code is out of range", s.id)));
+                    }
+                    if !(s.depth_max.is_finite() && s.depth_max > 0.0) {
+                        return Err(corrupt(
+                            path,
+                            format!("slab {}: depth_max {} is not positive", s.id, s.depth_max),
+                        ));
+                    }
+                    out
+                }
+            };
+            slabs.push(CompressedSlab::new(
+                geometry,
+                grid,
+                indices,
+                depth,
+                s.depth_max,
+                decoded.clone(),
+            ));
+        }
+        Ok(CompressedLightField {
+            params,
+            bounds,
+            tile,
+            codebook,
+            slabs,
+            scene: h.scene,
+            quality: h.quality,
+        })
+    }
+
+    /// The header and sizes of an `.lfz` file, for `lf info`.
+    pub fn info(path: &Path) -> Result<LfzInfo, VqError> {
+        let f = Self::load(path)?;
+        let file_bytes = std::fs::metadata(path).map_err(|e| corrupt(path, e.to_string()))?.len();
+        let raw: u64 = f.slabs.iter().map(|s| 3 * s.geometry.sample_count() as u64).sum();
+        Ok(LfzInfo {
+            version: LFZ_VERSION,
+            scene: f.scene.clone(),
+            st: f.params.st,
+            uv: f.params.uv,
+            slabs: f.params.slabs.iter().map(|s| s.name().to_string()).collect(),
+            tile: f.tile.name(),
+            codebook_size: f.codebook.len(),
+            depth: f.has_depth(),
+            file_bytes,
+            raw_rgb24_bytes: raw,
+            ratio_rgb24: raw as f64 / file_bytes.max(1) as f64,
+            memory_bytes: f.memory_bytes(),
+            quality: f.quality.clone(),
+        })
+    }
+
+    /// Whether `path` is an `.lfz` file (by its magic bytes).
+    pub fn is_lfz(path: &Path) -> bool {
+        use std::io::Read;
+        let mut magic = [0u8; 8];
+        std::fs::File::open(path)
+            .and_then(|mut f| f.read_exact(&mut magic))
+            .is_ok_and(|_| &magic == LFZ_MAGIC)
+    }
+}

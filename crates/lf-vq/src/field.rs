@@ -1,0 +1,262 @@
+//! The compressed light field in memory: codeword indices per tile, the
+//! decoded codebook, 16-bit depth, and reconstruction straight from them.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use glam::Vec2;
+use lf_core::{Aperture, FieldSample, Filter, RadianceField, Ray, Rgb};
+use lf_scene::Bounds;
+use lf_slab::{blend_aperture, blend_radiance, LightField, LightSlab, SlabGeometry, SlabParams, SlabSamples};
+use serde::{Deserialize, Serialize};
+
+use crate::{decode_value, Codebook, TileGrid, TileShape, VqError, DEPTH_INFINITY, DEPTH_LEVELS};
+
+/// One slab of a compressed light field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompressedSlab {
+    /// Placement and resolution.
+    pub geometry: SlabGeometry,
+    /// Its tiling.
+    pub grid: TileGrid,
+    /// Codeword index of every tile, in [`TileGrid::locate`] order.
+    pub indices: Vec<u16>,
+    /// Quantised depth of every sample in [`SlabGeometry::index`] order
+    /// (empty: no depth); [`DEPTH_INFINITY`] is infinity.
+    pub depth: Vec<u16>,
+    /// Depth of code [`DEPTH_LEVELS`].
+    pub depth_max: f32,
+    /// Decoded codewords: radiance of each sample of each codeword.
+    words: Arc<Vec<Rgb>>,
+}
+
+impl CompressedSlab {
+    /// Assembles a slab from its parts; `words` holds the decoded codebook
+    /// (K × samples per tile).
+    pub fn new(
+        geometry: SlabGeometry,
+        grid: TileGrid,
+        indices: Vec<u16>,
+        depth: Vec<u16>,
+        depth_max: f32,
+        words: Arc<Vec<Rgb>>,
+    ) -> CompressedSlab {
+        assert_eq!(indices.len(), grid.len(), "one index per tile");
+        CompressedSlab {
+            geometry,
+            grid,
+            indices,
+            depth,
+            depth_max,
+            words,
+        }
+    }
+}
+
+impl SlabSamples for CompressedSlab {
+    #[inline(always)]
+    fn geometry(&self) -> &SlabGeometry {
+        &self.geometry
+    }
+    #[inline(always)]
+    fn has_depth(&self) -> bool {
+        !self.depth.is_empty()
+    }
+    #[inline(always)]
+    fn rgb_at(&self, i: u32, j: u32, k: u32, l: u32) -> Rgb {
+        let (tile, offset) = self.grid.locate(i, j, k, l);
+        self.words[self.indices[tile] as usize * self.grid.shape.samples() + offset]
+    }
+    #[inline(always)]
+    fn depth_at(&self, i: u32, j: u32, k: u32, l: u32) -> f32 {
+        match self.depth.get(self.geometry.index(i, j, k, l)) {
+            None | Some(&DEPTH_INFINITY) => f32::INFINITY,
+            Some(&q) => q as f32 * (self.depth_max / DEPTH_LEVELS as f32),
+        }
+    }
+}
+
+/// What compression recorded about itself (kept in the file).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Quality {
+    /// PSNR (dB) of the decoded samples against the originals, radiance
+    /// clamped to [0, 1].
+    pub psnr_db: f64,
+    /// Training vectors used.
+    pub train_vectors: usize,
+    /// Seconds of training.
+    pub train_seconds: f64,
+    /// Seconds of encoding.
+    pub encode_seconds: f64,
+    /// Whether edge tiles were padded.
+    pub padded: bool,
+}
+
+/// A vector-quantised light field: a [`RadianceField`] rendered straight
+/// from codeword indices (decoding is a table lookup in the reconstruction
+/// loop), with the same filters as the raw light field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompressedLightField {
+    /// The raw light field's build parameters.
+    pub params: SlabParams,
+    /// The padded scene box.
+    pub bounds: Bounds,
+    /// Tile shape.
+    pub tile: TileShape,
+    /// The codebook in the training space.
+    pub codebook: Codebook,
+    /// Slabs, in [`lf_slab::SlabId::ALL`] order.
+    pub slabs: Vec<CompressedSlab>,
+    /// Scene it was built from.
+    pub scene: String,
+    /// Distortion and timings of the compression, where known.
+    pub quality: Option<Quality>,
+}
+
+impl CompressedLightField {
+    /// Decodes a codebook into radiance per sample per codeword, at the
+    /// precision raw light fields keep.
+    pub fn decode_codebook(codebook: &Codebook, tile: TileShape) -> Arc<Vec<Rgb>> {
+        let words = codebook
+            .words
+            .chunks_exact(3)
+            .map(|c| Rgb::new(decode_value(c[0]), decode_value(c[1]), decode_value(c[2])))
+            .collect::<Vec<_>>();
+        debug_assert_eq!(words.len(), codebook.len() * tile.samples());
+        Arc::new(words)
+    }
+
+    /// Whether every slab carries depth.
+    pub fn has_depth(&self) -> bool {
+        !self.slabs.is_empty() && self.slabs.iter().all(SlabSamples::has_depth)
+    }
+
+    /// Bytes held in memory: indices, depth codes and decoded codebook.
+    pub fn memory_bytes(&self) -> u64 {
+        let per_slab: u64 = self
+            .slabs
+            .iter()
+            .map(|s| (s.indices.len() * 2 + s.depth.len() * 2) as u64)
+            .sum();
+        per_slab + (self.codebook.words.len() * 4 * 2) as u64
+    }
+
+    /// Whether a camera at `eye` sees valid radiance (outside the box).
+    pub fn represents_viewpoint(&self, eye: glam::Vec3) -> bool {
+        !self.bounds.contains(eye)
+    }
+
+    /// The raw light field these indices decode to.
+    pub fn decompress(&self) -> LightField {
+        let slabs = self
+            .slabs
+            .iter()
+            .map(|s| {
+                let g = s.geometry;
+                let mut rgb = vec![[0.0f32; 3]; g.sample_count()];
+                let mut depth = vec![0.0f32; if s.has_depth() { g.sample_count() } else { 0 }];
+                for j in 0..g.m {
+                    for i in 0..g.m {
+                        for l in 0..g.n {
+                            for k in 0..g.n {
+                                let idx = g.index(i, j, k, l);
+                                rgb[idx] = s.rgb_at(i, j, k, l).to_array();
+                                if let Some(d) = depth.get_mut(idx) {
+                                    *d = s.depth_at(i, j, k, l);
+                                }
+                            }
+                        }
+                    }
+                }
+                LightSlab {
+                    geometry: g,
+                    rgb,
+                    depth,
+                }
+            })
+            .collect();
+        LightField {
+            params: self.params.clone(),
+            bounds: self.bounds,
+            slabs,
+        }
+    }
+}
+
+impl RadianceField for CompressedLightField {
+    fn radiance(&self, ray: &Ray, filter: Filter) -> Option<FieldSample> {
+        blend_radiance(&self.slabs, ray, filter)
+    }
+
+    fn supports(&self, filter: Filter) -> bool {
+        filter != Filter::DepthCorrected || self.has_depth()
+    }
+
+    fn radiance_through_aperture(&self, a: &Aperture, filter: Filter, _lens: &[Vec2], _bg: Rgb) -> Option<FieldSample> {
+        blend_aperture(&self.slabs, a, filter)
+    }
+}
+
+/// A light field in either form, as every reader of light fields takes it:
+/// a raw `lf-slabs` directory or a compressed `.lfz` file.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnyLightField {
+    /// A raw light field.
+    Raw(LightField),
+    /// A vector-quantised one.
+    Compressed(CompressedLightField),
+}
+
+impl AnyLightField {
+    /// Opens `path`: a file is read as `.lfz`, a directory as raw slabs.
+    pub fn open(path: &Path) -> Result<AnyLightField, VqError> {
+        if path.is_file() {
+            Ok(AnyLightField::Compressed(CompressedLightField::load(path)?))
+        } else {
+            Ok(AnyLightField::Raw(LightField::load(path)?))
+        }
+    }
+
+    /// Whether depth-corrected reconstruction is available.
+    pub fn has_depth(&self) -> bool {
+        match self {
+            AnyLightField::Raw(f) => f.has_depth(),
+            AnyLightField::Compressed(f) => f.has_depth(),
+        }
+    }
+
+    /// The padded scene box.
+    pub fn bounds(&self) -> Bounds {
+        match self {
+            AnyLightField::Raw(f) => f.bounds,
+            AnyLightField::Compressed(f) => f.bounds,
+        }
+    }
+
+    /// Whether a camera at `eye` sees valid radiance.
+    pub fn represents_viewpoint(&self, eye: glam::Vec3) -> bool {
+        !self.bounds().contains(eye)
+    }
+}
+
+impl RadianceField for AnyLightField {
+    fn radiance(&self, ray: &Ray, filter: Filter) -> Option<FieldSample> {
+        match self {
+            AnyLightField::Raw(f) => f.radiance(ray, filter),
+            AnyLightField::Compressed(f) => f.radiance(ray, filter),
+        }
+    }
+    fn supports(&self, filter: Filter) -> bool {
+        match self {
+            AnyLightField::Raw(f) => f.supports(filter),
+            AnyLightField::Compressed(f) => f.supports(filter),
+        }
+    }
+    fn radiance_through_aperture(&self, a: &Aperture, filter: Filter, lens: &[Vec2], bg: Rgb) -> Option<FieldSample> {
+        match self {
+            AnyLightField::Raw(f) => f.radiance_through_aperture(a, filter, lens, bg),
+            AnyLightField::Compressed(f) => f.radiance_through_aperture(a, filter, lens, bg),
+        }
+    }
+}

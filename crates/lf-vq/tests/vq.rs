@@ -1,0 +1,232 @@
+//! Compression round trips, determinism, and damaged files.
+
+use glam::Vec3;
+use lf_core::{render_field, Camera, CameraSpec, Filter, NoProgress, Rng, ViewOptions};
+use lf_scene::{Bounds, Scene};
+use lf_slab::{build_light_field, padded_box, LightField, LightSlab, SlabGeometry, SlabId, SlabParams};
+use lf_vq::{compress, CompressedLightField, TileGrid, TileShape, VqError, VqParams};
+
+/// A slab of M = 4, N = 8 whose 2×2×2×2 tiles are each one of `patterns`
+/// distinct random tiles (values exactly representable in half floats).
+fn patterned(patterns: usize, seed: u64) -> LightField {
+    let bounds = padded_box(Bounds {
+        min: Vec3::splat(-1.0),
+        max: Vec3::splat(1.0),
+    });
+    let g = SlabGeometry::new(SlabId::ALL[4], bounds, 4, 8);
+    let grid = TileGrid::new(TileShape::default(), 4, 8);
+    let mut rng = Rng::new(seed, 0, 0);
+    let pats: Vec<Vec<[f32; 3]>> = (0..patterns)
+        .map(|_| {
+            (0..16)
+                .map(|_| [0, 1, 2].map(|_| (rng.next_u32() % 64) as f32 / 16.0))
+                .collect()
+        })
+        .collect();
+    let mut rgb = vec![[0.0; 3]; g.sample_count()];
+    let mut depth = vec![0.0; g.sample_count()];
+    for t in 0..grid.len() {
+        let p = &pats[(t * 7 + t / 3) % patterns];
+        for (n, (i, j, k, l)) in grid.samples_of(t).enumerate() {
+            rgb[g.index(i, j, k, l)] = p[n];
+            depth[g.index(i, j, k, l)] = if n % 5 == 0 {
+                f32::INFINITY
+            } else {
+                2.0 + 0.01 * n as f32
+            };
+        }
+    }
+    LightField {
+        params: SlabParams {
+            st: 4,
+            uv: 8,
+            slabs: vec![SlabId::ALL[4]],
+            ..SlabParams::default()
+        },
+        bounds,
+        slabs: vec![LightSlab {
+            geometry: g,
+            rgb,
+            depth,
+        }],
+    }
+}
+
+fn params(k: usize) -> VqParams {
+    VqParams {
+        codebook: k,
+        train: 4096,
+        ..VqParams::default()
+    }
+}
+
+#[test]
+fn tiles_that_are_codewords_are_lossless() {
+    let field = patterned(7, 3);
+    let (vq, stats) = compress(&field, &params(7), &NoProgress).unwrap();
+    let back = vq.decompress();
+    assert_eq!(back.slabs[0].rgb, field.slabs[0].rgb, "radiance");
+    assert_eq!(stats.psnr_db, 999.0);
+    // Depth is quantised to 12 bits: within d_max/8188, infinities kept.
+    for (a, b) in back.slabs[0].depth.iter().zip(&field.slabs[0].depth) {
+        assert!(a == b || (a - b).abs() <= 2.16 / 8188.0 + 1e-6, "{a} vs {b}");
+    }
+    // Fewer codewords than distinct tiles is lossy.
+    let (vq, stats) = compress(&field, &params(4), &NoProgress).unwrap();
+    assert_ne!(vq.decompress().slabs[0].rgb, field.slabs[0].rgb);
+    assert!(stats.psnr_db < 999.0);
+}
+
+fn cornell(st: u32, uv: u32) -> LightField {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/cornell-box.obj");
+    let scene = Scene::load(&root).unwrap();
+    let p = SlabParams {
+        st,
+        uv,
+        spp: 1,
+        slabs: vec![SlabId::parse("+z").unwrap()],
+        ..SlabParams::default()
+    };
+    build_light_field(&scene, &p, &NoProgress).unwrap().0
+}
+
+#[test]
+fn compressed_views_equal_decompressed_views_bit_for_bit() {
+    let field = cornell(6, 32);
+    let (vq, _) = compress(&field, &params(64), &NoProgress).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.lfz");
+    vq.save(&path).unwrap();
+    let loaded = CompressedLightField::load(&path).unwrap();
+    assert_eq!(loaded.slabs, vq.slabs);
+    let raw = loaded.decompress();
+    let spec = CameraSpec {
+        eye: Some([0.1, 0.05, 2.3]),
+        target: Some([0.0, 0.0, 0.0]),
+        width: Some(40),
+        height: Some(40),
+        ..CameraSpec::default()
+    };
+    for (aperture, filter) in [
+        (None, Filter::Nearest),
+        (None, Filter::Linear),
+        (None, Filter::DepthCorrected),
+        (Some(0.2), Filter::Linear),
+    ] {
+        let cam = Camera::new(
+            &CameraSpec {
+                aperture,
+                ..spec.clone()
+            }
+            .resolve()
+            .unwrap(),
+        );
+        let opts = ViewOptions {
+            filter,
+            ..ViewOptions::default()
+        };
+        assert_eq!(
+            render_field(&loaded, &cam, &opts),
+            render_field(&raw, &cam, &opts),
+            "{filter:?} {aperture:?}"
+        );
+    }
+    // And the decompressed field survives the raw format unchanged.
+    let lf = dir.path().join("d.lf");
+    raw.save(&lf, "cornell").unwrap();
+    assert_eq!(LightField::load(&lf).unwrap(), raw);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_file_at_any_thread_count() {
+    let field = cornell(4, 16);
+    let run = |threads: usize, seed: u64| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let p = VqParams { seed, ..params(32) };
+        pool.install(|| compress(&field, &p, &NoProgress).unwrap().0.to_bytes().unwrap().bytes)
+    };
+    let one = run(1, 5);
+    // Timings differ between runs; everything else is the same.
+    let strip = |b: &[u8]| {
+        let n = u64::from_le_bytes(b[8..16].try_into().unwrap()) as usize;
+        let mut h: serde_json::Value = serde_json::from_slice(&b[16..16 + n]).unwrap();
+        h["quality"]["train_seconds"] = 0.into();
+        h["quality"]["encode_seconds"] = 0.into();
+        (h, b[16 + n..].to_vec())
+    };
+    assert_eq!(strip(&one), strip(&run(2, 5)));
+    assert_ne!(
+        strip(&one).1,
+        strip(&run(1, 6)).1,
+        "another seed trains another codebook"
+    );
+}
+
+#[test]
+fn damaged_files_and_bad_parameters_are_errors() {
+    let field = cornell(4, 16);
+    let (vq, _) = compress(&field, &params(16), &NoProgress).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.lfz");
+    vq.save(&path).unwrap();
+    let good = std::fs::read(&path).unwrap();
+    let expect = |bytes: &[u8], want: &str| {
+        std::fs::write(&path, bytes).unwrap();
+        let e = CompressedLightField::load(&path).unwrap_err().to_string();
+        assert!(e.contains(want) && e.contains("c.lfz"), "wanted `{want}`: {e}");
+    };
+    expect(&good[..good.len() - 10], "truncated");
+    expect(&good[..12], "magic");
+    let mut flipped = good.clone();
+    let last = flipped.len() - 100;
+    flipped[last] ^= 0x40;
+    expect(&flipped, "checksum");
+    let key = b"\"version\": 1";
+    let at = good.windows(key.len()).position(|w| w == key).unwrap();
+    let mut b = good.clone();
+    b[at + key.len() - 1] = b'2';
+    expect(&b, "version 2");
+    expect(b"not a light field at all", "magic");
+
+    // Parameters.
+    let e = compress(&field, &params(100_000), &NoProgress).unwrap_err();
+    assert!(matches!(e, VqError::Param { name: "codebook", .. }), "{e}");
+    let tiles = TileGrid::new(TileShape::default(), 4, 16).len();
+    let e = compress(
+        &field,
+        &VqParams {
+            train: 100_000,
+            ..params(tiles + 1)
+        },
+        &NoProgress,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("only") && e.contains(&tiles.to_string()), "{e}");
+    // A tile shape that does not divide the grid pads, and says so.
+    let odd = VqParams {
+        tile: TileShape::parse("3x3x3x3").unwrap(),
+        ..params(8)
+    };
+    let (vq, stats) = compress(&field, &odd, &NoProgress).unwrap();
+    assert!(stats.padded);
+    assert_eq!(vq.decompress().slabs[0].rgb.len(), field.slabs[0].rgb.len());
+    assert!(TileShape::parse("2x2x2").is_err() && TileShape::parse("0x2x2x2").is_err());
+}
+
+#[test]
+fn dropping_depth_shrinks_the_file_and_disables_depth_correction() {
+    let field = cornell(4, 32);
+    let (with, _) = compress(&field, &params(32), &NoProgress).unwrap();
+    let (without, _) = compress(
+        &field,
+        &VqParams {
+            keep_depth: false,
+            ..params(32)
+        },
+        &NoProgress,
+    )
+    .unwrap();
+    assert!(with.has_depth() && !without.has_depth());
+    assert!(without.to_bytes().unwrap().total_bytes() < with.to_bytes().unwrap().total_bytes());
+}
