@@ -25,8 +25,9 @@ use lf_vq::{AnyLightField, CompressedLightField};
 Typical use on the bundled Cornell box:\n  \
 lf build-slabs data/cornell-box.obj -o cornell.lf\n  \
 lf view cornell.lf --camera data/cornell-box.camera.json -o view.png\n  \
-lf view cornell.lf --camera data/cornell-box.camera.json --aperture 0.08 --focus 2.0 -o dof.png\n  \
+lf view cornell.lf --camera data/cornell-box.camera.json --aperture 0.3 --focus 2.0 -o dof.png\n  \
 lf view cornell.lf --path data/cornell-box.path.json -o walk/\n  \
+lf compress cornell.lf -o cornell.lfz && lf view cornell.lfz --camera data/cornell-box.camera.json -o vq.png\n  \
 lf render data/cornell-box.obj --camera data/cornell-box.camera.json -o truth.png"
 )]
 struct Cli {
