@@ -60,6 +60,9 @@ pub use field::{AnyLightField, CompressedLightField, CompressedSlab, Quality};
 pub const MAX_CODEBOOK: usize = 65_536;
 /// Largest tile side along any axis.
 pub const MAX_TILE_SIDE: u32 = 16;
+/// Most times the asked training size that [`compress`] draws while looking
+/// for K distinct tiles.
+pub const MAX_TRAIN_GROWTH: usize = 16;
 /// Largest code of the quantised depth (12 bits; [`DEPTH_INFINITY`] means
 /// infinity). The error, at most d_max/8188 (0.6 mm in a 5 m scene), is
 /// 3 % of the depth tolerance of depth correction.
@@ -158,7 +161,9 @@ pub struct VqParams {
     pub codebook: usize,
     /// Tile shape.
     pub tile: TileShape,
-    /// Training tiles drawn (deterministically from `seed`).
+    /// Training tiles drawn (deterministically from `seed`); more are drawn,
+    /// up to [`MAX_TRAIN_GROWTH`] times as many, where the draw holds fewer
+    /// than `codebook` distinct tiles.
     pub train: usize,
     /// Seed of the training draw.
     pub seed: u64,
@@ -440,13 +445,39 @@ pub fn compress(
         let j = ((rng.next_u32() as u64 * (i as u64 + 1)) >> 32) as usize;
         picks.swap(i, j);
     }
-    for &global in &picks {
+    let locate = |global: usize| {
         let (mut s, mut t) = (0, global);
         while t >= grids[s].len() {
             t -= grids[s].len();
             s += 1;
         }
+        (s, t)
+    };
+    let key = |v: &[f32]| {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        v.iter().for_each(|x| x.to_bits().hash(&mut h));
+        h.finish()
+    };
+    let mut distinct = std::collections::HashSet::new();
+    for &global in &picks {
+        let (s, t) = locate(global);
+        let start = train_set.len();
         tile_vector(&field.slabs[s], &grids[s], t, &mut train_set);
+        distinct.insert(key(&train_set[start..]));
+    }
+    // Light fields repeat tiles (black lines, flat walls): keep drawing
+    // until the set holds K distinct tiles, up to MAX_TRAIN_GROWTH times
+    // the asked size or every tile.
+    let limit = (params.train * MAX_TRAIN_GROWTH).min(total);
+    let mut drawn = picks.len();
+    while distinct.len() < params.codebook && drawn < limit {
+        let global = ((rng.next_u32() as u64 * total as u64) >> 32) as usize;
+        let (s, t) = locate(global);
+        let start = train_set.len();
+        tile_vector(&field.slabs[s], &grids[s], t, &mut train_set);
+        distinct.insert(key(&train_set[start..]));
+        drawn += 1;
     }
     let (codebook, tstats) = train(
         &train_set,

@@ -71,6 +71,11 @@ fn tiles_that_are_codewords_are_lossless() {
     for (a, b) in back.slabs[0].depth.iter().zip(&field.slabs[0].depth) {
         assert!(a == b || (a - b).abs() <= 2.16 / 8188.0 + 1e-6, "{a} vs {b}");
     }
+    // A draw too small to hold every distinct tile grows until it does.
+    let small = VqParams { train: 7, ..params(7) };
+    let (vq, stats) = compress(&field, &small, &NoProgress).unwrap();
+    assert!(stats.train_vectors > 7, "{}", stats.train_vectors);
+    assert_eq!(vq.decompress().slabs[0].rgb, field.slabs[0].rgb);
     // Fewer codewords than distinct tiles is lossy.
     let (vq, stats) = compress(&field, &params(4), &NoProgress).unwrap();
     assert_ne!(vq.decompress().slabs[0].rgb, field.slabs[0].rgb);
