@@ -484,7 +484,7 @@ fn compression_sweep(
                 ..VqParams::default()
             };
             let t = Instant::now();
-            let (vq, stats) = match pools[1].install(|| compress(&lf, &params, &NoProgress)) {
+            let out = match pools[1].install(|| compress(&lf, &params, "data/cornell-box.obj", &NoProgress)) {
                 Ok(r) => r,
                 Err(e) => {
                     eprintln!("compression {} K={k}: {e}", tile.name());
@@ -493,23 +493,23 @@ fn compression_sweep(
                 }
             };
             let total_s = t.elapsed().as_secs_f64();
-            let enc = vq.to_bytes().unwrap();
+            let (vq, stats, enc) = (&out.field, &out.stats, &out.encoded);
             let rgb_bytes = enc.total_bytes() - enc.depth_bytes;
-            let view = pools[1].install(|| render_field(&vq, &view_small, &opts));
-            let vq_fps = fps(&|| render_field(&vq, &view_big, &opts));
+            let view = pools[1].install(|| render_field(vq, &view_small, &opts));
+            let vq_fps = fps(&|| render_field(vq, &view_big, &opts));
             rows.push(json!({
-                "tile": tile.name(), "codebook": k, "train_tiles": stats.train_vectors,
+                "tile": tile.name(), "codebook": k, "train_tiles": stats.quality.train_vectors,
                 "iterations": params.iterations,
                 "file_bytes": enc.total_bytes(), "depth_bytes": enc.depth_bytes,
                 "raw_rgb24_bytes": stats.raw_rgb24_bytes,
                 "ratio_total": stats.raw_rgb24_bytes as f64 / enc.total_bytes() as f64,
                 "ratio_rgb_only": stats.raw_rgb24_bytes as f64 / rgb_bytes as f64,
                 "slab_ratios": stats.slab_ratios,
-                "sample_psnr_db": stats.psnr_db,
+                "sample_psnr_db": stats.quality.psnr_db,
                 "view_psnr_vs_raw_db": view.psnr(&reference),
                 "view_psnr_vs_truth_db": view.psnr(&truth),
                 "raw_view_psnr_vs_truth_db": raw_vs_truth,
-                "train_s": stats.train_seconds, "encode_s": stats.encode_seconds, "compress_total_s": total_s,
+                "train_s": stats.quality.train_seconds, "encode_s": stats.quality.encode_seconds, "compress_total_s": total_s,
                 "view_fps_512_depth_2t": vq_fps, "raw_view_fps_512_depth_2t": raw_fps,
                 "memory_bytes": vq.memory_bytes(),
             }));

@@ -677,20 +677,20 @@ fn compress(ctx: &Ctx, a: &CompressArgs) -> Result<()> {
         a.codebook,
         a.train.min(grid.len() * field.slabs.len())
     ));
-    let (mut vq, stats) = lf_vq::compress(&field, &params, &Bar::new(ctx.quiet))?;
+    let out = lf_vq::compress(&field, &params, &scene, &Bar::new(ctx.quiet))?;
     drop(field);
-    vq.scene = scene;
-    let bytes = vq
+    out.encoded
         .save(&a.output)
         .with_context(|| format!("writing {}", a.output.display()))?;
+    let (s, q) = (&out.stats, &out.stats.quality);
     ctx.note(format!(
         "trained in {:.1} s, encoded in {:.1} s; {} -> {} ({:.1}:1 against raw 24-bit RGB), samples at {:.2} dB PSNR -> {}",
-        stats.train_seconds,
-        stats.encode_seconds,
-        lf_core::human_bytes(stats.raw_rgb24_bytes),
-        lf_core::human_bytes(bytes),
-        stats.raw_rgb24_bytes as f64 / bytes as f64,
-        stats.psnr_db,
+        q.train_seconds,
+        q.encode_seconds,
+        lf_core::human_bytes(s.raw_rgb24_bytes),
+        lf_core::human_bytes(s.file_bytes),
+        s.ratio_rgb24,
+        q.psnr_db,
         a.output.display()
     ));
     Ok(())

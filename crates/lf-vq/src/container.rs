@@ -114,6 +114,13 @@ impl Encoded {
     pub fn total_bytes(&self) -> u64 {
         self.bytes.len() as u64
     }
+
+    /// Writes the file atomically (beside `path`, renamed into place; an
+    /// existing file is replaced only when the new one is complete).
+    pub fn save(&self, path: &Path) -> Result<(), VqError> {
+        lf_core::fsio::write_atomic(path, |w| w.write_all(&self.bytes).map_err(|e| e.to_string()))?;
+        Ok(())
+    }
 }
 
 /// What `lf info` shows of a `.lfz` file.
@@ -276,7 +283,7 @@ impl CompressedLightField {
     /// Returns its size.
     pub fn save(&self, path: &Path) -> Result<u64, VqError> {
         let enc = self.to_bytes()?;
-        lf_core::fsio::write_atomic(path, |w| w.write_all(&enc.bytes).map_err(|e| e.to_string()))?;
+        enc.save(path)?;
         Ok(enc.total_bytes())
     }
 

@@ -29,8 +29,9 @@
 //! let (field, _) = build_light_field(&scene, &params, &NoProgress).unwrap();
 //!
 //! let vq = VqParams { codebook: 8, tile: TileShape::parse("2x2x2x2").unwrap(), ..VqParams::default() };
-//! let (small, stats) = compress(&field, &vq, &NoProgress).unwrap();
-//! assert!(stats.file_bytes < stats.raw_rgb24_bytes);
+//! let out = compress(&field, &vq, "two triangles", &NoProgress).unwrap();
+//! assert!(out.stats.file_bytes < out.stats.raw_rgb24_bytes);
+//! let small = out.field;
 //! // Views come straight from the codebook, and agree with the decompressed field.
 //! let ray = Ray::new(Vec3::new(0.1, 0.0, 3.0), Vec3::new(0.0, 0.0, -1.0));
 //! let direct = small.radiance(&ray, Filter::Linear).unwrap();
@@ -191,23 +192,14 @@ impl Default for VqParams {
     }
 }
 
-/// What compression measured.
+/// What compression measured: the distortion and timings the file records
+/// ([`Quality`]) and the sizes of the encoded file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CompressStats {
+    /// Distortion and timings, as recorded in the file.
+    pub quality: Quality,
     /// Tiles encoded, all slabs.
     pub tiles: u64,
-    /// Whether the tile shape did not divide the grids, so that edge tiles
-    /// were padded by repeating the last sample.
-    pub padded: bool,
-    /// Training vectors used.
-    pub train_vectors: usize,
-    /// Seconds training the codebook.
-    pub train_seconds: f64,
-    /// Seconds encoding every tile.
-    pub encode_seconds: f64,
-    /// PSNR (dB) of the decoded samples against the original ones, on
-    /// radiance clamped to [0, 1] as image PSNR is (999 for identical).
-    pub psnr_db: f64,
     /// Bytes of the compressed file (all sections and the header).
     pub file_bytes: u64,
     /// The radiance as raw 24-bit RGB, bytes.
@@ -219,6 +211,19 @@ pub struct CompressStats {
     pub slab_ratios: Vec<f64>,
     /// Bytes of the entropy-coded depth, all slabs.
     pub depth_bytes: u64,
+}
+
+/// The result of [`compress`]: the compressed light field, what compression
+/// measured, and the file bytes (encoded once; write them with
+/// [`Encoded::save`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Compressed {
+    /// The compressed light field.
+    pub field: CompressedLightField,
+    /// Measurements.
+    pub stats: CompressStats,
+    /// The `.lfz` file, ready to write.
+    pub encoded: Encoded,
 }
 
 /// The training-space map of radiance, x/(1+x) per channel: it compresses
@@ -409,15 +414,17 @@ fn quantise_depth(depth: &[f32]) -> (Vec<u16>, f32) {
 
 /// Compresses a light field: trains the codebook on `params.train` tiles
 /// drawn uniformly from all slabs (seeded), encodes every tile to its
-/// nearest codeword, quantises depth to 16 bits, and measures the result.
+/// nearest codeword, quantises depth to 12 bits, encodes the `.lfz` file
+/// (recording `scene` as its source) and measures the result.
 /// Deterministic: the same light field and parameters give the same
 /// compressed light field at any thread count. `progress` sees the phases
 /// `train` and `encode`.
 pub fn compress(
     field: &LightField,
     params: &VqParams,
+    scene: &str,
     progress: &dyn Progress,
-) -> Result<(CompressedLightField, CompressStats), VqError> {
+) -> Result<Compressed, VqError> {
     validate(field, params)?;
     let grids: Vec<TileGrid> = field
         .slabs
@@ -540,7 +547,7 @@ pub fn compress(
         tile: params.tile,
         codebook,
         slabs,
-        scene: String::new(),
+        scene: scene.to_string(),
         quality: None,
     };
     // Distortion of the decoded samples, on radiance clamped to [0, 1].
@@ -575,22 +582,19 @@ pub fn compress(
     } else {
         (10.0 * (1.0 / mse).log10()).min(999.0)
     };
-    compressed.quality = Some(Quality {
+    let quality = Quality {
         psnr_db,
         train_vectors: tstats.vectors,
         train_seconds,
         encode_seconds,
         padded,
-    });
+    };
+    compressed.quality = Some(quality.clone());
     let encoded = compressed.to_bytes()?;
     let file_bytes = encoded.total_bytes();
     let stats = CompressStats {
+        quality,
         tiles: total as u64,
-        padded,
-        train_vectors: tstats.vectors,
-        train_seconds,
-        encode_seconds,
-        psnr_db,
         file_bytes,
         raw_rgb24_bytes: raw_rgb24,
         ratio_rgb24: raw_rgb24 as f64 / file_bytes as f64,
@@ -602,7 +606,11 @@ pub fn compress(
             .collect(),
         depth_bytes: encoded.depth_bytes,
     };
-    Ok((compressed, stats))
+    Ok(Compressed {
+        field: compressed,
+        stats,
+        encoded,
+    })
 }
 
 /// Rounds a decoded radiance value to the precision raw light fields keep.

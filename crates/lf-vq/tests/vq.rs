@@ -4,7 +4,7 @@ use glam::Vec3;
 use lf_core::{render_field, Camera, CameraSpec, Filter, NoProgress, Rng, ViewOptions};
 use lf_scene::{Bounds, Scene};
 use lf_slab::{build_light_field, padded_box, LightField, LightSlab, SlabGeometry, SlabId, SlabParams};
-use lf_vq::{compress, CompressedLightField, TileGrid, TileShape, VqError, VqParams};
+use lf_vq::{compress, Compressed, CompressedLightField, TileGrid, TileShape, VqError, VqParams};
 
 /// A slab of M = 4, N = 8 whose 2×2×2×2 tiles are each one of `patterns`
 /// distinct random tiles (values exactly representable in half floats).
@@ -63,23 +63,23 @@ fn params(k: usize) -> VqParams {
 #[test]
 fn tiles_that_are_codewords_are_lossless() {
     let field = patterned(7, 3);
-    let (vq, stats) = compress(&field, &params(7), &NoProgress).unwrap();
+    let Compressed { field: vq, stats, .. } = compress(&field, &params(7), "test", &NoProgress).unwrap();
     let back = vq.decompress();
     assert_eq!(back.slabs[0].rgb, field.slabs[0].rgb, "radiance");
-    assert_eq!(stats.psnr_db, 999.0);
+    assert_eq!(stats.quality.psnr_db, 999.0);
     // Depth is quantised to 12 bits: within d_max/8188, infinities kept.
     for (a, b) in back.slabs[0].depth.iter().zip(&field.slabs[0].depth) {
         assert!(a == b || (a - b).abs() <= 2.16 / 8188.0 + 1e-6, "{a} vs {b}");
     }
     // A draw too small to hold every distinct tile grows until it does.
     let small = VqParams { train: 7, ..params(7) };
-    let (vq, stats) = compress(&field, &small, &NoProgress).unwrap();
-    assert!(stats.train_vectors > 7, "{}", stats.train_vectors);
+    let Compressed { field: vq, stats, .. } = compress(&field, &small, "test", &NoProgress).unwrap();
+    assert!(stats.quality.train_vectors > 7, "{}", stats.quality.train_vectors);
     assert_eq!(vq.decompress().slabs[0].rgb, field.slabs[0].rgb);
     // Fewer codewords than distinct tiles is lossy.
-    let (vq, stats) = compress(&field, &params(4), &NoProgress).unwrap();
+    let Compressed { field: vq, stats, .. } = compress(&field, &params(4), "test", &NoProgress).unwrap();
     assert_ne!(vq.decompress().slabs[0].rgb, field.slabs[0].rgb);
-    assert!(stats.psnr_db < 999.0);
+    assert!(stats.quality.psnr_db < 999.0);
 }
 
 fn cornell(st: u32, uv: u32) -> LightField {
@@ -98,7 +98,7 @@ fn cornell(st: u32, uv: u32) -> LightField {
 #[test]
 fn compressed_views_equal_decompressed_views_bit_for_bit() {
     let field = cornell(6, 32);
-    let (vq, _) = compress(&field, &params(64), &NoProgress).unwrap();
+    let Compressed { field: vq, .. } = compress(&field, &params(64), "test", &NoProgress).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("c.lfz");
     vq.save(&path).unwrap();
@@ -148,7 +148,7 @@ fn the_same_seed_gives_the_same_file_at_any_thread_count() {
     let run = |threads: usize, seed: u64| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         let p = VqParams { seed, ..params(32) };
-        pool.install(|| compress(&field, &p, &NoProgress).unwrap().0.to_bytes().unwrap().bytes)
+        pool.install(|| compress(&field, &p, "test", &NoProgress).unwrap().encoded.bytes)
     };
     let one = run(1, 5);
     // Timings differ between runs; everything else is the same.
@@ -170,7 +170,7 @@ fn the_same_seed_gives_the_same_file_at_any_thread_count() {
 #[test]
 fn damaged_files_and_bad_parameters_are_errors() {
     let field = cornell(4, 16);
-    let (vq, _) = compress(&field, &params(16), &NoProgress).unwrap();
+    let Compressed { field: vq, .. } = compress(&field, &params(16), "test", &NoProgress).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("c.lfz");
     vq.save(&path).unwrap();
@@ -194,7 +194,7 @@ fn damaged_files_and_bad_parameters_are_errors() {
     expect(b"not a light field at all", "magic");
 
     // Parameters.
-    let e = compress(&field, &params(100_000), &NoProgress).unwrap_err();
+    let e = compress(&field, &params(100_000), "test", &NoProgress).unwrap_err();
     assert!(matches!(e, VqError::Param { name: "codebook", .. }), "{e}");
     let tiles = TileGrid::new(TileShape::default(), 4, 16).len();
     let e = compress(
@@ -203,6 +203,7 @@ fn damaged_files_and_bad_parameters_are_errors() {
             train: 100_000,
             ..params(tiles + 1)
         },
+        "test",
         &NoProgress,
     )
     .unwrap_err()
@@ -213,8 +214,8 @@ fn damaged_files_and_bad_parameters_are_errors() {
         tile: TileShape::parse("3x3x3x3").unwrap(),
         ..params(8)
     };
-    let (vq, stats) = compress(&field, &odd, &NoProgress).unwrap();
-    assert!(stats.padded);
+    let Compressed { field: vq, stats, .. } = compress(&field, &odd, "test", &NoProgress).unwrap();
+    assert!(stats.quality.padded);
     assert_eq!(vq.decompress().slabs[0].rgb.len(), field.slabs[0].rgb.len());
     assert!(TileShape::parse("2x2x2").is_err() && TileShape::parse("0x2x2x2").is_err());
 }
@@ -222,16 +223,20 @@ fn damaged_files_and_bad_parameters_are_errors() {
 #[test]
 fn dropping_depth_shrinks_the_file_and_disables_depth_correction() {
     let field = cornell(4, 32);
-    let (with, _) = compress(&field, &params(32), &NoProgress).unwrap();
-    let (without, _) = compress(
+    let Compressed { field: with, .. } = compress(&field, &params(32), "test", &NoProgress).unwrap();
+    let without = compress(
         &field,
         &VqParams {
             keep_depth: false,
             ..params(32)
         },
+        "test",
         &NoProgress,
     )
     .unwrap();
-    assert!(with.has_depth() && !without.has_depth());
-    assert!(without.to_bytes().unwrap().total_bytes() < with.to_bytes().unwrap().total_bytes());
+    assert!(with.has_depth() && !without.field.has_depth());
+    assert!(without.stats.file_bytes < with.to_bytes().unwrap().total_bytes());
+    // The encoded bytes are those that saving writes.
+    assert_eq!(without.encoded.total_bytes(), without.stats.file_bytes);
+    assert_eq!(without.field.to_bytes().unwrap(), without.encoded);
 }
