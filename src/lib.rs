@@ -6,6 +6,8 @@
 //! * [`trace`] — the path tracer (ground truth, and the slab renderer).
 //! * [`slab`] — two-plane light slabs: building, storage, reconstruction.
 //! * [`vq`] — vector-quantised light fields (`.lfz`), viewed without decompressing.
+//! * [`vlf`] — the virtual light field: light propagated in a discrete ray
+//!   space, viewed from anywhere, inside the scene too (`.vlf`).
 //!
 //! # Example
 //!
@@ -32,4 +34,5 @@ pub use lf_core as core;
 pub use lf_scene as scene;
 pub use lf_slab as slab;
 pub use lf_trace as trace;
+pub use lf_vlf as vlf;
 pub use lf_vq as vq;

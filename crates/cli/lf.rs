@@ -5,11 +5,13 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
+#[path = "common.rs"]
+mod common;
+use common::*;
+
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use lf_core::{Camera, CameraSpec, Filter, ImageFormat, Progress, ViewOptions};
-use lf_scene::Scene;
+use lf_core::{Filter, ImageFormat, ViewOptions};
 use lf_slab::{LightField, SlabId, SlabParams};
 use lf_trace::{PathTracer, RenderParams, TraceParams};
 use lf_vq::{AnyLightField, CompressedLightField};
@@ -105,35 +107,6 @@ struct DecompressArgs {
 
 fn parse_tile(s: &str) -> Result<lf_vq::TileShape, String> {
     lf_vq::TileShape::parse(s)
-}
-
-/// A camera from a file and/or flags (flags override the file).
-#[derive(Args, Clone)]
-struct CameraArgs {
-    /// Camera file (JSON: eye, target, up, vfov_deg, width, height, aperture, focus_distance).
-    #[arg(long)]
-    camera: Option<PathBuf>,
-    /// Eye position, x,y,z (scene units).
-    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    eye: Option<[f32; 3]>,
-    /// Point looked at, x,y,z.
-    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    target: Option<[f32; 3]>,
-    /// Up vector, x,y,z (default 0,1,0).
-    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    up: Option<[f32; 3]>,
-    /// Vertical field of view in degrees (default 39.3).
-    #[arg(long)]
-    fov: Option<f32>,
-    /// Image size WIDTHxHEIGHT (default 512x512).
-    #[arg(long, value_parser = parse_size)]
-    size: Option<(u32, u32)>,
-    /// Lens radius for depth of field, scene units (0: pinhole).
-    #[arg(long, allow_negative_numbers = true)]
-    aperture: Option<f32>,
-    /// Distance of the plane in focus, along the view direction (default: eye to target).
-    #[arg(long, allow_negative_numbers = true)]
-    focus: Option<f32>,
 }
 
 #[derive(Args)]
@@ -301,140 +274,12 @@ fn parse_sweep(s: &str) -> Result<(f32, f32, usize), String> {
     Ok((a, b, k))
 }
 
-fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
-    let v: Vec<f32> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f32>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| format!("`{s}` is not three comma-separated numbers (x,y,z)"))?;
-    match v.as_slice() {
-        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
-        _ => Err(format!("`{s}` is not three finite comma-separated numbers (x,y,z)")),
-    }
-}
-
-fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT"))?;
-    let p = |x: &str| {
-        x.trim()
-            .parse::<u32>()
-            .map_err(|_| format!("`{s}` is not WIDTHxHEIGHT"))
-    };
-    Ok((p(w)?, p(h)?))
-}
-
 /// A list of slabs, parsed as one argument.
 #[derive(Clone)]
 struct SlabList(Vec<SlabId>);
 
 fn parse_slabs(s: &str) -> Result<SlabList, String> {
     SlabId::parse_list(s).map(SlabList)
-}
-
-/// A terminal progress bar with ETA, as a library [`Progress`].
-struct Bar(ProgressBar);
-
-impl Bar {
-    fn new(quiet: bool) -> Bar {
-        let pb = ProgressBar::with_draw_target(
-            None,
-            if quiet {
-                ProgressDrawTarget::hidden()
-            } else {
-                ProgressDrawTarget::stderr()
-            },
-        );
-        Bar(pb)
-    }
-}
-
-impl Progress for Bar {
-    fn start(&self, phase: &str, total: u64) {
-        self.0.set_style(
-            ProgressStyle::with_template("{prefix:>8} [{bar:40}] {pos}/{len} {percent}% {elapsed_precise} ETA {eta}")
-                .expect("valid template")
-                .progress_chars("=> "),
-        );
-        self.0.set_prefix(phase.to_string());
-        self.0.set_length(total);
-        self.0.set_position(0);
-        self.0.reset_eta();
-    }
-    fn advance(&self, n: u64) {
-        self.0.inc(n);
-    }
-    fn finish(&self) {
-        self.0.finish_and_clear();
-    }
-}
-
-struct Ctx {
-    quiet: bool,
-}
-
-impl Ctx {
-    fn note(&self, msg: impl std::fmt::Display) {
-        if !self.quiet {
-            eprintln!("{msg}");
-        }
-    }
-}
-
-fn warn(msg: impl std::fmt::Display) {
-    eprintln!("lf: warning: {msg}");
-}
-
-/// Fails early, before long work, if `path` cannot be an output: its
-/// directory must exist.
-fn check_output_dir(path: &Path) -> Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    if !dir.is_dir() {
-        bail!(
-            "cannot write {}: directory {} does not exist",
-            path.display(),
-            dir.display()
-        );
-    }
-    Ok(())
-}
-
-fn resolve_camera(args: &CameraArgs) -> Result<Camera> {
-    Ok(Camera::new(&resolve_camera_spec(args)?))
-}
-
-fn resolve_camera_spec(args: &CameraArgs) -> Result<lf_core::ResolvedCamera> {
-    let base = match &args.camera {
-        Some(p) => CameraSpec::from_file(p)?,
-        None => CameraSpec::default(),
-    };
-    let flags = CameraSpec {
-        eye: args.eye,
-        target: args.target,
-        up: args.up,
-        vfov_deg: args.fov,
-        width: args.size.map(|s| s.0),
-        height: args.size.map(|s| s.1),
-        aperture: args.aperture,
-        focus_distance: args.focus,
-    };
-    let spec = base.overridden_by(&flags);
-    if spec.eye.is_none() && args.camera.is_none() {
-        bail!("no camera: give --camera FILE, or at least --eye X,Y,Z and --target X,Y,Z");
-    }
-    Ok(spec.resolve()?)
-}
-
-fn load_scene(path: &Path) -> Result<Scene> {
-    let scene = Scene::load(path)?;
-    for w in &scene.report.warnings {
-        warn(format!("{}: {w}", path.display()));
-    }
-    Ok(scene)
 }
 
 fn render(ctx: &Ctx, a: &RenderArgs) -> Result<()> {
@@ -584,25 +429,6 @@ fn info(a: &InfoArgs) -> Result<()> {
 
 /// Fails early if `dir` (an output directory) exists and is not empty,
 /// unless `force`.
-fn check_output_tree(dir: &Path, force: bool) -> Result<()> {
-    if dir.exists() {
-        if !dir.is_dir() {
-            bail!("cannot write {}: it exists and is not a directory", dir.display());
-        }
-        let empty = std::fs::read_dir(dir)
-            .with_context(|| format!("cannot read {}", dir.display()))?
-            .next()
-            .is_none();
-        if !empty && !force {
-            bail!(
-                "{} exists and is not empty; choose another directory or give --force to replace it",
-                dir.display()
-            );
-        }
-    }
-    check_output_dir(dir)
-}
-
 /// A light field in either form: a raw directory or a compressed `.lfz`.
 fn load_light_field(path: &Path) -> Result<AnyLightField> {
     Ok(AnyLightField::open(path)?)

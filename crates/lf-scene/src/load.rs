@@ -188,8 +188,26 @@ impl Scene {
         let mut mats: Vec<Material> = materials.unwrap_or_default().iter().map(convert_material).collect();
         let default_id = mats.len() as u32;
         let mut used_default = false;
-        let mut triangles = Vec::new();
+        let mut geometry = crate::scene::Geometry {
+            triangles: Vec::new(),
+            corners: Vec::new(),
+            objects: Vec::new(),
+            object_names: Vec::new(),
+        };
+        // tobj splits an object at every material change: models with the
+        // same name are one object again.
+        let mut by_name = std::collections::HashMap::new();
         for model in &models {
+            let name = if model.name.is_empty() {
+                "unnamed".to_string()
+            } else {
+                model.name.clone()
+            };
+            let next = geometry.object_names.len() as u32;
+            let object = *by_name.entry(name.clone()).or_insert_with(|| {
+                geometry.object_names.push(name);
+                next
+            });
             let mesh = &model.mesh;
             let mat = match mesh.material_id {
                 Some(id) if id < default_id as usize => id as u32,
@@ -203,8 +221,13 @@ impl Scene {
                 Vec3::new(mesh.positions[i], mesh.positions[i + 1], mesh.positions[i + 2])
             };
             for f in mesh.indices.chunks_exact(3) {
-                match Triangle::new(pos(f[0]), pos(f[1]), pos(f[2]), mat) {
-                    Some(t) => triangles.push(t),
+                let c = [pos(f[0]), pos(f[1]), pos(f[2])];
+                match Triangle::new(c[0], c[1], c[2], mat) {
+                    Some(t) => {
+                        geometry.triangles.push(t);
+                        geometry.corners.push(c);
+                        geometry.objects.push(object);
+                    }
                     None => report.degenerate_skipped += 1,
                 }
             }
@@ -218,7 +241,7 @@ impl Scene {
                 report.degenerate_skipped
             ));
         }
-        Scene::build(triangles, mats, report).map_err(|e| match e {
+        Scene::build(geometry, mats, report).map_err(|e| match e {
             SceneError::Invalid(m) => SceneError::Invalid(format!("{}: {m}", path.display())),
             e => e,
         })

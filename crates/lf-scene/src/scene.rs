@@ -206,9 +206,23 @@ pub struct EmitterSample {
     pub pdf_area: f32,
 }
 
+/// Triangles with their exact corners and objects, before the BVH is built.
+pub(crate) struct Geometry {
+    pub triangles: Vec<Triangle>,
+    pub corners: Vec<[Vec3; 3]>,
+    pub objects: Vec<u32>,
+    pub object_names: Vec<String>,
+}
+
 /// A triangle scene with materials, a BVH and an emitter table.
 pub struct Scene {
     triangles: Vec<Triangle>,
+    /// The vertices exactly as given (v0 + e1 may differ from them by
+    /// rounding), for consumers that need shared vertices to stay shared.
+    corners: Vec<[Vec3; 3]>,
+    /// Per triangle: the object (OBJ `o`/`g` group) it belongs to.
+    objects: Vec<u32>,
+    object_names: Vec<String>,
     materials: Vec<Material>,
     bvh: CwBvh,
     bounds: Bounds,
@@ -235,15 +249,39 @@ impl std::fmt::Debug for Scene {
 impl Scene {
     /// A scene from triangles (as vertex triples), each with an index into
     /// `materials`. Degenerate triangles are skipped and counted in the report.
+    /// Each material's triangles form one object, named after the material.
     pub fn from_triangles(
         tris: Vec<[Vec3; 3]>,
         material_ids: Vec<u32>,
         materials: Vec<Material>,
     ) -> Result<Scene, SceneError> {
+        let names = materials.iter().map(|m| m.name.clone()).collect();
+        let objects = material_ids.clone();
+        Self::from_objects(tris, material_ids, objects, names, materials)
+    }
+
+    /// A scene from triangles grouped into named objects: `object_ids[k]`
+    /// indexes `object_names` as `material_ids[k]` indexes `materials`.
+    pub fn from_objects(
+        tris: Vec<[Vec3; 3]>,
+        material_ids: Vec<u32>,
+        object_ids: Vec<u32>,
+        object_names: Vec<String>,
+        materials: Vec<Material>,
+    ) -> Result<Scene, SceneError> {
         assert_eq!(tris.len(), material_ids.len(), "one material id per triangle");
+        assert_eq!(tris.len(), object_ids.len(), "one object id per triangle");
         let mut report = LoadReport::default();
         let mut triangles = Vec::with_capacity(tris.len());
-        for (t, &m) in tris.iter().zip(&material_ids) {
+        let mut corners = Vec::with_capacity(tris.len());
+        let mut objects = Vec::with_capacity(tris.len());
+        for ((t, &m), &o) in tris.iter().zip(&material_ids).zip(&object_ids) {
+            if o as usize >= object_names.len() {
+                return Err(SceneError::Invalid(format!(
+                    "object index {o} out of range ({} objects)",
+                    object_names.len()
+                )));
+            }
             if t.iter().any(|v| !v.is_finite()) {
                 return Err(SceneError::Invalid(
                     "a triangle has a NaN or infinite coordinate".into(),
@@ -256,18 +294,37 @@ impl Scene {
                 )));
             }
             match Triangle::new(t[0], t[1], t[2], m) {
-                Some(tri) => triangles.push(tri),
+                Some(tri) => {
+                    triangles.push(tri);
+                    corners.push(*t);
+                    objects.push(o);
+                }
                 None => report.degenerate_skipped += 1,
             }
         }
-        Self::build(triangles, materials, report)
+        Self::build(
+            Geometry {
+                triangles,
+                corners,
+                objects,
+                object_names,
+            },
+            materials,
+            report,
+        )
     }
 
     pub(crate) fn build(
-        triangles: Vec<Triangle>,
+        geometry: Geometry,
         mut materials: Vec<Material>,
         mut report: LoadReport,
     ) -> Result<Scene, SceneError> {
+        let Geometry {
+            triangles,
+            corners,
+            objects,
+            object_names,
+        } = geometry;
         if triangles.is_empty() {
             return Err(SceneError::Invalid(
                 "the scene has no (non-degenerate) triangles".into(),
@@ -281,15 +338,12 @@ impl Scene {
                 ));
             }
         }
-        let obvhs_tris: Vec<obvhs::triangle::Triangle> = triangles
+        let obvhs_tris: Vec<obvhs::triangle::Triangle> = corners
             .iter()
-            .map(|t| {
-                let [a, b, c] = t.vertices();
-                obvhs::triangle::Triangle {
-                    v0: Vec3A::from(a),
-                    v1: Vec3A::from(b),
-                    v2: Vec3A::from(c),
-                }
+            .map(|&[a, b, c]| obvhs::triangle::Triangle {
+                v0: Vec3A::from(a),
+                v1: Vec3A::from(b),
+                v2: Vec3A::from(c),
             })
             .collect();
         let bvh = build_cwbvh_from_tris(&obvhs_tris, BvhBuildParams::medium_build(), &mut Duration::default());
@@ -297,9 +351,11 @@ impl Scene {
         // traversal closures indexes them directly.
         debug_assert_eq!(bvh.primitive_indices.len(), triangles.len());
         let triangles: Vec<Triangle> = bvh.primitive_indices.iter().map(|&i| triangles[i as usize]).collect();
+        let corners: Vec<[Vec3; 3]> = bvh.primitive_indices.iter().map(|&i| corners[i as usize]).collect();
+        let objects: Vec<u32> = bvh.primitive_indices.iter().map(|&i| objects[i as usize]).collect();
         let mut bounds = Bounds::EMPTY;
-        for t in &triangles {
-            for v in t.vertices() {
+        for c in &corners {
+            for &v in c {
                 bounds.grow(v);
             }
         }
@@ -333,6 +389,9 @@ impl Scene {
         report.triangles = triangles.len();
         Ok(Scene {
             triangles,
+            corners,
+            objects,
+            object_names,
             materials,
             bvh,
             bounds,
@@ -346,6 +405,44 @@ impl Scene {
     /// The triangles, in BVH order (indices in [`Hit::triangle`] refer to this).
     pub fn triangles(&self) -> &[Triangle] {
         &self.triangles
+    }
+
+    /// The vertices of each triangle exactly as given, in the order of
+    /// [`Scene::triangles`]: a vertex shared by two triangles is the same
+    /// value in both (which `v0 + e1` is not always).
+    pub fn corners(&self) -> &[[Vec3; 3]] {
+        &self.corners
+    }
+
+    /// Per triangle, in the order of [`Scene::triangles`]: its object, an
+    /// index into [`Scene::object_names`].
+    pub fn triangle_objects(&self) -> &[u32] {
+        &self.objects
+    }
+
+    /// The objects' names (OBJ `o`/`g` names; material names for scenes made
+    /// by [`Scene::from_triangles`]).
+    pub fn object_names(&self) -> &[String] {
+        &self.object_names
+    }
+
+    /// Per object: how many of its edges are not shared by exactly two of
+    /// its triangles with opposite orientations (0 for a closed, consistently
+    /// oriented manifold mesh). Vertices are matched by exact position.
+    pub fn open_edges(&self) -> Vec<usize> {
+        use std::collections::HashMap;
+        let key = |v: Vec3| v.to_array().map(f32::to_bits);
+        // Directed edge count minus reverse-edge count per undirected edge.
+        type Edge = ([u32; 3], [u32; 3]);
+        let mut edges: Vec<HashMap<Edge, i32>> = vec![HashMap::new(); self.object_names.len()];
+        for (c, &o) in self.corners.iter().zip(&self.objects) {
+            for k in 0..3 {
+                let (a, b) = (key(c[k]), key(c[(k + 1) % 3]));
+                let (lo, hi, s) = if a < b { (a, b, 1) } else { (b, a, -1) };
+                *edges[o as usize].entry((lo, hi)).or_default() += s;
+            }
+        }
+        edges.iter().map(|m| m.values().filter(|&&v| v != 0).count()).collect()
     }
 
     /// The materials.
@@ -377,10 +474,10 @@ impl Scene {
     pub fn normalization(&self, margin: f32) -> Normalization {
         let center = self.bounds.center();
         let r = self
-            .triangles
+            .corners
             .iter()
-            .flat_map(|t| t.vertices())
-            .map(|v| (v - center).length())
+            .flatten()
+            .map(|&v| (v - center).length())
             .fold(0.0f32, f32::max)
             .max(1e-12);
         Normalization {
@@ -523,6 +620,32 @@ mod tests {
         assert_eq!(scene.report.degenerate_skipped, 1);
         assert_eq!(scene.triangles().len(), 2);
         assert!(scene.report.warnings.iter().any(|w| w.contains("no emitters")));
+    }
+
+    #[test]
+    fn open_edges_tell_closed_meshes_from_open_ones() {
+        let v = [Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z];
+        // A tetrahedron, consistently oriented (outward normals)...
+        let tet = vec![
+            [v[0], v[2], v[1]],
+            [v[0], v[1], v[3]],
+            [v[0], v[3], v[2]],
+            [v[1], v[2], v[3]],
+        ];
+        let shifted: Vec<[Vec3; 3]> = tet.iter().map(|t| t.map(|p| p + Vec3::splat(3.0))).collect();
+        // ... as object 0; object 1 is the same tetrahedron without one face;
+        // object 2 a tetrahedron with one face flipped.
+        let mut tris = tet.clone();
+        tris.extend_from_slice(&shifted[..3]);
+        let mut flipped: Vec<[Vec3; 3]> = tet.iter().map(|t| t.map(|p| p - Vec3::splat(3.0))).collect();
+        flipped[0].swap(1, 2);
+        tris.extend(flipped);
+        let objects = vec![0, 0, 0, 0, 1, 1, 1, 2, 2, 2, 2];
+        let names = vec!["closed".into(), "open".into(), "flipped".into()];
+        let s = Scene::from_objects(tris, vec![0; 11], objects, names, vec![Material::default()]).unwrap();
+        assert_eq!(s.open_edges(), vec![0, 3, 3]);
+        assert_eq!(s.object_names()[1], "open");
+        assert_eq!(s.triangle_objects().iter().filter(|&&o| o == 2).count(), 4);
     }
 
     #[test]

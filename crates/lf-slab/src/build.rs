@@ -195,3 +195,71 @@ pub fn build_light_field(
         total,
     ))
 }
+
+/// Fills a light field from any radiance field instead of the path tracer
+/// (the bridge from the virtual light field): each sample is the mean of
+/// `params.spp` lookups through its uv cell from its st node (jittered with
+/// the seeded sequence, as [`build_light_field`] does), and its depth the
+/// field's depth along the node's own line (infinity where unknown).
+/// `bounds` are those of the scene the field shows; `params.trace` is
+/// ignored.
+pub fn sample_light_field(
+    field: &dyn lf_core::RadianceField,
+    bounds: lf_scene::Bounds,
+    filter: lf_core::Filter,
+    params: &SlabParams,
+    progress: &dyn Progress,
+) -> Result<LightField, SlabError> {
+    params.validate()?;
+    lf_core::check_memory(params.memory_bytes(), "this light field")?;
+    let bounds = padded_box(bounds);
+    let (m, n) = (params.st, params.uv);
+    let per_image = (n as usize) * (n as usize);
+    progress.start("slabs", params.slabs.len() as u64 * (m as u64).pow(2));
+    let mut slabs = Vec::new();
+    for &id in &params.slabs {
+        let g = SlabGeometry::new(id, bounds, m, n);
+        let count = g.sample_count();
+        let mut rgb = vec![[0.0f32; 3]; count];
+        let mut depth = vec![0.0f32; count];
+        let slab_base = id.index() as u64 * params.samples_per_slab();
+        rgb.par_chunks_mut(per_image)
+            .zip(depth.par_chunks_mut(per_image))
+            .enumerate()
+            .for_each(|(img, (rgb, depth))| {
+                let (i, j) = ((img % m as usize) as f32, (img / m as usize) as f32);
+                for l in 0..n {
+                    for k in 0..n {
+                        let local = (l * n + k) as usize;
+                        let sample = slab_base + (img * per_image + local) as u64;
+                        let mut sum = lf_core::Rgb::ZERO;
+                        for p in 0..params.spp {
+                            let uv = if params.spp == 1 {
+                                Vec2::ZERO
+                            } else {
+                                Rng::new(params.seed, sample, p as u64).next_2d() - Vec2::splat(0.5)
+                            };
+                            let ray = g.line(i, j, k as f32 + uv.x, l as f32 + uv.y);
+                            sum += field.radiance(&ray, filter).map_or(lf_core::Rgb::ZERO, |s| s.radiance);
+                        }
+                        rgb[local] = (sum / params.spp as f32).to_array().map(crate::io::to_half_precision);
+                        depth[local] = field
+                            .radiance(&g.line(i, j, k as f32, l as f32), lf_core::Filter::Nearest)
+                            .map_or(f32::INFINITY, |s| s.depth);
+                    }
+                }
+                progress.advance(1);
+            });
+        slabs.push(LightSlab {
+            geometry: g,
+            rgb,
+            depth,
+        });
+    }
+    progress.finish();
+    Ok(LightField {
+        params: params.clone(),
+        bounds,
+        slabs,
+    })
+}

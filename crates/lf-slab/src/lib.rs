@@ -39,8 +39,8 @@ mod io;
 mod slab;
 
 pub use build::{
-    build_light_field, unfolded_depth, SlabParams, BYTES_PER_SAMPLE, MAX_DEPTH, MAX_SPP, MAX_ST, MAX_UNFOLDED_MIRRORS,
-    MAX_UV,
+    build_light_field, sample_light_field, unfolded_depth, SlabParams, BYTES_PER_SAMPLE, MAX_DEPTH, MAX_SPP, MAX_ST,
+    MAX_UNFOLDED_MIRRORS, MAX_UV,
 };
 pub use geometry::{
     padded_box, GridCoords, SlabGeometry, SlabId, BLEND_SLOPE, BOX_PADDING, DEPTH_TOLERANCE, ST_DISTANCE,

@@ -1,0 +1,186 @@
+//! What the `lf` and `vlf` binaries share: camera flags, progress bars,
+//! messages and output checks.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use lf_core::{Camera, CameraSpec, Progress};
+use lf_scene::Scene;
+
+/// A camera from a file and/or flags (flags override the file).
+#[derive(Args, Clone)]
+pub(crate) struct CameraArgs {
+    /// Camera file (JSON: eye, target, up, vfov_deg, width, height, aperture, focus_distance).
+    #[arg(long)]
+    pub(crate) camera: Option<PathBuf>,
+    /// Eye position, x,y,z (scene units).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub(crate) eye: Option<[f32; 3]>,
+    /// Point looked at, x,y,z.
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub(crate) target: Option<[f32; 3]>,
+    /// Up vector, x,y,z (default 0,1,0).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub(crate) up: Option<[f32; 3]>,
+    /// Vertical field of view in degrees (default 39.3).
+    #[arg(long)]
+    pub(crate) fov: Option<f32>,
+    /// Image size WIDTHxHEIGHT (default 512x512).
+    #[arg(long, value_parser = parse_size)]
+    pub(crate) size: Option<(u32, u32)>,
+    /// Lens radius for depth of field, scene units (0: pinhole).
+    #[arg(long, allow_negative_numbers = true)]
+    pub(crate) aperture: Option<f32>,
+    /// Distance of the plane in focus, along the view direction (default: eye to target).
+    #[arg(long, allow_negative_numbers = true)]
+    pub(crate) focus: Option<f32>,
+}
+
+pub(crate) fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("`{s}` is not three comma-separated numbers (x,y,z)"))?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
+        _ => Err(format!("`{s}` is not three finite comma-separated numbers (x,y,z)")),
+    }
+}
+
+pub(crate) fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT"))?;
+    let p = |x: &str| {
+        x.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("`{s}` is not WIDTHxHEIGHT"))
+    };
+    Ok((p(w)?, p(h)?))
+}
+
+/// A terminal progress bar with ETA, as a library [`Progress`].
+pub(crate) struct Bar(pub(crate) ProgressBar);
+
+impl Bar {
+    pub(crate) fn new(quiet: bool) -> Bar {
+        let pb = ProgressBar::with_draw_target(
+            None,
+            if quiet {
+                ProgressDrawTarget::hidden()
+            } else {
+                ProgressDrawTarget::stderr()
+            },
+        );
+        Bar(pb)
+    }
+}
+
+impl Progress for Bar {
+    fn start(&self, phase: &str, total: u64) {
+        self.0.set_style(
+            ProgressStyle::with_template("{prefix:>8} [{bar:40}] {pos}/{len} {percent}% {elapsed_precise} ETA {eta}")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        self.0.set_prefix(phase.to_string());
+        self.0.set_length(total);
+        self.0.set_position(0);
+        self.0.reset_eta();
+    }
+    fn advance(&self, n: u64) {
+        self.0.inc(n);
+    }
+    fn finish(&self) {
+        self.0.finish_and_clear();
+    }
+}
+
+pub(crate) struct Ctx {
+    pub(crate) quiet: bool,
+}
+
+impl Ctx {
+    pub(crate) fn note(&self, msg: impl std::fmt::Display) {
+        if !self.quiet {
+            eprintln!("{msg}");
+        }
+    }
+}
+
+pub(crate) fn warn(msg: impl std::fmt::Display) {
+    eprintln!("{}: warning: {msg}", env!("CARGO_BIN_NAME"));
+}
+
+/// Fails early, before long work, if `path` cannot be an output: its
+/// directory must exist.
+pub(crate) fn check_output_dir(path: &Path) -> Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        bail!(
+            "cannot write {}: directory {} does not exist",
+            path.display(),
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+pub(crate) fn resolve_camera(args: &CameraArgs) -> Result<Camera> {
+    Ok(Camera::new(&resolve_camera_spec(args)?))
+}
+
+pub(crate) fn resolve_camera_spec(args: &CameraArgs) -> Result<lf_core::ResolvedCamera> {
+    let base = match &args.camera {
+        Some(p) => CameraSpec::from_file(p)?,
+        None => CameraSpec::default(),
+    };
+    let flags = CameraSpec {
+        eye: args.eye,
+        target: args.target,
+        up: args.up,
+        vfov_deg: args.fov,
+        width: args.size.map(|s| s.0),
+        height: args.size.map(|s| s.1),
+        aperture: args.aperture,
+        focus_distance: args.focus,
+    };
+    let spec = base.overridden_by(&flags);
+    if spec.eye.is_none() && args.camera.is_none() {
+        bail!("no camera: give --camera FILE, or at least --eye X,Y,Z and --target X,Y,Z");
+    }
+    Ok(spec.resolve()?)
+}
+
+pub(crate) fn load_scene(path: &Path) -> Result<Scene> {
+    let scene = Scene::load(path)?;
+    for w in &scene.report.warnings {
+        warn(format!("{}: {w}", path.display()));
+    }
+    Ok(scene)
+}
+
+pub(crate) fn check_output_tree(dir: &Path, force: bool) -> Result<()> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            bail!("cannot write {}: it exists and is not a directory", dir.display());
+        }
+        let empty = std::fs::read_dir(dir)
+            .with_context(|| format!("cannot read {}", dir.display()))?
+            .next()
+            .is_none();
+        if !empty && !force {
+            bail!(
+                "{} exists and is not empty; choose another directory or give --force to replace it",
+                dir.display()
+            );
+        }
+    }
+    check_output_dir(dir)
+}

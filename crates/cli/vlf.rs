@@ -1,0 +1,494 @@
+//! `vlf`: the virtual light field from the command line — solve a scene in
+//! ray space, view it from anywhere, inspect it, export it as light slabs.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[path = "common.rs"]
+mod common;
+use common::*;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use lf_core::{Filter, ImageFormat, RadianceField, ViewOptions};
+use lf_slab::{SlabId, SlabParams};
+use lf_vlf::{NormalizeMode, SolveParams, VirtualLightField};
+
+#[derive(Parser)]
+#[command(
+    name = "vlf",
+    version,
+    about = "Virtual light fields: global illumination computed in a discrete ray space, viewed from anywhere"
+)]
+#[command(
+    long_about = "Virtual light fields: global illumination computed in a discrete ray space, viewed from anywhere.\n\n\
+The scene is rendered into n×n parallel rays in each of D(m) = 1 + 3R(R+1)/2 directions (R = 2^(m-1)), \
+light is propagated along those rays until it settles, and any view — inside the scene too — is a lookup \
+per pixel whose cost does not depend on the scene.\n\n\
+Typical use on the bundled scenes:\n  \
+vlf solve data/sphereman.obj -o sphereman.vlf\n  \
+vlf view sphereman.vlf --camera data/sphereman.camera.json -o view.png\n  \
+vlf view sphereman.vlf --camera data/sphereman.camera.json --aperture 0.2 -o dof.png\n  \
+vlf info sphereman.vlf\n  \
+vlf solve data/cornell-box.obj -n 128 -m 6 -o cornell.vlf --camera data/cornell-box.camera.json --image cornell.png\n  \
+vlf export-slabs cornell.vlf -o cornell.lf && lf view cornell.lf --camera data/cornell-box.camera.json -o slabs.png"
+)]
+struct Cli {
+    /// Print no progress or summaries (errors and warnings still go to stderr).
+    #[arg(long, short, global = true)]
+    quiet: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    threads: Option<u32>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene into the ray space and propagate light to equilibrium.
+    Solve(SolveArgs),
+    /// Synthesise a view (or a camera path) from a solved virtual light field.
+    View(ViewArgs),
+    /// Describe a .vlf file: parameters, counts, memory, normalisation, convergence.
+    Info(InfoArgs),
+    /// Fill a two-plane light field from a solved virtual light field, for `lf view` and `lf compress`.
+    ExportSlabs(ExportArgs),
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Normalize {
+    /// Scale and centre the scene into the unit ball.
+    Fit,
+    /// Take the scene as it is (it must lie inside the unit ball).
+    None,
+}
+
+#[derive(Args)]
+#[command(
+    after_help = "Memory grows with n² and D(m): about 44 bytes per ray–surface intersection while solving \
+(the tool reports its estimate and refuses what the machine cannot hold). The error of a view is dominated by m.\n\n\
+Progress: counting and scan-converting subfields, finding surface elements, then one line per propagation cycle \
+(unshot power left, absorbed and escaped power, time)."
+)]
+struct SolveArgs {
+    /// Scene (Wavefront OBJ with its MTL).
+    scene: PathBuf,
+    /// Grid: n×n parallel rays per direction.
+    #[arg(short, default_value_t = 160)]
+    n: u32,
+    /// Directions: D(m) = 1 + 3R(R+1)/2 with R = 2^(m-1) (m = 6: 1585).
+    #[arg(short, default_value_t = 6)]
+    m: u32,
+    /// Output .vlf file.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Most propagation cycles.
+    #[arg(long, default_value_t = 100)]
+    cycles: u32,
+    /// Stop when the unshot power left is below this fraction of the emitted power.
+    #[arg(long, default_value_t = 1e-3)]
+    tolerance: f64,
+    /// How the scene is placed into the unit ball.
+    #[arg(long, value_enum, default_value_t = Normalize::Fit)]
+    normalize: Normalize,
+    #[command(flatten)]
+    camera: CameraArgs,
+    /// Also render this view straight away (.png or .exr; needs a camera).
+    #[arg(long)]
+    image: Option<PathBuf>,
+    /// Reconstruction for --image.
+    #[arg(long, value_enum, default_value_t = Interp::Quadrilinear)]
+    interp: Interp,
+    /// Exposure multiplier for PNG output.
+    #[arg(long, default_value_t = 1.0)]
+    exposure: f32,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Interp {
+    /// The nearest discrete ray (blocky).
+    Nearest,
+    /// Interpolate across the 16 neighbouring rays: 2 rings × 2 azimuths of direction, 2×2 grid rays each.
+    Quadrilinear,
+}
+
+impl Interp {
+    fn filter(self) -> Filter {
+        match self {
+            Interp::Nearest => Filter::Nearest,
+            Interp::Quadrilinear => Filter::Linear,
+        }
+    }
+}
+
+#[derive(Args)]
+#[command(
+    after_help = "The camera may be anywhere, inside the scene too. Rays whose line misses the ray space \
+get black. Lens settings (--aperture, --focus) change nothing in the solution: each view is a fresh lookup."
+)]
+struct ViewArgs {
+    /// Solved virtual light field (.vlf, from `vlf solve`).
+    vlf: PathBuf,
+    #[command(flatten)]
+    camera: CameraArgs,
+    /// Camera path (JSON keyframes, docs/FORMAT.md) to render as frames instead of one view.
+    #[arg(long, conflicts_with_all = ["camera", "eye", "target", "up", "fov", "aperture", "focus"])]
+    path: Option<PathBuf>,
+    /// Output: an image (.exr linear RGB + Z, or .png 8-bit sRGB); with --path, a directory.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Reconstruction filter.
+    #[arg(long, value_enum, default_value_t = Interp::Quadrilinear)]
+    interp: Interp,
+    /// Exposure multiplier for PNG output.
+    #[arg(long, default_value_t = 1.0)]
+    exposure: f32,
+    /// Replace an output directory that exists and is not empty (with --path).
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Args)]
+struct InfoArgs {
+    /// A .vlf file.
+    vlf: PathBuf,
+    /// Print the whole header as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+#[command(
+    after_help = "Each slab sample is the mean of --samples lookups of the virtual light field through its \
+uv cell from its st node; depth is the distance to the surface seen along the node's line. The result is an \
+ordinary light field directory: `lf view`, `lf refocus` and `lf compress` take it."
+)]
+struct ExportArgs {
+    /// Solved virtual light field (.vlf).
+    vlf: PathBuf,
+    /// Output light field directory.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// st grid resolution (camera plane) per slab.
+    #[arg(long, default_value_t = 16)]
+    st: u32,
+    /// uv grid resolution (image plane) per slab.
+    #[arg(long, default_value_t = 128)]
+    uv: u32,
+    /// Lookups per sample, spread over its uv cell.
+    #[arg(long, default_value_t = 4)]
+    samples: u32,
+    /// Slabs to fill, comma-separated, of +x,-x,+y,-y,+z,-z (default: all six).
+    #[arg(long, value_parser = parse_slab_list)]
+    slabs: Option<SlabList>,
+    /// Reconstruction used for the lookups.
+    #[arg(long, value_enum, default_value_t = Interp::Quadrilinear)]
+    interp: Interp,
+}
+
+#[derive(Clone)]
+struct SlabList(Vec<SlabId>);
+
+fn parse_slab_list(s: &str) -> Result<SlabList, String> {
+    SlabId::parse_list(s).map(SlabList)
+}
+
+fn load_vlf(path: &Path) -> Result<VirtualLightField> {
+    Ok(VirtualLightField::load(path)?)
+}
+
+fn solve(ctx: &Ctx, a: &SolveArgs) -> Result<()> {
+    if a.output.is_dir() {
+        bail!("cannot write {}: it is a directory", a.output.display());
+    }
+    check_output_dir(&a.output)?;
+    let camera = match &a.image {
+        Some(img) => {
+            ImageFormat::from_path(img)?;
+            check_output_dir(img)?;
+            Some(resolve_camera(&a.camera)?)
+        }
+        None => {
+            if a.camera.camera.is_some() || a.camera.eye.is_some() {
+                bail!("a camera was given without --image: add --image out.png to render it straight away");
+            }
+            None
+        }
+    };
+    let scene = load_scene(&a.scene)?;
+    let params = SolveParams {
+        n: a.n,
+        m: a.m,
+        cycles: a.cycles,
+        tolerance: a.tolerance,
+        normalize: match a.normalize {
+            Normalize::Fit => NormalizeMode::Fit,
+            Normalize::None => NormalizeMode::None,
+        },
+    };
+    let rays = lf_vlf::VlfSpace::ray_count_of(a.n.clamp(2, 4096), a.m.clamp(1, 10));
+    if lf_vlf::N_RANGE.contains(&a.n) && lf_vlf::M_RANGE.contains(&a.m) {
+        let area: f64 = scene.triangles().iter().map(|t| t.area as f64).sum();
+        let s = scene.normalization(lf_vlf::FIT_MARGIN).scale as f64;
+        let est = lf_vlf::estimate_tints(area * s * s, a.n, a.m);
+        ctx.note(format!(
+            "solving {} ({} triangles) with n = {}, m = {}: {} directions, {} rays, about {} intersections, about {} of memory",
+            a.scene.display(),
+            scene.triangles().len(),
+            a.n,
+            a.m,
+            lf_vlf::direction_count(a.m),
+            rays,
+            est,
+            lf_core::human_bytes(lf_vlf::solve_memory(est, rays))
+        ));
+    }
+    let bar = Bar::new(ctx.quiet);
+    let name = a
+        .scene
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let quiet = ctx.quiet;
+    let vlf = lf_vlf::solve(&scene, &name, &params, &bar, &mut |c| {
+        if !quiet {
+            bar.0.suspend(|| {
+                eprintln!(
+                    "cycle {:>3}: {:>3} objects, unshot {:>9.5} %, absorbed {:>8.4} %, escaped {:>8.4} %, {:.2} s",
+                    c.cycle,
+                    c.objects,
+                    100.0 * c.unshot,
+                    100.0 * c.absorbed,
+                    100.0 * c.escaped,
+                    c.seconds
+                )
+            });
+        }
+    })?;
+    for w in &vlf.info.warnings {
+        warn(w);
+    }
+    let i = &vlf.info;
+    ctx.note(format!(
+        "{} intersections, {} surface elements; scan {:.2} s, elements {:.2} s, propagation {:.2} s ({} cycles), total {:.2} s",
+        i.t_intersections,
+        i.elements,
+        i.scan_seconds,
+        i.element_seconds,
+        i.propagate_seconds,
+        i.convergence.len().saturating_sub(1),
+        i.total_seconds
+    ));
+    let bytes = vlf
+        .save(&a.output)
+        .with_context(|| format!("writing {}", a.output.display()))?;
+    ctx.note(format!("-> {} ({})", a.output.display(), lf_core::human_bytes(bytes)));
+    if let (Some(camera), Some(img)) = (camera, &a.image) {
+        render_one(ctx, &vlf, &camera, a.interp, a.exposure, img)?;
+    }
+    Ok(())
+}
+
+fn render_one(
+    ctx: &Ctx,
+    vlf: &VirtualLightField,
+    camera: &lf_core::Camera,
+    interp: Interp,
+    exposure: f32,
+    out: &Path,
+) -> Result<()> {
+    lf_core::check_memory(camera.width as u64 * camera.height as u64 * 16, "this image")?;
+    let start = Instant::now();
+    let film = lf_core::render_field(
+        vlf,
+        camera,
+        &ViewOptions {
+            filter: interp.filter(),
+            ..ViewOptions::default()
+        },
+    );
+    let secs = start.elapsed().as_secs_f64();
+    film.write(out, exposure)?;
+    ctx.note(format!(
+        "view {}x{} ({}) in {:.1} ms -> {}",
+        camera.width,
+        camera.height,
+        interp.filter().name(),
+        secs * 1e3,
+        out.display()
+    ));
+    Ok(())
+}
+
+fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
+    if let Some(path_file) = &a.path {
+        check_output_tree(&a.output, a.force)?;
+        let mut path = lf_core::CameraPath::from_file(path_file)?;
+        if let Some((w, h)) = a.camera.size {
+            lf_core::CameraSpec {
+                width: Some(w),
+                height: Some(h),
+                ..path.keyframes[0].camera.to_spec()
+            }
+            .resolve()?;
+            path = path.with_size(w, h);
+        }
+        let vlf = load_vlf(&a.vlf)?;
+        let stats = lf_core::render_path(
+            &vlf,
+            &path,
+            &ViewOptions {
+                filter: a.interp.filter(),
+                ..ViewOptions::default()
+            },
+            a.exposure,
+            &a.output,
+            &Bar::new(ctx.quiet),
+        )
+        .with_context(|| format!("writing {}", a.output.display()))?;
+        ctx.note(format!(
+            "{} frames in {:.2} s: {:.1} frames/s synthesised -> {}",
+            stats.frames,
+            stats.total_seconds,
+            stats.render_fps(),
+            a.output.display()
+        ));
+        return Ok(());
+    }
+    ImageFormat::from_path(&a.output)?;
+    check_output_dir(&a.output)?;
+    let camera = resolve_camera(&a.camera)?;
+    let vlf = load_vlf(&a.vlf)?;
+    render_one(ctx, &vlf, &camera, a.interp, a.exposure, &a.output)
+}
+
+fn info(a: &InfoArgs) -> Result<()> {
+    let i = VirtualLightField::read_info(&a.vlf)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&i)?);
+        return Ok(());
+    }
+    let field_bytes = (i.rays + 1) * 4 + i.t_intersections * 10;
+    println!(
+        "{}: virtual light field of {} (format version {})",
+        a.vlf.display(),
+        i.scene,
+        i.version
+    );
+    println!(
+        "  n {}, m {}: {} directions, {} rays, {} T-intersections ({:.2} per ray), {} surface elements",
+        i.n,
+        i.m,
+        i.directions,
+        i.rays,
+        i.t_intersections,
+        i.t_intersections as f64 / i.rays as f64,
+        i.elements
+    );
+    println!(
+        "  memory: {} to view, about {} to solve",
+        lf_core::human_bytes(field_bytes),
+        lf_core::human_bytes(i.solve_memory_bytes)
+    );
+    println!(
+        "  normalisation ({}): p -> (p - [{}, {}, {}]) x {}; scene bounds {:?} .. {:?}",
+        match i.normalize {
+            NormalizeMode::Fit => "fit",
+            NormalizeMode::None => "none",
+        },
+        i.center[0],
+        i.center[1],
+        i.center[2],
+        i.scale,
+        i.bounds_min,
+        i.bounds_max
+    );
+    println!("  objects:");
+    for o in &i.objects {
+        println!(
+            "    {:<24} {:>7} triangles {:>12} T-intersections",
+            o.name, o.triangles, o.t_intersections
+        );
+    }
+    println!(
+        "  solve: scan {:.2} s, elements {:.2} s, propagation {:.2} s, total {:.2} s; {} (tolerance {}, at most {} cycles)",
+        i.scan_seconds,
+        i.element_seconds,
+        i.propagate_seconds,
+        i.total_seconds,
+        if i.converged { "converged" } else { "not converged" },
+        i.tolerance,
+        i.cycles_limit
+    );
+    println!("  cycle  objects      unshot    absorbed     escaped    seconds");
+    for c in &i.convergence {
+        println!(
+            "  {:>5} {:>8} {:>10.5}% {:>10.4}% {:>10.4}% {:>10.3}",
+            c.cycle,
+            c.objects,
+            100.0 * c.unshot,
+            100.0 * c.absorbed,
+            100.0 * c.escaped,
+            c.seconds
+        );
+    }
+    for w in &i.warnings {
+        println!("  warning: {w}");
+    }
+    Ok(())
+}
+
+fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
+    check_output_dir(&a.output)?;
+    let params = SlabParams {
+        st: a.st,
+        uv: a.uv,
+        spp: a.samples,
+        slabs: a.slabs.as_ref().map_or(SlabId::ALL.to_vec(), |s| s.0.clone()),
+        ..SlabParams::default()
+    };
+    params.validate()?;
+    let vlf = load_vlf(&a.vlf)?;
+    let start = Instant::now();
+    let field = lf_slab::sample_light_field(&vlf, vlf.bounds(), a.interp.filter(), &params, &Bar::new(ctx.quiet))?;
+    let secs = start.elapsed().as_secs_f64();
+    debug_assert!(vlf.supports(a.interp.filter()));
+    field
+        .save(&a.output, &format!("{} (from {})", vlf.info.scene, a.vlf.display()))
+        .with_context(|| format!("writing {}", a.output.display()))?;
+    ctx.note(format!(
+        "{} slab(s) of st {} × uv {} filled in {:.2} s -> {}",
+        field.slabs.len(),
+        a.st,
+        a.uv,
+        secs,
+        a.output.display()
+    ));
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n as usize).build_global() {
+            eprintln!("vlf: error: cannot start {n} threads: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    let ctx = Ctx { quiet: cli.quiet };
+    let r = match &cli.command {
+        Command::Solve(a) => solve(&ctx, a),
+        Command::View(a) => view(&ctx, a),
+        Command::Info(a) => info(a),
+        Command::ExportSlabs(a) => export_slabs(&ctx, a),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("vlf: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

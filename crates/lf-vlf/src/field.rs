@@ -1,0 +1,300 @@
+//! A solved virtual light field: the T-intersections with their radiance,
+//! viewed through the shared radiance-field interface.
+
+use glam::Vec3;
+use half::f16;
+use lf_core::{FieldSample, Filter, RadianceField, Ray, RaySpace, Rgb};
+use lf_scene::{Bounds, Normalization, Scene};
+use serde::{Deserialize, Serialize};
+
+use crate::scan::{TStore, RIGHT, TRIANGLE};
+use crate::solve::{CycleLog, NormalizeMode};
+use crate::space::{VlfRay, VlfSpace};
+
+/// One object of the scene as the ray space sees it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObjectInfo {
+    /// Its name in the scene file.
+    pub name: String,
+    /// Its triangles.
+    pub triangles: u64,
+    /// Its T-intersections.
+    pub t_intersections: u64,
+}
+
+/// Everything recorded about a solve: parameters, counts, the normalisation,
+/// timings and the convergence history. It is the `.vlf` file's header.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VlfInfo {
+    /// Always "vlf".
+    pub format: String,
+    /// Format version.
+    pub version: u32,
+    /// The scene file it was solved from.
+    pub scene: String,
+    /// Grid parameter.
+    pub n: u32,
+    /// Direction parameter.
+    pub m: u32,
+    /// D(m).
+    pub directions: u64,
+    /// n²·D(m).
+    pub rays: u64,
+    /// T-intersections in all.
+    pub t_intersections: u64,
+    /// Diffuse surface elements.
+    pub elements: u64,
+    /// T-intersections whose normal ray missed their object nearby (each is
+    /// its own element).
+    pub element_fallbacks: u64,
+    /// Mirror T-intersections whose reflected ray found no T-intersection of
+    /// the mirror to leave from (their reflection is absorbed).
+    pub mirror_lost: u64,
+    /// How the scene was placed into the unit ball.
+    pub normalize: NormalizeMode,
+    /// Scene point mapped to the origin.
+    pub center: [f32; 3],
+    /// Uniform scale, scene units → unit ball.
+    pub scale: f32,
+    /// The scene's bounds, in scene units.
+    pub bounds_min: [f32; 3],
+    /// The scene's bounds, in scene units.
+    pub bounds_max: [f32; 3],
+    /// Per object.
+    pub objects: Vec<ObjectInfo>,
+    /// The cycle limit asked for.
+    pub cycles_limit: u32,
+    /// The tolerance asked for.
+    pub tolerance: f64,
+    /// Whether the unshot power fell below the tolerance.
+    pub converged: bool,
+    /// One entry per cycle (cycle 0: after the emission).
+    pub convergence: Vec<CycleLog>,
+    /// Seconds spent scan-converting the scene into the ray space.
+    pub scan_seconds: f64,
+    /// Seconds spent finding the surface elements and mirror rays.
+    pub element_seconds: f64,
+    /// Seconds spent propagating.
+    pub propagate_seconds: f64,
+    /// Seconds for the whole solve.
+    pub total_seconds: f64,
+    /// Estimated peak memory of the solve, bytes.
+    pub solve_memory_bytes: u64,
+    /// Warnings from the solve.
+    pub warnings: Vec<String>,
+}
+
+pub(crate) fn object_infos(scene: &Scene, store: &TStore) -> Vec<ObjectInfo> {
+    let objects = scene.triangle_objects();
+    let mut out: Vec<ObjectInfo> = scene
+        .object_names()
+        .iter()
+        .map(|n| ObjectInfo {
+            name: n.clone(),
+            triangles: 0,
+            t_intersections: 0,
+        })
+        .collect();
+    for &o in objects {
+        out[o as usize].triangles += 1;
+    }
+    for &id in &store.id {
+        out[objects[(id & TRIANGLE) as usize] as usize].t_intersections += 1;
+    }
+    out
+}
+
+/// A solved virtual light field, ready to view from anywhere.
+///
+/// Each T-intersection keeps its parameter t along its ray, the side its
+/// normal faces (the sign of the stored t: negative for "left") and its
+/// radiance leaving on that side (half floats). Cameras are given in scene
+/// units; the recorded normalisation maps them into the ray space.
+#[derive(Debug, Clone)]
+pub struct VirtualLightField {
+    pub(crate) space: VlfSpace,
+    pub(crate) norm: Normalization,
+    pub(crate) offsets: Vec<u32>,
+    pub(crate) t: Vec<f32>,
+    pub(crate) radiance: Vec<[f16; 3]>,
+    /// What the solve recorded.
+    pub info: VlfInfo,
+}
+
+impl VirtualLightField {
+    pub(crate) fn from_parts(
+        space: VlfSpace,
+        norm: Normalization,
+        store: TStore,
+        radiance: &[Rgb],
+        info: VlfInfo,
+    ) -> VirtualLightField {
+        let t = store
+            .t
+            .iter()
+            .zip(&store.id)
+            .map(|(&t, &id)| if id & RIGHT != 0 { t } else { -t })
+            .collect();
+        VirtualLightField {
+            space,
+            norm,
+            offsets: store.offsets,
+            t,
+            radiance: radiance.iter().map(|c| c.to_array().map(f16::from_f32)).collect(),
+            info,
+        }
+    }
+
+    /// The ray space.
+    pub fn space(&self) -> &VlfSpace {
+        &self.space
+    }
+
+    /// The scene → unit-ball transform.
+    pub fn normalization(&self) -> Normalization {
+        self.norm
+    }
+
+    /// The scene's bounds, in scene units.
+    pub fn bounds(&self) -> Bounds {
+        Bounds {
+            min: Vec3::from_array(self.info.bounds_min),
+            max: Vec3::from_array(self.info.bounds_max),
+        }
+    }
+
+    /// How many T-intersections there are.
+    pub fn t_intersections(&self) -> usize {
+        self.t.len()
+    }
+
+    /// Bytes the field takes in memory.
+    pub fn memory_bytes(&self) -> u64 {
+        (self.offsets.len() * 4 + self.t.len() * 4 + self.radiance.len() * 6) as u64
+    }
+
+    /// The T-intersections of one discrete ray: (t, normal faces right,
+    /// radiance leaving on the normal side), sorted by t.
+    pub fn intersections(&self, ray: VlfRay) -> impl Iterator<Item = (f32, bool, Rgb)> + '_ {
+        let r = self.space.id(ray);
+        (self.offsets[r] as usize..self.offsets[r + 1] as usize).map(|k| {
+            let t = self.t[k];
+            (t.abs(), t.is_sign_positive(), self.rgb(k))
+        })
+    }
+
+    #[inline]
+    fn rgb(&self, k: usize) -> Rgb {
+        let c = self.radiance[k];
+        Rgb::new(c[0].to_f32(), c[1].to_f32(), c[2].to_f32())
+    }
+
+    /// What an eye at parameter `t_eye` on ray `id`, looking right (towards
+    /// q) or left, sees: the first T-intersection that way whose normal side
+    /// faces the eye, as (radiance, distance in the unit ball).
+    #[inline]
+    fn first_visible(&self, id: usize, t_eye: f32, right: bool) -> Option<(Rgb, f32)> {
+        let (a, b) = (self.offsets[id] as usize, self.offsets[id + 1] as usize);
+        let ts = &self.t[a..b];
+        if right {
+            // Facing the eye: the normal points left (negative stored t).
+            ts.iter()
+                .position(|&t| t.is_sign_negative() && -t > t_eye)
+                .map(|k| (self.rgb(a + k), 2.0 * (-ts[k] - t_eye)))
+        } else {
+            ts.iter()
+                .rposition(|&t| t.is_sign_positive() && t < t_eye)
+                .map(|k| (self.rgb(a + k), 2.0 * (t_eye - ts[k])))
+        }
+    }
+
+    /// Radiance along a ray given in the unit ball: the nearest discrete ray.
+    pub fn nearest_radiance(&self, origin: Vec3, dir: Vec3) -> Option<(Rgb, f32)> {
+        let l = self.space.locate(origin, dir)?;
+        self.first_visible(l.id, l.t, l.right)
+    }
+
+    /// Radiance along a ray given in the unit ball, interpolated across the
+    /// neighbouring discrete rays: bilinearly over the two rings of
+    /// directions around it and the two azimuths on each, and bilinearly
+    /// over the four grid rays around its line in each of those subfields
+    /// (quadrilinear in (φ, θ, x, y)). Rays that see nothing drop out;
+    /// `None` when most of the weight sees nothing.
+    pub fn interpolated_radiance(&self, origin: Vec3, dir: Vec3) -> Option<(Rgb, f32)> {
+        let n = self.space.n() as i64;
+        let mut sum = Rgb::ZERO;
+        let mut depth = 0.0;
+        let mut hit = 0.0;
+        for (d, wd) in self.space.directions().neighbours(dir) {
+            if wd <= 0.0 {
+                continue;
+            }
+            let Some((g, t_eye, right)) = self.space.in_subfield(d, origin, dir) else {
+                continue;
+            };
+            let (x0, y0) = (g.x.floor(), g.y.floor());
+            let (fx, fy) = (g.x - x0, g.y - y0);
+            let (x0, y0) = (x0 as i64, y0 as i64);
+            for (dx, dy, w) in [
+                (0, 0, (1.0 - fx) * (1.0 - fy)),
+                (1, 0, fx * (1.0 - fy)),
+                (0, 1, (1.0 - fx) * fy),
+                (1, 1, fx * fy),
+            ] {
+                let (i, j) = (x0 + dx, y0 + dy);
+                let w = w * wd;
+                if w <= 0.0 || i < 0 || j < 0 || i >= n || j >= n {
+                    continue;
+                }
+                let id = (d * n as usize + j as usize) * n as usize + i as usize;
+                if let Some((l, dist)) = self.first_visible(id, t_eye, right) {
+                    sum += w * l;
+                    depth += w * dist;
+                    hit += w;
+                }
+            }
+        }
+        (hit >= 0.5).then(|| (sum / hit, depth / hit))
+    }
+}
+
+impl RaySpace for VirtualLightField {
+    type Index = VlfRay;
+    fn ray_count(&self) -> u64 {
+        self.space.ray_count()
+    }
+    /// The nearest discrete ray of a ray given in scene units.
+    fn nearest(&self, ray: &Ray) -> Option<VlfRay> {
+        self.space.locate(self.norm.apply(ray.origin), ray.dir).map(|l| l.ray)
+    }
+    /// A discrete ray, in scene units.
+    fn ray(&self, index: VlfRay) -> Ray {
+        let r = self.space.ray(index);
+        Ray {
+            origin: self.norm.invert(r.origin),
+            dir: r.dir,
+        }
+    }
+}
+
+impl RadianceField for VirtualLightField {
+    /// Radiance arriving at `ray.origin` (scene units) from `ray.dir`:
+    /// `Filter::Nearest` reads the nearest discrete ray, any other filter
+    /// interpolates across the neighbouring ones. Depth is in scene units.
+    fn radiance(&self, ray: &Ray, filter: Filter) -> Option<FieldSample> {
+        let o = self.norm.apply(ray.origin);
+        let found = match filter {
+            Filter::Nearest => self.nearest_radiance(o, ray.dir),
+            _ => self.interpolated_radiance(o, ray.dir),
+        };
+        found.map(|(radiance, d)| FieldSample {
+            radiance,
+            depth: d / self.norm.scale,
+        })
+    }
+
+    fn supports(&self, filter: Filter) -> bool {
+        matches!(filter, Filter::Nearest | Filter::Linear)
+    }
+}
