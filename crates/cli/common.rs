@@ -184,3 +184,26 @@ pub(crate) fn check_output_tree(dir: &Path, force: bool) -> Result<()> {
     }
     check_output_dir(dir)
 }
+
+/// Sets up the worker threads, runs the subcommand and turns its result
+/// into the exit status, printing the error chain on failure.
+pub(crate) fn run(
+    threads: Option<u32>,
+    quiet: bool,
+    command: impl FnOnce(&Ctx) -> Result<()>,
+) -> std::process::ExitCode {
+    let bin = env!("CARGO_BIN_NAME");
+    if let Some(n) = threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n as usize).build_global() {
+            eprintln!("{bin}: error: cannot start {n} threads: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    }
+    match command(&Ctx { quiet }) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{bin}: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -669,27 +669,13 @@ fn refocus(ctx: &Ctx, a: &RefocusArgs) -> Result<()> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Some(n) = cli.threads {
-        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n as usize).build_global() {
-            eprintln!("lf: error: cannot start {n} threads: {e}");
-            return ExitCode::FAILURE;
-        }
-    }
-    let ctx = Ctx { quiet: cli.quiet };
-    let r = match &cli.command {
-        Command::Render(a) => render(&ctx, a),
-        Command::BuildSlabs(a) => build_slabs(&ctx, a),
+    run(cli.threads, cli.quiet, |ctx| match &cli.command {
+        Command::Render(a) => render(ctx, a),
+        Command::BuildSlabs(a) => build_slabs(ctx, a),
         Command::Info(a) => info(a),
-        Command::View(a) => view(&ctx, a),
-        Command::Refocus(a) => refocus(&ctx, a),
-        Command::Compress(a) => compress(&ctx, a),
-        Command::Decompress(a) => decompress(&ctx, a),
-    };
-    match r {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("lf: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+        Command::View(a) => view(ctx, a),
+        Command::Refocus(a) => refocus(ctx, a),
+        Command::Compress(a) => compress(ctx, a),
+        Command::Decompress(a) => decompress(ctx, a),
+    })
 }

@@ -471,24 +471,10 @@ fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Some(n) = cli.threads {
-        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n as usize).build_global() {
-            eprintln!("vlf: error: cannot start {n} threads: {e}");
-            return ExitCode::FAILURE;
-        }
-    }
-    let ctx = Ctx { quiet: cli.quiet };
-    let r = match &cli.command {
-        Command::Solve(a) => solve(&ctx, a),
-        Command::View(a) => view(&ctx, a),
+    run(cli.threads, cli.quiet, |ctx| match &cli.command {
+        Command::Solve(a) => solve(ctx, a),
+        Command::View(a) => view(ctx, a),
         Command::Info(a) => info(a),
-        Command::ExportSlabs(a) => export_slabs(&ctx, a),
-    };
-    match r {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("vlf: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+        Command::ExportSlabs(a) => export_slabs(ctx, a),
+    })
 }
