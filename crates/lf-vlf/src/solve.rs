@@ -795,6 +795,36 @@ mod tests {
         Scene::from_objects(tris, vec![0; n], objects, names, vec![mat]).unwrap()
     }
 
+    /// `fit` puts any scene strictly inside the unit ball, wherever and
+    /// however large it is; `none` refuses one that is not inside.
+    #[test]
+    fn fitted_scenes_lie_inside_the_unit_ball() {
+        for (offset, size) in [
+            (Vec3::new(1e4, -3e3, 7.0), 250.0f32),
+            (Vec3::ZERO, 1e-3),
+            (Vec3::splat(-0.9), 0.5),
+        ] {
+            let tris: Vec<[Vec3; 3]> = [
+                [Vec3::ZERO, Vec3::X, Vec3::Y],
+                [Vec3::Z, Vec3::ONE, Vec3::new(0.3, 0.9, -0.4)],
+            ]
+            .iter()
+            .map(|t| t.map(|v| offset + size * v))
+            .collect();
+            let scene = Scene::from_triangles(tris, vec![0, 0], vec![Material::default()]).unwrap();
+            let norm = normalization_for(&scene, NormalizeMode::Fit).unwrap();
+            for v in scene.corners().iter().flatten() {
+                assert!(
+                    norm.apply(*v).length() <= 1.0 - 0.5 * FIT_MARGIN,
+                    "{v} -> {}",
+                    norm.apply(*v)
+                );
+            }
+            let outside = scene.corners().iter().flatten().any(|v| v.length() > 1.0);
+            assert_eq!(normalization_for(&scene, NormalizeMode::None).is_err(), outside);
+        }
+    }
+
     /// The furnace: a closed room, emission Le and diffuse reflectance ρ
     /// everywhere, converges to Le/(1 − ρ) on every surface; elements send
     /// out exactly ρ times what they gather; the power balances.
