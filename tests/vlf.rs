@@ -184,7 +184,7 @@ fn bad_input_gets_named_errors() {
     );
     // A request beyond the machine's memory is refused with the amount.
     let e = fails(&["solve", s(&obj), "-n", "4096", "-m", "9", "-o", s(&out)]);
-    assert!(e.contains("needs") || e.contains("need"), "{e}");
+    assert!(e.contains("need"), "{e}");
     // --normalize none on a scene outside the unit ball.
     let big = dir.path().join("big.obj");
     std::fs::write(&big, "v -3 0 0\nv 3 0 0\nv 0 3 0\nf 1 2 3\n").unwrap();

@@ -185,13 +185,21 @@ pub(crate) fn check_output_tree(dir: &Path, force: bool) -> Result<()> {
     check_output_dir(dir)
 }
 
+/// The options every subcommand of both binaries takes.
+#[derive(Args)]
+pub(crate) struct GlobalArgs {
+    /// Print no progress or summaries (errors and warnings still go to stderr).
+    #[arg(long, short, global = true)]
+    pub(crate) quiet: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub(crate) threads: Option<u32>,
+}
+
 /// Sets up the worker threads, runs the subcommand and turns its result
 /// into the exit status, printing the error chain on failure.
-pub(crate) fn run(
-    threads: Option<u32>,
-    quiet: bool,
-    command: impl FnOnce(&Ctx) -> Result<()>,
-) -> std::process::ExitCode {
+pub(crate) fn run(global: &GlobalArgs, command: impl FnOnce(&Ctx) -> Result<()>) -> std::process::ExitCode {
+    let (threads, quiet) = (global.threads, global.quiet);
     let bin = env!("CARGO_BIN_NAME");
     if let Some(n) = threads {
         if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n as usize).build_global() {

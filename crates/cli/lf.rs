@@ -33,12 +33,8 @@ lf compress cornell.lf -o cornell.lfz && lf view cornell.lfz --camera data/corne
 lf render data/cornell-box.obj --camera data/cornell-box.camera.json -o truth.png"
 )]
 struct Cli {
-    /// Print no progress or summaries (errors and warnings still go to stderr).
-    #[arg(long, short, global = true)]
-    quiet: bool,
-    /// Worker threads (default: all cores).
-    #[arg(long, global = true, value_parser = clap::value_parser!(u32).range(1..=1024))]
-    threads: Option<u32>,
+    #[command(flatten)]
+    global: GlobalArgs,
     #[command(subcommand)]
     command: Command,
 }
@@ -669,7 +665,7 @@ fn refocus(ctx: &Ctx, a: &RefocusArgs) -> Result<()> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    run(cli.threads, cli.quiet, |ctx| match &cli.command {
+    run(&cli.global, |ctx| match &cli.command {
         Command::Render(a) => render(ctx, a),
         Command::BuildSlabs(a) => build_slabs(ctx, a),
         Command::Info(a) => info(a),

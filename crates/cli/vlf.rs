@@ -11,7 +11,7 @@ use common::*;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use lf_core::{Filter, ImageFormat, RadianceField, ViewOptions};
+use lf_core::{Filter, ImageFormat, ViewOptions};
 use lf_slab::{SlabId, SlabParams};
 use lf_vlf::{NormalizeMode, SolveParams, VirtualLightField};
 
@@ -35,12 +35,8 @@ vlf solve data/cornell-box.obj -n 128 -m 6 -o cornell.vlf --camera data/cornell-
 vlf export-slabs cornell.vlf -o cornell.lf && lf view cornell.lf --camera data/cornell-box.camera.json -o slabs.png"
 )]
 struct Cli {
-    /// Print no progress or summaries (errors and warnings still go to stderr).
-    #[arg(long, short, global = true)]
-    quiet: bool,
-    /// Worker threads (default: all cores).
-    #[arg(long, global = true, value_parser = clap::value_parser!(u32).range(1..=1024))]
-    threads: Option<u32>,
+    #[command(flatten)]
+    global: GlobalArgs,
     #[command(subcommand)]
     command: Command,
 }
@@ -454,7 +450,6 @@ fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
     let start = Instant::now();
     let field = lf_slab::sample_light_field(&vlf, vlf.bounds(), a.interp.filter(), &params, &Bar::new(ctx.quiet))?;
     let secs = start.elapsed().as_secs_f64();
-    debug_assert!(vlf.supports(a.interp.filter()));
     field
         .save(&a.output, &format!("{} (from {})", vlf.info.scene, a.vlf.display()))
         .with_context(|| format!("writing {}", a.output.display()))?;
@@ -471,7 +466,7 @@ fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    run(cli.threads, cli.quiet, |ctx| match &cli.command {
+    run(&cli.global, |ctx| match &cli.command {
         Command::Solve(a) => solve(ctx, a),
         Command::View(a) => view(ctx, a),
         Command::Info(a) => info(a),
