@@ -8,6 +8,8 @@
 //! * [`vq`] — vector-quantised light fields (`.lfz`), viewed without decompressing.
 //! * [`vlf`] — the virtual light field: light propagated in a discrete ray
 //!   space, viewed from anywhere, inside the scene too (`.vlf`).
+//! * [`walk`] — the real-time walk viewer (a window, or a headless replay)
+//!   for any radiance field.
 //!
 //! # Example
 //!
@@ -36,3 +38,4 @@ pub use lf_slab as slab;
 pub use lf_trace as trace;
 pub use lf_vlf as vlf;
 pub use lf_vq as vq;
+pub use lf_walk as walk;

@@ -215,3 +215,139 @@ pub(crate) fn run(global: &GlobalArgs, command: impl FnOnce(&Ctx) -> Result<()>)
         }
     }
 }
+
+/// The end of `walk --help`: examples and the controls.
+pub(crate) fn walk_help(examples: &[&str]) -> String {
+    let mut s = String::from("Examples:\n");
+    for e in examples {
+        s.push_str(&format!("  {e}\n"));
+    }
+    s.push_str("\nControls (also on screen with H):\n");
+    for (k, what) in lf_walk::HELP {
+        s.push_str(&format!("  {k:<22} {what}\n"));
+    }
+    s
+}
+
+/// The options of `lf walk` and `vlf walk` besides the field and filter.
+#[derive(Args)]
+pub(crate) struct WalkArgs {
+    #[command(flatten)]
+    pub(crate) camera: CameraArgs,
+    /// Exposure multiplier (as for PNG output).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub(crate) exposure: f32,
+    /// Replay a camera path (or camera) file instead of taking input, then exit.
+    #[arg(long, conflicts_with_all = ["camera", "eye", "target", "up", "fov", "aperture", "focus"])]
+    pub(crate) script: Option<PathBuf>,
+    /// Frames to replay, each at full resolution [default: the path's frames; a longer replay wraps around].
+    #[arg(long, requires = "script", value_parser = clap::value_parser!(u64).range(1..=lf_core::MAX_FRAMES as u64))]
+    pub(crate) frames: Option<u64>,
+    /// Save the last replayed frame as a PNG (bit for bit what `view` writes for its camera).
+    #[arg(long, requires = "script")]
+    pub(crate) screenshot: Option<PathBuf>,
+    /// Replay without opening a window (no display needed).
+    #[arg(long, requires = "script")]
+    pub(crate) headless: bool,
+    /// Directory for screenshots (P: walk-001.png + walk-001.camera.json) and cameras (C: camera-001.json).
+    #[arg(long, default_value = ".")]
+    pub(crate) out_dir: PathBuf,
+}
+
+/// Checks `walk`'s arguments before anything is loaded: the outputs can be
+/// written and, unless replaying headless, that there is a display.
+pub(crate) fn check_walk_args(a: &WalkArgs) -> Result<()> {
+    if !(a.exposure.is_finite() && a.exposure > 0.0) {
+        bail!("--exposure {} must be a finite number > 0", a.exposure);
+    }
+    if let Some(shot) = &a.screenshot {
+        if lf_core::ImageFormat::from_path(shot)? != lf_core::ImageFormat::Png {
+            bail!(
+                "cannot write {}: screenshots are PNG (end the name in .png)",
+                shot.display()
+            );
+        }
+        check_output_dir(shot)?;
+    }
+    if a.script.is_none() && !a.out_dir.is_dir() {
+        bail!(
+            "--out-dir {}: no such directory (screenshots and cameras are saved there)",
+            a.out_dir.display()
+        );
+    }
+    if !(a.script.is_some() && a.headless) {
+        lf_walk::display_available()?;
+    }
+    Ok(())
+}
+
+/// Runs `walk` on a loaded field: the window, or the scripted replay.
+pub(crate) fn walk(ctx: &Ctx, a: &WalkArgs, field: &lf_walk::WalkField, filter: lf_core::Filter) -> Result<()> {
+    let bin = env!("CARGO_BIN_NAME");
+    let given = a.camera.camera.is_some() || a.camera.eye.is_some() || a.camera.target.is_some();
+    let start = if given {
+        resolve_camera_spec(&a.camera)?
+    } else {
+        let (w, h) = a.camera.size.unwrap_or((1280, 720));
+        CameraSpec {
+            width: Some(w),
+            height: Some(h),
+            ..field.default_camera(w, h).to_spec()
+        }
+        .resolve()?
+    };
+    let mut opts = lf_walk::WalkOptions::new(start, filter);
+    opts.exposure = a.exposure;
+    opts.out_dir = a.out_dir.clone();
+    opts.title = format!("{bin} walk");
+    let Some(script_file) = &a.script else {
+        if !field.represents(start.eye) {
+            warn(format!(
+                "the camera eye {} is inside the scene's box: a light field only represents views from outside it (the window says so until you move out)",
+                start.eye
+            ));
+        }
+        ctx.note(format!(
+            "walking {} ({}); H shows the controls, Esc quits",
+            field.label,
+            filter.name()
+        ));
+        return Ok(lf_walk::run_window(field, &opts)?);
+    };
+    let mut script = lf_walk::Script::from_file(script_file)?;
+    if let Some((w, h)) = a.camera.size {
+        CameraSpec {
+            width: Some(w),
+            height: Some(h),
+            ..script.camera(0)?.to_spec()
+        }
+        .resolve()?;
+        script = script.with_size(w, h);
+    }
+    let frames = a.frames.map_or(script.len(), |n| n as usize);
+    let first = script.camera(0)?;
+    lf_core::check_memory(first.width as u64 * first.height as u64 * 8, "these frames")?;
+    if let Some((i, c)) = script.first_invalid(field, frames)? {
+        warn(format!(
+            "the script enters the scene's box (first at frame {i}, eye {}): a light field only represents views from outside it",
+            c.eye
+        ));
+    }
+    let stats = lf_walk::replay(field, &opts, &script, frames, a.screenshot.as_deref(), !a.headless)?;
+    ctx.note(format!(
+        "replayed {} frames of {}x{} ({}{}): median {:.2} ms render + {:.2} ms present, {:.1} frames/s{}",
+        stats.frames,
+        stats.width,
+        stats.height,
+        filter.name(),
+        if stats.windowed { ", in a window" } else { ", headless" },
+        1e3 * lf_walk::median(&stats.render_seconds),
+        1e3 * lf_walk::median(&stats.present_seconds),
+        stats.fps(),
+        a.screenshot
+            .as_ref()
+            .map(|p| format!(" -> {}", p.display()))
+            .unwrap_or_default()
+    ));
+    Ok(())
+}

@@ -30,7 +30,8 @@ lf view cornell.lf --camera data/cornell-box.camera.json -o view.png\n  \
 lf view cornell.lf --camera data/cornell-box.camera.json --aperture 0.3 --focus 2.0 -o dof.png\n  \
 lf view cornell.lf --path data/cornell-box.path.json -o walk/\n  \
 lf compress cornell.lf -o cornell.lfz && lf view cornell.lfz --camera data/cornell-box.camera.json -o vq.png\n  \
-lf render data/cornell-box.obj --camera data/cornell-box.camera.json -o truth.png"
+lf render data/cornell-box.obj --camera data/cornell-box.camera.json -o truth.png\n  \
+lf walk cornell.lf --camera data/cornell-box.camera.json"
 )]
 struct Cli {
     #[command(flatten)]
@@ -55,6 +56,8 @@ enum Command {
     Compress(CompressArgs),
     /// Restore the raw light field (a directory of slabs) from a .lfz file.
     Decompress(DecompressArgs),
+    /// Walk through a light field in real time, in a window (or replay a camera path).
+    Walk(WalkCmd),
 }
 
 #[derive(Args)]
@@ -622,6 +625,43 @@ fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path) -> Result<()> {
     Ok(())
 }
 
+#[derive(Args)]
+#[command(
+    long_about = "Walk through a light field in real time: a window that images the field at its own size on \
+every core, a lookup per pixel. While the view moves the resolution drops until a frame fits 1/40 s; \
+when it stops, the full-resolution frame follows. A light field holds only the views from outside the \
+scene's box; inside it, the window says so instead of showing garbage.\n\n\
+With --script the viewer takes no input: it replays a camera path (or a camera) for --frames frames and \
+exits, saving the last one with --screenshot; --headless does it without a window.",
+    after_help = walk_help(&[
+        "lf walk cornell.lf --camera data/cornell-box.camera.json --size 1280x720",
+        "lf walk cornell.lf --script data/cornell-box.path.json --frames 48 --screenshot last.png --headless",
+    ])
+)]
+struct WalkCmd {
+    /// Light field: a directory (from `lf build-slabs`) or a .lfz file (from `lf compress`).
+    light_field: PathBuf,
+    #[command(flatten)]
+    walk: WalkArgs,
+    /// Reconstruction filter to start with (1 2 3 switch in the window) [default: depth where the light field has depth, else quadrilinear].
+    #[arg(long, value_enum)]
+    interp: Option<Interp>,
+}
+
+fn walk(ctx: &Ctx, a: &WalkCmd) -> Result<()> {
+    check_walk_args(&a.walk)?;
+    let field = load_light_field(&a.light_field)?;
+    let filter = choose_filter(ctx, &field, a.interp, &a.light_field)?;
+    let label = a.light_field.display().to_string();
+    let walk_field = lf_walk::WalkField {
+        field: &field,
+        label: &label,
+        bounds: field.bounds(),
+        region: lf_walk::ViewRegion::OutsideBounds,
+    };
+    common::walk(ctx, &a.walk, &walk_field, filter)
+}
+
 fn refocus(ctx: &Ctx, a: &RefocusArgs) -> Result<()> {
     check_output_tree(&a.output, a.force)?;
     let camera = resolve_camera_spec(&a.camera)?;
@@ -673,5 +713,6 @@ fn main() -> ExitCode {
         Command::Refocus(a) => refocus(ctx, a),
         Command::Compress(a) => compress(ctx, a),
         Command::Decompress(a) => decompress(ctx, a),
+        Command::Walk(a) => walk(ctx, a),
     })
 }

@@ -30,6 +30,7 @@ Typical use on the bundled scenes:\n  \
 vlf solve data/sphereman.obj -o sphereman.vlf\n  \
 vlf view sphereman.vlf --camera data/sphereman.camera.json -o view.png\n  \
 vlf view sphereman.vlf --camera data/sphereman.camera.json --aperture 0.2 -o dof.png\n  \
+vlf walk sphereman.vlf --camera data/sphereman.camera.json\n  \
 vlf info sphereman.vlf\n  \
 vlf solve data/cornell-box.obj -n 128 -m 6 -o cornell.vlf --camera data/cornell-box.camera.json --image cornell.png\n  \
 vlf export-slabs cornell.vlf -o cornell.lf && lf view cornell.lf --camera data/cornell-box.camera.json -o slabs.png"
@@ -51,6 +52,8 @@ enum Command {
     Info(InfoArgs),
     /// Fill a two-plane light field from a solved virtual light field, for `lf view` and `lf compress`.
     ExportSlabs(ExportArgs),
+    /// Walk through a solved virtual light field in real time, in a window (or replay a camera path).
+    Walk(WalkCmd),
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -360,6 +363,41 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     render_one(ctx, &vlf, &camera, a.interp, a.exposure, &a.output)
 }
 
+#[derive(Args)]
+#[command(
+    long_about = "Walk through a solved virtual light field in real time: a window that images the field at its \
+own size on every core, a lookup per pixel, from anywhere (inside the scene too). While the view moves the \
+resolution drops until a frame fits 1/40 s; when it stops, the full-resolution frame follows.\n\n\
+With --script the viewer takes no input: it replays a camera path (or a camera) for --frames frames and \
+exits, saving the last one with --screenshot; --headless does it without a window.",
+    after_help = walk_help(&[
+        "vlf walk sphereman.vlf --camera data/sphereman.camera.json --size 1280x720",
+        "vlf walk sphereman.vlf --script data/sphereman.camera.json --frames 100 --headless",
+    ])
+)]
+struct WalkCmd {
+    /// Solved virtual light field (.vlf, from `vlf solve`).
+    vlf: PathBuf,
+    #[command(flatten)]
+    walk: WalkArgs,
+    /// Reconstruction to start with (1 and 2 switch in the window).
+    #[arg(long, value_enum, default_value = "quadrilinear")]
+    interp: Interp,
+}
+
+fn walk(ctx: &Ctx, a: &WalkCmd) -> Result<()> {
+    check_walk_args(&a.walk)?;
+    let vlf = load_vlf(&a.vlf)?;
+    let label = a.vlf.display().to_string();
+    let walk_field = lf_walk::WalkField {
+        field: &vlf,
+        label: &label,
+        bounds: vlf.bounds(),
+        region: lf_walk::ViewRegion::Anywhere,
+    };
+    common::walk(ctx, &a.walk, &walk_field, a.interp.filter())
+}
+
 fn info(a: &InfoArgs) -> Result<()> {
     let i = VirtualLightField::read_info(&a.vlf)?;
     if a.json {
@@ -471,5 +509,6 @@ fn main() -> ExitCode {
         Command::View(a) => view(ctx, a),
         Command::Info(a) => info(a),
         Command::ExportSlabs(a) => export_slabs(ctx, a),
+        Command::Walk(a) => walk(ctx, a),
     })
 }

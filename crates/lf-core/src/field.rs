@@ -188,15 +188,65 @@ impl Default for ViewOptions {
     }
 }
 
-/// Images a radiance field through a camera, in parallel over rows. A pinhole
-/// looks up one ray through each pixel centre; a thin lens asks the field for
-/// the radiance through the aperture
-/// ([`RadianceField::radiance_through_aperture`]). Every pixel is computed
-/// alone, so the image is the same bit for bit at any thread count. Depth is
-/// written where the field knows it.
+/// One pixel of a view: the camera, the filter and the lens pattern that
+/// [`render_field`] uses, for callers that image a field into their own
+/// buffers (the walk viewer renders straight into its window this way, and
+/// so shows exactly what `render_field` computes).
+#[derive(Debug, Clone)]
+pub struct PixelSampler {
+    camera: Camera,
+    opts: ViewOptions,
+    lens: Vec<Vec2>,
+}
+
+impl PixelSampler {
+    /// Prepares the lens pattern of `opts` for `camera`.
+    pub fn new(camera: &Camera, opts: &ViewOptions) -> PixelSampler {
+        PixelSampler {
+            camera: *camera,
+            opts: *opts,
+            lens: disc_pattern(opts.lens_samples as usize).collect(),
+        }
+    }
+
+    /// The camera this sampler images through.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    /// Radiance and depth of pixel (x, y): a pinhole looks up one ray
+    /// through the pixel centre; a thin lens asks the field for the radiance
+    /// through the aperture ([`RadianceField::radiance_through_aperture`]).
+    /// Rays the field does not represent get the background and infinite
+    /// depth.
+    #[inline]
+    pub fn sample<F: RadianceField + ?Sized>(&self, field: &F, x: u32, y: u32) -> (Rgb, f32) {
+        let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
+        let camera = &self.camera;
+        let sample = if camera.is_thin_lens() {
+            field.radiance_through_aperture(
+                &camera.aperture(px, py),
+                self.opts.filter,
+                &self.lens,
+                self.opts.background,
+            )
+        } else {
+            field.radiance(&camera.ray(px, py, Vec2::ZERO), self.opts.filter)
+        };
+        match sample {
+            Some(s) => (s.radiance, s.depth),
+            None => (self.opts.background, f32::INFINITY),
+        }
+    }
+}
+
+/// Images a radiance field through a camera, in parallel over rows, one
+/// [`PixelSampler::sample`] per pixel. Every pixel is computed alone, so the
+/// image is the same bit for bit at any thread count. Depth is written where
+/// the field knows it.
 pub fn render_field<F: RadianceField + ?Sized>(field: &F, camera: &Camera, opts: &ViewOptions) -> Film {
     let (w, h) = (camera.width as usize, camera.height as usize);
-    let lens: Vec<Vec2> = disc_pattern(opts.lens_samples as usize).collect();
+    let sampler = PixelSampler::new(camera, opts);
     let mut rgb = vec![Rgb::ZERO; w * h];
     let mut depth = vec![f32::INFINITY; w * h];
     rgb.par_chunks_mut(w)
@@ -204,16 +254,7 @@ pub fn render_field<F: RadianceField + ?Sized>(field: &F, camera: &Camera, opts:
         .enumerate()
         .for_each(|(y, (row, drow))| {
             for x in 0..w {
-                let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
-                let sample = if camera.is_thin_lens() {
-                    field.radiance_through_aperture(&camera.aperture(px, py), opts.filter, &lens, opts.background)
-                } else {
-                    field.radiance(&camera.ray(px, py, Vec2::ZERO), opts.filter)
-                };
-                (row[x], drow[x]) = match sample {
-                    Some(s) => (s.radiance, s.depth),
-                    None => (opts.background, f32::INFINITY),
-                };
+                (row[x], drow[x]) = sampler.sample(field, x as u32, y as u32);
             }
         });
     Film {

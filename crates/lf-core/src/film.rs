@@ -1,4 +1,5 @@
 use std::path::Path;
+use std::sync::OnceLock;
 
 use glam::Vec3;
 
@@ -55,6 +56,74 @@ pub fn srgb_encode(x: f32) -> f32 {
     }
 }
 
+/// The 8-bit sRGB code of linear radiance `v` after an exposure multiplier:
+/// `round(255 · srgb_encode(clamp(v · exposure, 0, 1)))`, and 0 where `v` is
+/// not finite. This is what every PNG and the walk viewer's window show.
+///
+/// It reads a table instead of calling `powf`, about ten times faster, and
+/// gives exactly the formula's byte for every f32 (checked exhaustively by a
+/// test): the table holds, for each run of 2¹⁵ consecutive f32 bit patterns in
+/// [2⁻¹⁴, 1], the byte at the run's start and the first value where the byte
+/// steps up (at most once per run; the constructor checks it). Below 2⁻¹⁴ the
+/// formula's byte is 0.
+#[inline]
+pub fn srgb8(v: f32, exposure: f32) -> u8 {
+    if !v.is_finite() {
+        return 0;
+    }
+    let x = v * exposure;
+    // NaN (from an infinite or NaN exposure), negatives and tiny values.
+    if x.is_nan() || x < SRGB8_TABLE_MIN {
+        return 0;
+    }
+    if x >= 1.0 {
+        return 255;
+    }
+    let (byte, step) = srgb8_table()[((x.to_bits() >> SRGB8_RUN_BITS) - SRGB8_TABLE_BASE) as usize];
+    byte + (x >= step) as u8
+}
+
+/// The exact formula [`srgb8`] tabulates (on a value already multiplied by
+/// the exposure and clamped).
+fn srgb8_formula(x: f32) -> u8 {
+    (srgb_encode(x) * 255.0 + 0.5) as u8
+}
+
+const SRGB8_RUN_BITS: u32 = 15;
+/// 2⁻¹⁴: below it the formula gives 0 (12.92 · 2⁻¹⁴ · 255 + 0.5 < 1).
+const SRGB8_TABLE_MIN: f32 = 1.0 / 16384.0;
+const SRGB8_TABLE_BASE: u32 = SRGB8_TABLE_MIN.to_bits() >> SRGB8_RUN_BITS;
+
+fn srgb8_table() -> &'static [(u8, f32)] {
+    static TABLE: OnceLock<Vec<(u8, f32)>> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        let last = 1.0f32.to_bits() >> SRGB8_RUN_BITS;
+        (SRGB8_TABLE_BASE..last)
+            .map(|run| {
+                let lo = run << SRGB8_RUN_BITS;
+                let hi = lo + (1 << SRGB8_RUN_BITS) - 1;
+                let byte = srgb8_formula(f32::from_bits(lo));
+                let top = srgb8_formula(f32::from_bits(hi));
+                assert!(top - byte <= 1, "sRGB table: more than one step in a run");
+                if top == byte {
+                    return (byte, f32::INFINITY);
+                }
+                // The first bit pattern in (lo, hi] whose byte is above `byte`.
+                let (mut a, mut b) = (lo, hi);
+                while b - a > 1 {
+                    let mid = a + (b - a) / 2;
+                    if srgb8_formula(f32::from_bits(mid)) > byte {
+                        b = mid;
+                    } else {
+                        a = mid;
+                    }
+                }
+                (byte, f32::from_bits(b))
+            })
+            .collect()
+    })
+}
+
 impl Film {
     /// A black film.
     pub fn new(width: u32, height: u32) -> Film {
@@ -71,18 +140,12 @@ impl Film {
         self.rgb[(y * self.width + x) as usize]
     }
 
-    /// 8-bit sRGB bytes (RGB, row-major) after multiplying by `exposure`.
+    /// 8-bit sRGB bytes (RGB, row-major) after multiplying by `exposure`
+    /// (see [`srgb8`]).
     pub fn to_srgb8(&self, exposure: f32) -> Vec<u8> {
         let mut out = Vec::with_capacity(self.rgb.len() * 3);
         for c in &self.rgb {
-            for v in c.to_array() {
-                let v = if v.is_finite() {
-                    (v * exposure).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                out.push((srgb_encode(v) * 255.0 + 0.5) as u8);
-            }
+            out.extend(c.to_array().map(|v| srgb8(v, exposure)));
         }
         out
     }
@@ -178,6 +241,36 @@ impl Film {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The table gives the formula's byte for every f32 from 0 to 1 and
+    /// beyond (in release builds every bit pattern; debug builds stride).
+    #[test]
+    fn srgb8_table_equals_the_formula_for_every_f32() {
+        use rayon::prelude::*;
+        let stride = if cfg!(debug_assertions) { 61 } else { 1 };
+        let end = 1.0f32.to_bits() + 1000;
+        let bad = (0..end / stride)
+            .into_par_iter()
+            .map(|i| f32::from_bits(i * stride))
+            .filter(|&v| srgb8(v, 1.0) != srgb8_formula(v.clamp(0.0, 1.0)))
+            .count();
+        assert_eq!(bad, 0);
+        // Exposure, out-of-range and non-finite values as `to_srgb8` had them.
+        for (v, e, want) in [
+            (0.25f32, 2.0f32, srgb8_formula(0.5)),
+            (-1.0, 1.0, 0),
+            (f32::NAN, 1.0, 0),
+            (f32::INFINITY, 1.0, 0),
+            (f32::NEG_INFINITY, 1.0, 0),
+            (f32::MAX, 2.0, 255),
+            (0.5, f32::NAN, 0),
+            (0.0, f32::INFINITY, 0),
+        ] {
+            assert_eq!(srgb8(v, e), want, "v {v} exposure {e}");
+        }
+        assert_eq!(srgb8(1.0, 1.0), 255);
+        assert_eq!(srgb8(0.0, 1.0), 0);
+    }
 
     #[test]
     fn ssim_is_one_for_identical_films_and_falls_with_noise() {

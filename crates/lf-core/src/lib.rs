@@ -58,9 +58,10 @@ pub use camera::{Camera, CameraSpec, ResolvedCamera, MAX_IMAGE_SIDE};
 pub use error::CoreError;
 pub use exrio::{decode_exr_channels, read_exr_channels, write_exr_channels, ExrChannel, ExrChannels};
 pub use field::{
-    disc_pattern, render_field, Aperture, FieldSample, Filter, RadianceField, RaySpace, ViewOptions, MAX_DISC_POINTS,
+    disc_pattern, render_field, Aperture, FieldSample, Filter, PixelSampler, RadianceField, RaySpace, ViewOptions,
+    MAX_DISC_POINTS,
 };
-pub use film::{Film, ImageFormat};
+pub use film::{srgb8, srgb_encode, Film, ImageFormat};
 pub use path::{CameraPath, CameraPathSpec, Keyframe, KeyframeSpec, MAX_FPS, MAX_FRAMES};
 pub use ray::Ray;
 pub use rng::{concentric_disk, Rng};
