@@ -583,22 +583,36 @@ fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
         ],
     );
     same_png(&first.with_extension("png"), &want);
-    // Walk forward, turn with a drag to the right, switch to quadrilinear.
+    // Walk forward: hold W, saving the camera (C) until it has moved (on a
+    // busy machine the window may see the press late), then let go.
+    let start = camera_of(&cam);
     xdotool(&x, &["keydown", "w"]);
-    std::thread::sleep(Duration::from_millis(600));
+    let began = Instant::now();
+    for n in 1.. {
+        std::thread::sleep(Duration::from_millis(200));
+        xdotool(&x, &["key", "c"]);
+        let saved = out_dir.join(format!("camera-{n:03}.json"));
+        wait_for(&saved, Duration::from_secs(20));
+        if camera_of(&saved).eye.z < start.eye.z - 0.01 {
+            break;
+        }
+        assert!(
+            began.elapsed() < Duration::from_secs(20),
+            "holding W never moved the camera"
+        );
+    }
     xdotool(&x, &["keyup", "w"]);
+    // Turn with a drag to the right, switch to quadrilinear, screenshot.
     xdotool(&x, &["mousemove", "--window", &win, "20", "30"]);
     xdotool(&x, &["mousedown", "1"]);
     for step in 1..=5 {
         xdotool(&x, &["mousemove", "--window", &win, &(20 + 8 * step).to_string(), "30"]);
     }
     xdotool(&x, &["mouseup", "1"]);
-    xdotool(&x, &["key", "2", "p", "c"]);
+    xdotool(&x, &["key", "2", "p"]);
     let second = out_dir.join("walk-002");
     wait_for(&second.with_extension("png"), Duration::from_secs(20));
     wait_for(&second.with_extension("camera.json"), Duration::from_secs(5));
-    wait_for(&out_dir.join("camera-001.json"), Duration::from_secs(5));
-    let start = camera_of(&cam);
     let moved = camera_of(&second.with_extension("camera.json"));
     assert!(
         moved.eye.z < start.eye.z - 0.01,
@@ -628,7 +642,6 @@ fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
         ],
     );
     same_png(&second.with_extension("png"), &want);
-    assert_eq!(camera_of(&out_dir.join("camera-001.json")), moved);
     // Esc closes the window and the program ends cleanly.
     xdotool(&x, &["key", "Escape"]);
     let start = Instant::now();
@@ -646,4 +659,52 @@ fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
     let mut err = String::new();
     std::io::Read::read_to_string(&mut viewer.stderr.take().unwrap(), &mut err).unwrap();
     assert!(err.contains("saved") && !err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn without_a_camera_file_the_walk_starts_outside_and_flags_adjust_it() {
+    let Some(x) = Xvfb::start() else { return };
+    if x.command("xdotool").arg("version").output().is_err() {
+        assert!(std::env::var_os("LF_REQUIRE_XVFB").is_none(), "xdotool is missing");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let lfp = small_light_field(d);
+    let mut viewer = x
+        .command(bin("lf"))
+        .args([
+            "walk",
+            s(&lfp),
+            "--fov",
+            "50",
+            "--size",
+            "80x60",
+            "--out-dir",
+            s(d),
+            "-q",
+        ])
+        .spawn()
+        .unwrap();
+    let win = xdotool(&x, &["search", "--sync", "--name", "lf walk"]);
+    let win = win.lines().next().unwrap().to_string();
+    xdotool(&x, &["windowfocus", "--sync", &win]);
+    xdotool(&x, &["key", "c"]);
+    let cam = d.join("camera-001.json");
+    wait_for(&cam, Duration::from_secs(20));
+    xdotool(&x, &["key", "Escape"]);
+    let c = camera_of(&cam);
+    assert_eq!((c.vfov_deg, c.width, c.height), (50.0, 80, 60));
+    // The Cornell box spans about [-1, 1]^3 around the origin: the default
+    // view looks at its centre from +z, outside it.
+    assert!(c.eye.z > 1.5 && c.eye.x.abs() < 1e-3, "{}", c.eye);
+    assert!(c.target.length() < 0.1, "{}", c.target);
+    let start = Instant::now();
+    while viewer.try_wait().unwrap().is_none() {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "the viewer did not quit on Esc"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }

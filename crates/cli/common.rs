@@ -136,12 +136,9 @@ pub(crate) fn resolve_camera(args: &CameraArgs) -> Result<Camera> {
     Ok(Camera::new(&resolve_camera_spec(args)?))
 }
 
-pub(crate) fn resolve_camera_spec(args: &CameraArgs) -> Result<lf_core::ResolvedCamera> {
-    let base = match &args.camera {
-        Some(p) => CameraSpec::from_file(p)?,
-        None => CameraSpec::default(),
-    };
-    let flags = CameraSpec {
+/// The camera fields the flags set.
+fn camera_flags(args: &CameraArgs) -> CameraSpec {
+    CameraSpec {
         eye: args.eye,
         target: args.target,
         up: args.up,
@@ -150,8 +147,15 @@ pub(crate) fn resolve_camera_spec(args: &CameraArgs) -> Result<lf_core::Resolved
         height: args.size.map(|s| s.1),
         aperture: args.aperture,
         focus_distance: args.focus,
+    }
+}
+
+pub(crate) fn resolve_camera_spec(args: &CameraArgs) -> Result<lf_core::ResolvedCamera> {
+    let base = match &args.camera {
+        Some(p) => CameraSpec::from_file(p)?,
+        None => CameraSpec::default(),
     };
-    let spec = base.overridden_by(&flags);
+    let spec = base.overridden_by(&camera_flags(args));
     if spec.eye.is_none() && args.camera.is_none() {
         bail!("no camera: give --camera FILE, or at least --eye X,Y,Z and --target X,Y,Z");
     }
@@ -284,22 +288,22 @@ pub(crate) fn check_walk_args(a: &WalkArgs) -> Result<()> {
 /// Runs `walk` on a loaded field: the window, or the scripted replay.
 pub(crate) fn walk(ctx: &Ctx, a: &WalkArgs, field: &lf_walk::WalkField, filter: lf_core::Filter) -> Result<()> {
     let bin = env!("CARGO_BIN_NAME");
-    let given = a.camera.camera.is_some() || a.camera.eye.is_some() || a.camera.target.is_some();
-    let start = if given {
+    // Without a camera file the default view (outside the scene, looking at
+    // its centre, 1280x720) is the base that camera flags adjust.
+    let start = if a.camera.camera.is_some() {
         resolve_camera_spec(&a.camera)?
     } else {
-        let (w, h) = a.camera.size.unwrap_or((1280, 720));
-        CameraSpec {
-            width: Some(w),
-            height: Some(h),
-            ..field.default_camera(w, h).to_spec()
-        }
-        .resolve()?
+        let base = CameraSpec {
+            focus_distance: None,
+            ..field.default_camera(1280, 720).to_spec()
+        };
+        base.overridden_by(&camera_flags(&a.camera)).resolve()?
     };
     let mut opts = lf_walk::WalkOptions::new(start, filter);
     opts.exposure = a.exposure;
     opts.out_dir = a.out_dir.clone();
     opts.title = format!("{bin} walk");
+    opts.quiet = ctx.quiet;
     let Some(script_file) = &a.script else {
         if !field.represents(start.eye) {
             warn(format!(

@@ -57,6 +57,16 @@ enum Command {
     /// Restore the raw light field (a directory of slabs) from a .lfz file.
     Decompress(DecompressArgs),
     /// Walk through a light field in real time, in a window (or replay a camera path).
+    #[command(
+        long_about = "Walk through a light field in real time: a window that images the field at its own size on \
+    every core, a lookup per pixel. While the view moves the resolution drops until a frame fits 1/40 s; \
+    when it stops, the full-resolution frame follows. A light field holds only the views from outside the \
+    scene's box; inside it, the window says so instead of showing garbage.\n\n\
+    Without --camera the view starts outside the scene, looking at its centre, at 1280x720; the camera \
+    flags (--eye, --fov, --size, ...) adjust that start.\n\n\
+    With --script the viewer takes no input: it replays a camera path (or a camera) for --frames frames and \
+    exits, saving the last one with --screenshot; --headless does it without a window."
+    )]
     Walk(WalkCmd),
 }
 
@@ -627,12 +637,6 @@ fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path) -> Result<()> {
 
 #[derive(Args)]
 #[command(
-    long_about = "Walk through a light field in real time: a window that images the field at its own size on \
-every core, a lookup per pixel. While the view moves the resolution drops until a frame fits 1/40 s; \
-when it stops, the full-resolution frame follows. A light field holds only the views from outside the \
-scene's box; inside it, the window says so instead of showing garbage.\n\n\
-With --script the viewer takes no input: it replays a camera path (or a camera) for --frames frames and \
-exits, saving the last one with --screenshot; --headless does it without a window.",
     after_help = walk_help(&[
         "lf walk cornell.lf --camera data/cornell-box.camera.json --size 1280x720",
         "lf walk cornell.lf --script data/cornell-box.path.json --frames 48 --screenshot last.png --headless",

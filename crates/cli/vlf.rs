@@ -53,6 +53,15 @@ enum Command {
     /// Fill a two-plane light field from a solved virtual light field, for `lf view` and `lf compress`.
     ExportSlabs(ExportArgs),
     /// Walk through a solved virtual light field in real time, in a window (or replay a camera path).
+    #[command(
+        long_about = "Walk through a solved virtual light field in real time: a window that images the field at its \
+    own size on every core, a lookup per pixel, from anywhere (inside the scene too). While the view moves the \
+    resolution drops until a frame fits 1/40 s; when it stops, the full-resolution frame follows.\n\n\
+    Without --camera the view starts outside the scene, looking at its centre, at 1280x720; the camera \
+    flags (--eye, --fov, --size, ...) adjust that start.\n\n\
+    With --script the viewer takes no input: it replays a camera path (or a camera) for --frames frames and \
+    exits, saving the last one with --screenshot; --headless does it without a window."
+    )]
     Walk(WalkCmd),
 }
 
@@ -365,11 +374,6 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
 
 #[derive(Args)]
 #[command(
-    long_about = "Walk through a solved virtual light field in real time: a window that images the field at its \
-own size on every core, a lookup per pixel, from anywhere (inside the scene too). While the view moves the \
-resolution drops until a frame fits 1/40 s; when it stops, the full-resolution frame follows.\n\n\
-With --script the viewer takes no input: it replays a camera path (or a camera) for --frames frames and \
-exits, saving the last one with --screenshot; --headless does it without a window.",
     after_help = walk_help(&[
         "vlf walk sphereman.vlf --camera data/sphereman.camera.json --size 1280x720",
         "vlf walk sphereman.vlf --script data/sphereman.camera.json --frames 100 --headless",

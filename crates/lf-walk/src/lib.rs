@@ -170,8 +170,11 @@ pub struct WalkOptions {
     /// until a frame fits (default 1/40 s, for at least 30 frames/s with
     /// the overlay and the copy to the window).
     pub moving_budget: f64,
-    /// The program's name for the window title (`lf walk`).
+    /// The program's name for the window title and messages (`lf walk`).
     pub title: String,
+    /// Print nothing on stderr but errors (saved files are still shown in
+    /// the window).
+    pub quiet: bool,
 }
 
 impl WalkOptions {
@@ -186,6 +189,7 @@ impl WalkOptions {
             out_dir: PathBuf::from("."),
             moving_budget: 1.0 / 40.0,
             title: "walk".into(),
+            quiet: false,
         }
     }
 

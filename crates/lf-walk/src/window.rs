@@ -281,7 +281,9 @@ impl Interactive<'_> {
     fn report(&mut self, r: Result<String, WalkError>) {
         match r {
             Ok(m) => {
-                eprintln!("{}: {m}", self.opts.title);
+                if !self.opts.quiet {
+                    eprintln!("{}: {m}", self.opts.title);
+                }
                 self.say(m, WHITE);
             }
             Err(e) => {
