@@ -731,3 +731,25 @@ fn compress_view_info_and_decompress() {
     let err = fails(&["view", s(&again), "--camera", s(&cam), "-o", s(&a), "-q"]);
     assert!(err.contains("checksum"), "{err}");
 }
+
+/// `lf info field | head -1`: the reader goes away, and lf ends quietly (by
+/// SIGPIPE, as Unix tools do) instead of panicking in println!.
+#[cfg(unix)]
+#[test]
+fn output_into_a_closed_pipe_ends_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = tempfile::tempdir().unwrap();
+    let lfp = small_light_field(dir.path());
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let child = Command::new(env!("CARGO_BIN_EXE_lf"))
+        .args(["info", s(&lfp)])
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}: {err}", out.status);
+}

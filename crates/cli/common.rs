@@ -203,6 +203,15 @@ pub(crate) struct GlobalArgs {
 /// Sets up the worker threads, runs the subcommand and turns its result
 /// into the exit status, printing the error chain on failure.
 pub(crate) fn run(global: &GlobalArgs, command: impl FnOnce(&Ctx) -> Result<()>) -> std::process::ExitCode {
+    // Output piped into a program that stops reading (`lf info x | head`)
+    // ends this one quietly, as for any Unix tool, instead of a panic in
+    // println!: Rust starts programs with SIGPIPE ignored.
+    #[cfg(unix)]
+    // SAFETY: called first thing, before any other thread exists; restoring
+    // the default disposition of a signal has no other effect.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let (threads, quiet) = (global.threads, global.quiet);
     let bin = env!("CARGO_BIN_NAME");
     if let Some(n) = threads {
@@ -305,6 +314,7 @@ pub(crate) fn walk(ctx: &Ctx, a: &WalkArgs, field: &lf_walk::WalkField, filter: 
     opts.title = format!("{bin} walk");
     opts.quiet = ctx.quiet;
     let Some(script_file) = &a.script else {
+        lf_core::check_memory(start.width as u64 * start.height as u64 * 8, "the window's frames")?;
         if !field.represents(start.eye) {
             warn(format!(
                 "the camera eye {} is inside the scene's box: a light field only represents views from outside it (the window says so until you move out)",

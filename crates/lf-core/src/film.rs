@@ -83,6 +83,22 @@ pub fn srgb8(v: f32, exposure: f32) -> u8 {
     byte + (x >= step) as u8
 }
 
+/// Writes 8-bit RGB bytes (row-major, 3 per pixel) as a PNG, atomically:
+/// the encoder behind every PNG the project writes.
+pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), CoreError> {
+    crate::fsio::write_atomic(path, |w| {
+        image::write_buffer_with_format(
+            w,
+            rgb,
+            width,
+            height,
+            image::ExtendedColorType::Rgb8,
+            image::ImageFormat::Png,
+        )
+        .map_err(|e| e.to_string())
+    })
+}
+
 /// The exact formula [`srgb8`] tabulates (on a value already multiplied by
 /// the exposure and clamped).
 fn srgb8_formula(x: f32) -> u8 {
@@ -159,18 +175,7 @@ impl Film {
     }
 
     fn write_png(&self, path: &Path, exposure: f32) -> Result<(), CoreError> {
-        let bytes = self.to_srgb8(exposure);
-        crate::fsio::write_atomic(path, |w| {
-            image::write_buffer_with_format(
-                w,
-                &bytes,
-                self.width,
-                self.height,
-                image::ExtendedColorType::Rgb8,
-                image::ImageFormat::Png,
-            )
-            .map_err(|e| e.to_string())
-        })
+        write_png_rgb8(path, self.width, self.height, &self.to_srgb8(exposure))
     }
 
     fn write_exr(&self, path: &Path) -> Result<(), CoreError> {

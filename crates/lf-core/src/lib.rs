@@ -61,7 +61,7 @@ pub use field::{
     disc_pattern, render_field, Aperture, FieldSample, Filter, PixelSampler, RadianceField, RaySpace, ViewOptions,
     MAX_DISC_POINTS,
 };
-pub use film::{srgb8, srgb_encode, Film, ImageFormat};
+pub use film::{srgb8, srgb_encode, write_png_rgb8, Film, ImageFormat};
 pub use path::{CameraPath, CameraPathSpec, Keyframe, KeyframeSpec, MAX_FPS, MAX_FRAMES};
 pub use ray::Ray;
 pub use rng::{concentric_disk, Rng};

@@ -41,18 +41,7 @@ pub struct Frame {
 impl Frame {
     /// Writes the frame as an 8-bit sRGB PNG, atomically.
     pub fn write_png(&self, path: &std::path::Path) -> Result<(), lf_core::CoreError> {
-        let bytes = unpack_rgb8(&self.pixels);
-        lf_core::fsio::write_atomic(path, |w| {
-            image::write_buffer_with_format(
-                w,
-                &bytes,
-                self.width,
-                self.height,
-                image::ExtendedColorType::Rgb8,
-                image::ImageFormat::Png,
-            )
-            .map_err(|e| e.to_string())
-        })
+        lf_core::write_png_rgb8(path, self.width, self.height, &unpack_rgb8(&self.pixels))
     }
 }
 

@@ -20,9 +20,18 @@ use crate::{
     Response, Script, WalkError, WalkField, WalkOptions, HELP,
 };
 
-/// Whether a display to open windows on is configured (`DISPLAY` is set);
-/// `Err` says why not. Opening it may still fail (see [`run_window`]).
+/// Whether a display to open windows on is configured (on X11 systems:
+/// `DISPLAY` is set); `Err` says why not. Opening it may still fail (see [`run_window`]).
 pub fn display_available() -> Result<(), WalkError> {
+    // Elsewhere than X11 systems winit finds the platform's own window system.
+    if cfg!(any(
+        not(unix),
+        target_os = "macos",
+        target_os = "ios",
+        target_os = "android"
+    )) {
+        return Ok(());
+    }
     let set = |v: &str| std::env::var_os(v).is_some_and(|s| !s.is_empty());
     if set("DISPLAY") {
         Ok(())
@@ -197,7 +206,9 @@ struct Interactive<'a> {
     dragging: bool,
     cursor: Option<PhysicalPosition<f64>>,
     last_tick: Instant,
-    frame_ms: f64,
+    /// Seconds the last overlay and present took (added to the render
+    /// time for the frames/s shown).
+    present_seconds: f64,
     title_at: Instant,
     error: Option<WalkError>,
 }
@@ -223,7 +234,7 @@ pub fn run_window(field: &WalkField, opts: &WalkOptions) -> Result<(), WalkError
         dragging: false,
         cursor: None,
         last_tick: Instant::now(),
-        frame_ms: 0.0,
+        present_seconds: 0.0,
         title_at: Instant::now(),
         error: None,
     };
@@ -345,6 +356,8 @@ impl Interactive<'_> {
             self.frame.height = h;
             self.frame.pixels.clear();
             self.frame.pixels.resize((w * h) as usize, 0x0018_1818);
+            self.frame.reduction = 1;
+            self.frame.seconds = 0.0;
         } else {
             let view = self.opts.view_options(filter);
             render_frame(
@@ -366,19 +379,18 @@ impl Interactive<'_> {
         if self.message.as_ref().is_some_and(|m| Instant::now() >= m.until) {
             self.message = None;
         }
-        let status = format!(
-            "{}  {}x{}{}  {:.1} ms ({:.0} fps)  H: help",
-            filter.name(),
-            w,
-            h,
-            if reduction > 1 {
-                format!(" at 1/{reduction}")
-            } else {
-                String::new()
-            },
-            self.frame_ms,
-            if self.frame_ms > 0.0 { 1e3 / self.frame_ms } else { 0.0 }
-        );
+        let timing = if self.inside {
+            "no image".to_string()
+        } else {
+            let ms = 1e3 * (self.frame.seconds + self.present_seconds);
+            format!("{ms:.1} ms ({:.0} fps)", 1e3 / ms.max(1e-3))
+        };
+        let reduced = if reduction > 1 {
+            format!(" at 1/{reduction}")
+        } else {
+            String::new()
+        };
+        let status = format!("{}  {w}x{h}{reduced}  {timing}  H: help", filter.name());
         let (inside, help, message) = (self.inside, self.help, &self.message);
         let b = self.field.bounds;
         gfx.present(&self.frame, |c| {
@@ -412,11 +424,7 @@ impl Interactive<'_> {
         })?;
         self.overlay_dirty = false;
         let ms = start.elapsed().as_secs_f64() * 1e3;
-        self.frame_ms = if self.frame_ms == 0.0 {
-            ms
-        } else {
-            0.8 * self.frame_ms + 0.2 * ms
-        };
+        self.present_seconds = (ms * 1e-3 - self.frame.seconds).max(0.0);
         if self.title_at.elapsed() > Duration::from_millis(250) || reduction == 1 {
             self.title_at = Instant::now();
             gfx.window.set_title(&format!(
