@@ -642,6 +642,30 @@ fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
         ],
     );
     same_png(&second.with_extension("png"), &want);
+    // A resized window renders (and saves) at its new size.
+    xdotool(&x, &["windowsize", &win, "120", "72"]);
+    std::thread::sleep(Duration::from_millis(300));
+    xdotool(&x, &["key", "p"]);
+    let third = out_dir.join("walk-003");
+    wait_for(&third.with_extension("camera.json"), Duration::from_secs(20));
+    let resized = camera_of(&third.with_extension("camera.json"));
+    assert_eq!((resized.width, resized.height), (120, 72));
+    let want = d.join("resized.png");
+    ok(
+        "lf",
+        &[
+            "view",
+            s(&lfp),
+            "--camera",
+            s(&third.with_extension("camera.json")),
+            "--interp",
+            "quadrilinear",
+            "-o",
+            s(&want),
+            "-q",
+        ],
+    );
+    same_png(&third.with_extension("png"), &want);
     // Esc closes the window and the program ends cleanly.
     xdotool(&x, &["key", "Escape"]);
     let start = Instant::now();

@@ -67,6 +67,18 @@ pub enum Key {
     Escape,
 }
 
+impl Key {
+    /// Whether the key acts while held (movement and the speed modifiers)
+    /// rather than once per press.
+    pub fn is_held(self) -> bool {
+        use Key::*;
+        matches!(
+            self,
+            W | A | S | D | Q | E | ArrowUp | ArrowDown | ArrowLeft | ArrowRight | PageUp | PageDown | Shift | Control
+        )
+    }
+}
+
 /// One-shot requests that the controls hand back to the viewer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Command {
@@ -608,6 +620,48 @@ mod tests {
             ..cam()
         };
         assert_eq!(c.camera(), want);
+    }
+
+    #[test]
+    fn held_keys_are_exactly_those_that_act_through_update() {
+        use Key::*;
+        let all = [
+            W,
+            A,
+            S,
+            D,
+            Q,
+            E,
+            ArrowUp,
+            ArrowDown,
+            ArrowLeft,
+            ArrowRight,
+            PageUp,
+            PageDown,
+            Shift,
+            Control,
+            Digit1,
+            Digit2,
+            Digit3,
+            BracketLeft,
+            BracketRight,
+            Comma,
+            Period,
+            F,
+            R,
+            P,
+            C,
+            H,
+            F1,
+            Escape,
+        ];
+        for k in all {
+            let mut c = ctl();
+            let r = c.key(k, true);
+            // A held key answers nothing on press and moves (or changes the
+            // speed of) the camera through `update`; a one-shot key acts at once.
+            assert_eq!(k.is_held(), r == Response::None, "{k:?}: {r:?}");
+        }
     }
 
     #[test]

@@ -492,6 +492,11 @@ impl ApplicationHandler for Interactive<'_> {
                         self.fail(e, event_loop);
                     }
                 }
+                if size.width > 0 && size.height > 0 {
+                    // A screenshot or camera saved before the next frame
+                    // already has the new size.
+                    self.controller.set_size(size.width, size.height);
+                }
             }
             WindowEvent::Focused(false) => {
                 // Keys released while another window has focus never reach us.
@@ -512,13 +517,22 @@ impl ApplicationHandler for Interactive<'_> {
                         repeat,
                         ..
                     },
+                is_synthetic,
                 ..
             } => {
-                if let Some(key) = map_key(code) {
-                    let r = self.controller.key(key, state == ElementState::Pressed);
-                    if !(repeat && matches!(r, Response::Command(_))) {
-                        self.respond(r, event_loop);
+                let pressed = state == ElementState::Pressed;
+                match map_key(code) {
+                    // winit replays the keys held when the window gains
+                    // focus: a held W walks on, but a P held while clicking
+                    // into the window is no new screenshot.
+                    Some(key) if is_synthetic && pressed && !key.is_held() => {}
+                    Some(key) => {
+                        let r = self.controller.key(key, pressed);
+                        if !(repeat && matches!(r, Response::Command(_))) {
+                            self.respond(r, event_loop);
+                        }
                     }
+                    None => {}
                 }
             }
             WindowEvent::MouseInput {
