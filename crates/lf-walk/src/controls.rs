@@ -229,8 +229,19 @@ impl Controller {
     /// Whether the camera is moving: a movement key held, or a drag or wheel
     /// step within the last [`SETTLE_SECONDS`].
     pub fn is_moving(&self) -> bool {
+        self.is_walking() || self.settle > 0.0
+    }
+
+    /// Whether a movement key is held (the camera moves with time).
+    pub fn is_walking(&self) -> bool {
         let h = self.held;
-        h.forward || h.back || h.left || h.right || h.up || h.down || self.settle > 0.0
+        h.forward || h.back || h.left || h.right || h.up || h.down
+    }
+
+    /// Seconds until a drag or wheel step stops counting as motion (0 when
+    /// it does not).
+    pub fn settle_left(&self) -> f32 {
+        self.settle
     }
 
     /// A key went down (`pressed`) or up. Movement keys act while held
@@ -531,7 +542,10 @@ mod tests {
             forward(&c.camera())
         );
         assert!(c.is_moving(), "a drag counts as motion until it settles");
+        assert!(!c.is_walking());
+        assert_eq!(c.settle_left(), SETTLE_SECONDS);
         c.update(SETTLE_SECONDS + 0.01);
+        assert_eq!(c.settle_left(), 0.0);
         assert!(!c.is_moving());
         // Dragging up looks up; far enough stops 1° short of straight up.
         c.look(0.0, -100.0);

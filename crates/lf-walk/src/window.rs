@@ -579,12 +579,21 @@ impl ApplicationHandler for Interactive<'_> {
                 g.window.request_redraw();
             }
         }
-        let flow = if self.controller.is_moving() {
-            ControlFlow::Poll
-        } else if let Some(m) = &self.message {
-            ControlFlow::WaitUntil(m.until.max(now))
-        } else {
-            ControlFlow::Wait
+        // Spin only while held keys move the camera; otherwise sleep until
+        // the next event, the end of a drag's settling time (for the full-
+        // resolution frame) or a message's expiry.
+        let settle = self.controller.settle_left();
+        let wake = [
+            (settle > 0.0).then(|| now + Duration::from_secs_f32(settle)),
+            self.message.as_ref().map(|m| m.until.max(now)),
+        ]
+        .into_iter()
+        .flatten()
+        .min();
+        let flow = match wake {
+            _ if self.controller.is_walking() => ControlFlow::Poll,
+            Some(t) => ControlFlow::WaitUntil(t),
+            None => ControlFlow::Wait,
         };
         event_loop.set_control_flow(flow);
     }
