@@ -666,6 +666,24 @@ fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
         ],
     );
     same_png(&third.with_extension("png"), &want);
+    // F focuses on what the centre of the view sees: here the back wall
+    // (the plane z = -0.5765 of data/cornell-box.obj), since the view looks
+    // along -z, turned a little to the right, past the blocks on the left.
+    let cameras = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with("camera-"))
+        .count();
+    xdotool(&x, &["key", "f", "c"]);
+    let focused = out_dir.join(format!("camera-{:03}.json", cameras + 1));
+    wait_for(&focused, Duration::from_secs(20));
+    let f = camera_of(&focused);
+    let dir = (f.target - f.eye).normalize();
+    let wall = (f.eye.z + 0.5765) / -dir.z;
+    assert!(
+        (f.focus_distance - wall).abs() < 0.05 * wall,
+        "focus {} against the back wall at {wall}",
+        f.focus_distance
+    );
     // Esc closes the window and the program ends cleanly.
     xdotool(&x, &["key", "Escape"]);
     let start = Instant::now();

@@ -268,11 +268,17 @@ impl Interactive<'_> {
                 self.overlay_dirty = true;
             }
             Response::Command(Command::AutoFocus) => {
+                // The depth-corrected lookup finds the surface on the ray
+                // itself; the nearest sample's depth belongs to its own line.
                 let c = self.controller.camera();
-                let depth = self
-                    .field
-                    .field
-                    .radiance(&Ray::new(c.eye, c.target - c.eye), Filter::Nearest)
+                let field = self.field.field;
+                let filter = if field.supports(Filter::DepthCorrected) {
+                    Filter::DepthCorrected
+                } else {
+                    Filter::Nearest
+                };
+                let depth = field
+                    .radiance(&Ray::new(c.eye, c.target - c.eye), filter)
                     .map_or(f32::INFINITY, |s| s.depth);
                 let r = self.controller.set_focus(depth);
                 self.respond(r, event_loop);
