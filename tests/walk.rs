@@ -684,6 +684,28 @@ fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
         "focus {} against the back wall at {wall}",
         f.focus_distance
     );
+    // ] opens the aperture; the lens view saved is lf view's of its camera.
+    xdotool(&x, &["key", "bracketright", "bracketright", "p"]);
+    let fourth = out_dir.join("walk-004");
+    wait_for(&fourth.with_extension("camera.json"), Duration::from_secs(20));
+    let lens = camera_of(&fourth.with_extension("camera.json"));
+    assert!(lens.aperture > 0.0 && lens.focus_distance == f.focus_distance);
+    let want = d.join("lens.png");
+    ok(
+        "lf",
+        &[
+            "view",
+            s(&lfp),
+            "--camera",
+            s(&fourth.with_extension("camera.json")),
+            "--interp",
+            "quadrilinear",
+            "-o",
+            s(&want),
+            "-q",
+        ],
+    );
+    same_png(&fourth.with_extension("png"), &want);
     // Esc closes the window and the program ends cleanly.
     xdotool(&x, &["key", "Escape"]);
     let start = Instant::now();
