@@ -60,7 +60,8 @@ pub fn srgb_encode(x: f32) -> f32 {
 /// `round(255 · srgb_encode(clamp(v · exposure, 0, 1)))`, and 0 where `v` is
 /// not finite. This is what every PNG and the walk viewer's window show.
 ///
-/// It reads a table instead of calling `powf`, about ten times faster, and
+/// It reads a table instead of calling `powf` (2.6 ns a value against 11 ns
+/// on the development machine, `cargo bench -p lf-core --bench srgb`) and
 /// gives exactly the formula's byte for every f32 (checked exhaustively by a
 /// test): the table holds, for each run of 2¹⁵ consecutive f32 bit patterns in
 /// [2⁻¹⁴, 1], the byte at the run's start and the first value where the byte
