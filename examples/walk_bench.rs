@@ -49,7 +49,7 @@ fn measure(name: &str, field: &dyn RadianceField, path: &CameraPath, frames: usi
             continue;
         }
         for (w, h) in [(512u32, 512u32), (1280, 720)] {
-            let sized = path.clone().with_size(w, h);
+            let sized = path.clone().with_size(w, h).unwrap();
             let full = time(field, &sized, filter, 1, frames);
             let mut governor = Governor::new(1.0 / 40.0);
             governor.record(filter, false, w as u64 * h as u64, full);

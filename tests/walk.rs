@@ -436,6 +436,56 @@ impl Xvfb {
         c.env("DISPLAY", &self.display).env_remove("WAYLAND_DISPLAY");
         c
     }
+
+    /// A display with xdotool for input, or `None` (the test is skipped)
+    /// where either is missing and `LF_REQUIRE_XVFB` is not set.
+    fn start_with_input() -> Option<Xvfb> {
+        let x = Xvfb::start()?;
+        if x.command("xdotool").arg("version").output().is_err() {
+            assert!(
+                std::env::var_os("LF_REQUIRE_XVFB").is_none(),
+                "LF_REQUIRE_XVFB is set but xdotool is missing"
+            );
+            eprintln!("skipping the window test: xdotool is missing; .ci/run installs it");
+            return None;
+        }
+        Some(x)
+    }
+
+    /// Starts `lf ARGS` on this display and focuses its window.
+    fn open_viewer(&self, args: &[&str]) -> (Child, String) {
+        let viewer = self
+            .command(bin("lf"))
+            .args(args)
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let found = xdotool(self, &["search", "--sync", "--name", "lf walk"]);
+        let win = found.lines().next().unwrap().to_string();
+        xdotool(self, &["windowfocus", "--sync", &win]);
+        (viewer, win)
+    }
+
+    /// Presses Esc, checks that the viewer ends cleanly, and returns what
+    /// it wrote on stderr.
+    fn quit(&self, mut viewer: Child) -> String {
+        xdotool(self, &["key", "Escape"]);
+        let start = Instant::now();
+        let status = loop {
+            if let Some(status) = viewer.try_wait().unwrap() {
+                break status;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "the viewer did not quit on Esc"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut viewer.stderr.take().unwrap(), &mut err).unwrap();
+        assert!(status.success() && !err.contains("panicked"), "{status:?}: {err}");
+        err
+    }
 }
 
 impl Drop for Xvfb {
@@ -525,41 +575,25 @@ fn camera_of(path: &Path) -> lightfield::core::ResolvedCamera {
 
 #[test]
 fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
-    let Some(x) = Xvfb::start() else { return };
-    if x.command("xdotool").arg("version").output().is_err() {
-        assert!(
-            std::env::var_os("LF_REQUIRE_XVFB").is_none(),
-            "LF_REQUIRE_XVFB is set but xdotool is missing"
-        );
-        eprintln!("skipping: xdotool is missing; .ci/run installs it");
-        return;
-    }
+    let Some(x) = Xvfb::start_with_input() else { return };
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let lfp = small_light_field(d);
     let cam = data("cornell-box.camera.json");
     let out_dir = d.join("shots");
     std::fs::create_dir(&out_dir).unwrap();
-    let mut viewer = x
-        .command(bin("lf"))
-        .args([
-            "walk",
-            s(&lfp),
-            "--camera",
-            s(&cam),
-            "--size",
-            "96x64",
-            "--interp",
-            "nearest",
-            "--out-dir",
-            s(&out_dir),
-        ])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let win = xdotool(&x, &["search", "--sync", "--name", "lf walk"]);
-    let win = win.lines().next().unwrap().to_string();
-    xdotool(&x, &["windowfocus", "--sync", &win]);
+    let (viewer, win) = x.open_viewer(&[
+        "walk",
+        s(&lfp),
+        "--camera",
+        s(&cam),
+        "--size",
+        "96x64",
+        "--interp",
+        "nearest",
+        "--out-dir",
+        s(&out_dir),
+    ]);
     // The untouched view: the start camera at the window's size.
     xdotool(&x, &["key", "p"]);
     let first = out_dir.join("walk-001");
@@ -706,69 +740,35 @@ fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
         ],
     );
     same_png(&fourth.with_extension("png"), &want);
-    // Esc closes the window and the program ends cleanly.
-    xdotool(&x, &["key", "Escape"]);
-    let start = Instant::now();
-    loop {
-        if let Some(status) = viewer.try_wait().unwrap() {
-            assert!(status.success());
-            break;
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(20),
-            "the viewer did not quit on Esc"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let mut err = String::new();
-    std::io::Read::read_to_string(&mut viewer.stderr.take().unwrap(), &mut err).unwrap();
+    let err = x.quit(viewer);
     assert!(err.contains("saved") && !err.contains("panicked"), "{err}");
 }
 
 #[test]
 fn without_a_camera_file_the_walk_starts_outside_and_flags_adjust_it() {
-    let Some(x) = Xvfb::start() else { return };
-    if x.command("xdotool").arg("version").output().is_err() {
-        assert!(std::env::var_os("LF_REQUIRE_XVFB").is_none(), "xdotool is missing");
-        return;
-    }
+    let Some(x) = Xvfb::start_with_input() else { return };
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let lfp = small_light_field(d);
-    let mut viewer = x
-        .command(bin("lf"))
-        .args([
-            "walk",
-            s(&lfp),
-            "--fov",
-            "50",
-            "--size",
-            "80x60",
-            "--out-dir",
-            s(d),
-            "-q",
-        ])
-        .spawn()
-        .unwrap();
-    let win = xdotool(&x, &["search", "--sync", "--name", "lf walk"]);
-    let win = win.lines().next().unwrap().to_string();
-    xdotool(&x, &["windowfocus", "--sync", &win]);
+    let (viewer, _) = x.open_viewer(&[
+        "walk",
+        s(&lfp),
+        "--fov",
+        "50",
+        "--size",
+        "80x60",
+        "--out-dir",
+        s(d),
+        "-q",
+    ]);
     xdotool(&x, &["key", "c"]);
     let cam = d.join("camera-001.json");
     wait_for(&cam, Duration::from_secs(20));
-    xdotool(&x, &["key", "Escape"]);
+    x.quit(viewer);
     let c = camera_of(&cam);
     assert_eq!((c.vfov_deg, c.width, c.height), (50.0, 80, 60));
-    // The Cornell box spans about [-1, 1]^3 around the origin: the default
-    // view looks at its centre from +z, outside it.
+    // data/cornell-box.obj spans [-0.58, 0.58]^3 around the origin: the
+    // default view looks at its centre from +z, outside it.
     assert!(c.eye.z > 1.5 && c.eye.x.abs() < 1e-3, "{}", c.eye);
     assert!(c.target.length() < 0.1, "{}", c.target);
-    let start = Instant::now();
-    while viewer.try_wait().unwrap().is_none() {
-        assert!(
-            start.elapsed() < Duration::from_secs(20),
-            "the viewer did not quit on Esc"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
 }

@@ -330,13 +330,7 @@ pub(crate) fn walk(ctx: &Ctx, a: &WalkArgs, field: &lf_walk::WalkField, filter: 
     };
     let mut script = lf_walk::Script::from_file(script_file)?;
     if let Some((w, h)) = a.camera.size {
-        CameraSpec {
-            width: Some(w),
-            height: Some(h),
-            ..script.camera(0)?.to_spec()
-        }
-        .resolve()?;
-        script = script.with_size(w, h);
+        script = script.with_size(w, h)?;
     }
     let frames = a.frames.map_or(script.len(), |n| n as usize);
     let first = script.camera(0)?;
@@ -349,12 +343,13 @@ pub(crate) fn walk(ctx: &Ctx, a: &WalkArgs, field: &lf_walk::WalkField, filter: 
     }
     let stats = lf_walk::replay(field, &opts, &script, frames, a.screenshot.as_deref(), !a.headless)?;
     ctx.note(format!(
-        "replayed {} frames of {}x{} ({}{}): median {:.2} ms render + {:.2} ms present, {:.1} frames/s{}",
+        "replayed {} frames of {}x{} ({}{}) in {:.2} s: median {:.2} ms render + {:.2} ms present, {:.1} frames/s{}",
         stats.frames,
         stats.width,
         stats.height,
         filter.name(),
         if stats.windowed { ", in a window" } else { ", headless" },
+        stats.total_seconds,
         1e3 * lf_walk::median(&stats.render_seconds),
         1e3 * lf_walk::median(&stats.present_seconds),
         stats.fps(),

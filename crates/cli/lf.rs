@@ -584,14 +584,7 @@ fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path) -> Result<()> {
     check_output_tree(&a.output, a.force)?;
     let mut path = lf_core::CameraPath::from_file(path_file)?;
     if let Some((w, h)) = a.camera.size {
-        // Check the size as any camera's, then apply it to every keyframe.
-        lf_core::CameraSpec {
-            width: Some(w),
-            height: Some(h),
-            ..path.keyframes[0].camera.to_spec()
-        }
-        .resolve()?;
-        path = path.with_size(w, h);
+        path = path.with_size(w, h)?;
     }
     let first = path.keyframes[0].camera;
     lf_core::check_memory(first.width as u64 * first.height as u64 * 32, "these frames")?;

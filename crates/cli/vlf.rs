@@ -335,13 +335,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
         check_output_tree(&a.output, a.force)?;
         let mut path = lf_core::CameraPath::from_file(path_file)?;
         if let Some((w, h)) = a.camera.size {
-            lf_core::CameraSpec {
-                width: Some(w),
-                height: Some(h),
-                ..path.keyframes[0].camera.to_spec()
-            }
-            .resolve()?;
-            path = path.with_size(w, h);
+            path = path.with_size(w, h)?;
         }
         let vlf = load_vlf(&a.vlf)?;
         let stats = lf_core::render_path(

@@ -190,13 +190,20 @@ impl CameraPath {
         spec.resolve()
     }
 
-    /// The same path rendered at another image size.
-    pub fn with_size(mut self, width: u32, height: u32) -> CameraPath {
+    /// The same path rendered at another image size, checked as a camera
+    /// file's size is (the error names `width` or `height`).
+    pub fn with_size(mut self, width: u32, height: u32) -> Result<CameraPath, CoreError> {
+        CameraSpec {
+            width: Some(width),
+            height: Some(height),
+            ..self.keyframes[0].camera.to_spec()
+        }
+        .resolve()?;
         for k in &mut self.keyframes {
             k.camera.width = width;
             k.camera.height = height;
         }
-        self
+        Ok(self)
     }
 
     /// Time from the first keyframe to the last, seconds.

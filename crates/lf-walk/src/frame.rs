@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use lf_core::{srgb8, Camera, Film, PixelSampler, RadianceField, ResolvedCamera, Rgb, ViewOptions};
+use lf_core::{srgb8, Camera, PixelSampler, RadianceField, ResolvedCamera, Rgb, ViewOptions};
 use rayon::prelude::*;
 
 /// Packs an 8-bit sRGB pixel as the window expects it: `0x00RRGGBB`.
@@ -51,7 +51,7 @@ impl Frame {
 ///
 /// At reduction 1 every pixel is [`PixelSampler::sample`] followed by the
 /// PNG writer's sRGB encoding, so the frame is bit for bit the PNG that
-/// [`lf_core::render_field`] and [`Film::write`] give for the same camera.
+/// [`lf_core::render_field`] and [`lf_core::Film::write`] give for the same camera.
 /// At reduction s the field is imaged through the same camera at
 /// ⌈w/s⌉×⌈h/s⌉ pixels (same field of view) and each pixel is repeated over
 /// its block, cropped at the right and bottom edges.
@@ -91,17 +91,6 @@ pub fn render_frame<F: RadianceField + ?Sized>(
         }
     });
     frame.seconds = start.elapsed().as_secs_f64();
-}
-
-/// The frame's pixels as a film of 8-bit values decoded back to [0, 1]
-/// (for comparisons in tests and benchmarks).
-pub fn frame_to_film(frame: &Frame) -> Film {
-    let mut film = Film::new(frame.width, frame.height);
-    for (c, &p) in film.rgb.iter_mut().zip(&frame.pixels) {
-        let [r, g, b] = [(p >> 16) as u8, (p >> 8) as u8, p as u8].map(|v| v as f32 / 255.0);
-        *c = Rgb::new(r, g, b);
-    }
-    film
 }
 
 #[cfg(test)]

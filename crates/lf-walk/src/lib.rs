@@ -68,7 +68,7 @@ use lf_core::{CameraPath, CoreError, Filter, RadianceField, ResolvedCamera, View
 use lf_scene::Bounds;
 
 pub use controls::{Command, Controller, Governor, Key, Response, FOV_RANGE, HELP, MAX_REDUCTION, SETTLE_SECONDS};
-pub use frame::{frame_to_film, pack, render_frame, unpack_rgb8, Frame};
+pub use frame::{pack, render_frame, unpack_rgb8, Frame};
 pub use overlay::Canvas;
 pub use window::{display_available, run_window};
 
@@ -264,12 +264,20 @@ impl Script {
         }
     }
 
-    /// The same script at another frame size.
-    pub fn with_size(self, width: u32, height: u32) -> Script {
-        match self {
-            Script::Path(p) => Script::Path(p.with_size(width, height)),
-            Script::Still(c) => Script::Still(ResolvedCamera { width, height, ..c }),
-        }
+    /// The same script at another frame size, checked as a camera file's
+    /// size is.
+    pub fn with_size(self, width: u32, height: u32) -> Result<Script, CoreError> {
+        Ok(match self {
+            Script::Path(p) => Script::Path(p.with_size(width, height)?),
+            Script::Still(c) => Script::Still(
+                lf_core::CameraSpec {
+                    width: Some(width),
+                    height: Some(height),
+                    ..c.to_spec()
+                }
+                .resolve()?,
+            ),
+        })
     }
 
     /// The number of distinct frames (those of the path; 1 for a camera).

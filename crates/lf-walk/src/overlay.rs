@@ -53,11 +53,6 @@ impl Canvas<'_> {
         }
     }
 
-    /// Fills the whole canvas with one colour.
-    pub fn clear(&mut self, colour: u32) {
-        self.pixels.fill(colour);
-    }
-
     /// Draws `text` with its top-left corner at (x, y), clipped to the
     /// canvas. Characters outside ASCII are drawn as `?`.
     pub fn text(&mut self, x: i64, y: i64, text: &str, colour: u32) {
