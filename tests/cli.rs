@@ -369,7 +369,7 @@ fn damaged_light_fields_are_errors_not_panics() {
     let v = copy("version.lf");
     let text = std::fs::read_to_string(v.join("manifest.json"))
         .unwrap()
-        .replace("\"version\": 1", "\"version\": 99");
+        .replace("\"version\": 2", "\"version\": 99");
     std::fs::write(v.join("manifest.json"), text).unwrap();
     let e = fails(&["info", s(&v)]);
     assert!(e.contains("version 99"), "{e}");
@@ -490,10 +490,18 @@ fn camera_paths_render_frames_that_pass_through_every_keyframe() {
     assert_eq!(pixels(&frames.join("frame-00004.png")), pixels(&k1));
     assert_ne!(pixels(&frames.join("frame-00003.png")), pixels(&k1));
 
-    // An existing, non-empty output directory needs --force.
+    // A previous frame directory is replaced; one holding anything else
+    // needs --force, and is left alone without it.
+    ok(&["view", s(&lfp), "--path", s(&path), "-o", s(&frames), "-q"]);
+    std::fs::write(frames.join("notes.txt"), b"mine").unwrap();
     let err = fails(&["view", s(&lfp), "--path", s(&path), "-o", s(&frames), "-q"]);
-    assert!(err.contains("not empty") && err.contains("--force"), "{err}");
+    assert!(
+        err.contains("is not a frame directory") && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(frames.join("notes.txt")).unwrap(), b"mine");
     ok(&["view", s(&lfp), "--path", s(&path), "-o", s(&frames), "-q", "--force"]);
+    assert!(!frames.join("notes.txt").exists());
 
     // Two identical keyframes: every frame the same.
     std::fs::write(
@@ -660,7 +668,12 @@ fn depth_correction_needs_depth_and_is_otherwise_the_default() {
         slab.depth.clear();
     }
     let flat = dir.path().join("flat.lf");
-    field.save(&flat, "cornell-box.obj").unwrap();
+    field
+        .save(
+            &lightfield::core::fsio::Output::new(&flat, lightfield::slab::LIGHT_FIELD).unwrap(),
+            "cornell-box.obj",
+        )
+        .unwrap();
     let args = view(&flat, &["--interp", "depth"], &a);
     let err = fails(&args.iter().map(String::as_str).collect::<Vec<_>>());
     assert!(err.contains("no depth") && err.contains("quadrilinear"), "{err}");
@@ -716,14 +729,15 @@ fn compress_view_info_and_decompress() {
 
     // Bad input, and an existing output that a failed run leaves alone.
     let again = dir.path().join("again.lfz");
-    std::fs::write(&again, b"previous").unwrap();
+    std::fs::copy(&lfz, &again).unwrap();
+    let previous = std::fs::read(&again).unwrap();
     let err = fails(&["compress", s(&lfz), "-o", s(&again)]);
     assert!(err.contains("already compressed"), "{err}");
     let err = fails(&["compress", s(&lfp), "-o", s(&again), "--tile", "2x2"]);
     assert!(err.contains("SxTxUxV"), "{err}");
     let err = fails(&["compress", s(&lfp), "-o", s(&again), "--codebook", "1000000"]);
     assert!(err.contains("--codebook"), "{err}");
-    assert_eq!(std::fs::read(&again).unwrap(), b"previous");
+    assert_eq!(std::fs::read(&again).unwrap(), previous);
     let mut bytes = std::fs::read(&lfz).unwrap();
     let n = bytes.len();
     bytes[n - 5] ^= 1;

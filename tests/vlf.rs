@@ -234,10 +234,12 @@ fn bad_input_gets_named_errors() {
         "-o",
         s(&dir.path().join("v.png")),
     ]);
-    assert!(e.contains("section `radiance` fails its checksum"), "{e}");
+    assert!(e.contains("radiance section fails its checksum"), "{e}");
+    // `info` checks what it reports: the damaged section is found there too.
+    assert!(fails(&["info", s(&bad)]).contains("radiance section fails its checksum"));
     std::fs::write(&bad, b"hello").unwrap();
-    assert!(fails(&["info", s(&bad)]).contains("too short"));
-    assert!(fails(&["info", s(&obj)]).contains("not a .vlf"));
+    assert!(fails(&["info", s(&bad)]).contains("magic bytes are missing"));
+    assert!(fails(&["info", s(&obj)]).contains("not a virtual light field (.vlf)"));
     // Output checks happen before the work.
     let e = fails(&["solve", s(&obj), "-n", "8", "-m", "2", "-o", "/nonexistent/dir/x.vlf"]);
     assert!(e.contains("does not exist"), "{e}");

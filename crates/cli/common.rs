@@ -1,11 +1,13 @@
 //! What the `lf` and `vlf` binaries share: camera flags, progress bars,
-//! messages and output checks.
+//! messages, outputs, and the way a run ends.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use lf_core::fsio::{Output, OutputKind};
 use lf_core::{Camera, CameraSpec, Progress};
 use lf_scene::Scene;
 
@@ -101,35 +103,100 @@ impl Progress for Bar {
 
 pub(crate) struct Ctx {
     pub(crate) quiet: bool,
+    /// `--force`: outputs may replace what is not a previous output of
+    /// their kind (never an input).
+    pub(crate) force: bool,
 }
 
 impl Ctx {
     pub(crate) fn note(&self, msg: impl std::fmt::Display) {
         if !self.quiet {
-            eprintln!("{msg}");
+            to_stderr(msg);
         }
+    }
+
+    /// Checks `path` as an output of `kind` before any work
+    /// ([`Output::prepare`]): its directory exists and is writable, what is
+    /// there now is a previous output of the kind (or `--force`), and it is
+    /// none of `inputs`.
+    pub(crate) fn output(&self, path: &Path, kind: OutputKind, inputs: &[&Path]) -> Result<Output> {
+        Ok(Output::prepare(path, kind, inputs, self.force)?)
+    }
+}
+
+/// Writes a line to stderr. Where stderr cannot be written (closed, or a
+/// full disk) the run cannot report anything: it removes its temporaries
+/// and ends with status 1 instead of panicking.
+pub(crate) fn to_stderr(msg: impl std::fmt::Display) {
+    if writeln!(std::io::stderr().lock(), "{msg}").is_err() {
+        lf_core::fsio::remove_temporaries();
+        std::process::exit(1);
     }
 }
 
 pub(crate) fn warn(msg: impl std::fmt::Display) {
-    eprintln!("{}: warning: {msg}", env!("CARGO_BIN_NAME"));
+    to_stderr(format_args!("{}: warning: {msg}", env!("CARGO_BIN_NAME")));
 }
 
-/// Fails early, before long work, if `path` cannot be an output: its
-/// directory must exist.
-pub(crate) fn check_output_dir(path: &Path) -> Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    if !dir.is_dir() {
-        bail!(
-            "cannot write {}: directory {} does not exist",
-            path.display(),
-            dir.display()
-        );
+/// Standard output for reports (`info`): a closed stdout is an error, and
+/// so is any failed write (a full disk), instead of a panic or silence.
+pub(crate) struct Stdout(std::io::StdoutLock<'static>);
+
+impl Stdout {
+    pub(crate) fn open() -> Result<Stdout> {
+        #[cfg(unix)]
+        // SAFETY: F_GETFD only reads the descriptor's flags.
+        if unsafe { libc::fcntl(1, libc::F_GETFD) } == -1 {
+            bail!("standard output is closed: nothing to write the report to");
+        }
+        Ok(Stdout(std::io::stdout().lock()))
     }
-    Ok(())
+
+    pub(crate) fn line(&mut self, s: impl std::fmt::Display) -> Result<()> {
+        writeln!(self.0, "{s}").map_err(stdout_error)
+    }
+
+    pub(crate) fn finish(mut self) -> Result<()> {
+        self.0.flush().map_err(stdout_error)
+    }
+}
+
+fn stdout_error(e: std::io::Error) -> anyhow::Error {
+    anyhow::anyhow!("cannot write to standard output: {}", lf_core::fsio::io_text(&e))
+}
+
+/// `outln!(out, "...", args)`: a line of a report to [`Stdout`].
+macro_rules! outln {
+    ($out:expr, $($arg:tt)*) => {
+        $out.line(format_args!($($arg)*))?
+    };
+}
+pub(crate) use outln;
+
+/// A library parameter error as the command line names it (`st` → `--st`,
+/// `max_depth` → `--max-depth`); other errors unchanged.
+pub(crate) fn as_flag(e: lf_slab::SlabError) -> anyhow::Error {
+    match e {
+        lf_slab::SlabError::Param { name, message } => anyhow::anyhow!("--{}: {message}", name.replace('_', "-")),
+        e => e.into(),
+    }
+}
+
+/// Refuses an exposure that is not finite and > 0, before any work.
+pub(crate) fn check_exposure(exposure: f32) -> Result<()> {
+    Ok(lf_core::check_exposure(exposure)?)
+}
+
+/// An image output (`.png` or `.exr`), checked before any work.
+pub(crate) fn image_output(ctx: &Ctx, path: &Path, inputs: &[&Path]) -> Result<Output> {
+    lf_core::ImageFormat::from_path(path)?;
+    ctx.output(path, lf_core::fsio::IMAGE, inputs)
+}
+
+/// A bounding box for people: `[x, y, z] .. [x, y, z]`.
+pub(crate) fn show_box(min: impl Into<glam::Vec3>, max: impl Into<glam::Vec3>) -> String {
+    let (a, b) = (min.into(), max.into());
+    format!("[{}, {}, {}] .. [{}, {}, {}]", a.x, a.y, a.z, b.x, b.y, b.z)
 }
 
 pub(crate) fn resolve_camera(args: &CameraArgs) -> Result<Camera> {
@@ -162,31 +229,18 @@ pub(crate) fn resolve_camera_spec(args: &CameraArgs) -> Result<lf_core::Resolved
     Ok(spec.resolve()?)
 }
 
-pub(crate) fn load_scene(path: &Path) -> Result<Scene> {
+/// Loads a scene, prints its warnings, and refuses outputs that would
+/// replace one of the files it read (its MTLs are known only now).
+pub(crate) fn load_scene(path: &Path, outputs: &[&Output]) -> Result<Scene> {
     let scene = Scene::load(path)?;
     for w in &scene.report.warnings {
         warn(format!("{}: {w}", path.display()));
     }
-    Ok(scene)
-}
-
-pub(crate) fn check_output_tree(dir: &Path, force: bool) -> Result<()> {
-    if dir.exists() {
-        if !dir.is_dir() {
-            bail!("cannot write {}: it exists and is not a directory", dir.display());
-        }
-        let empty = std::fs::read_dir(dir)
-            .with_context(|| format!("cannot read {}", dir.display()))?
-            .next()
-            .is_none();
-        if !empty && !force {
-            bail!(
-                "{} exists and is not empty; choose another directory or give --force to replace it",
-                dir.display()
-            );
-        }
+    let files: Vec<&Path> = scene.report.files.iter().map(PathBuf::as_path).collect();
+    for out in outputs {
+        out.check_inputs(&files)?;
     }
-    check_output_dir(dir)
+    Ok(scene)
 }
 
 /// The options every subcommand of both binaries takes.
@@ -198,6 +252,10 @@ pub(crate) struct GlobalArgs {
     /// Worker threads (default: all cores).
     #[arg(long, global = true, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub(crate) threads: Option<u32>,
+    /// Replace an existing output even if it is not a previous output of the same kind (a light field,
+    /// .lfz, .vlf, image, frame or stack directory). Inputs are never replaced.
+    #[arg(long, global = true)]
+    pub(crate) force: bool,
 }
 
 /// Sets up the worker threads, runs the subcommand and turns its result
@@ -212,21 +270,50 @@ pub(crate) fn run(global: &GlobalArgs, command: impl FnOnce(&Ctx) -> Result<()>)
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    let (threads, quiet) = (global.threads, global.quiet);
+    // SIGINT, SIGTERM and SIGHUP remove the run's temporaries, then end the
+    // process as the signal would have: no partial output survives.
+    #[cfg(unix)]
+    {
+        use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+        if let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) {
+            std::thread::spawn(move || {
+                if let Some(sig) = signals.forever().next() {
+                    lf_core::fsio::remove_temporaries();
+                    let _ = signal_hook::low_level::emulate_default_handler(sig);
+                    std::process::exit(128 + sig);
+                }
+            });
+        }
+    }
+    let (threads, quiet, force) = (global.threads, global.quiet, global.force);
     let bin = env!("CARGO_BIN_NAME");
     if let Some(n) = threads {
         if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n as usize).build_global() {
-            eprintln!("{bin}: error: cannot start {n} threads: {e}");
+            to_stderr(format_args!("{bin}: error: cannot start {n} threads: {e}"));
             return std::process::ExitCode::FAILURE;
         }
     }
-    match command(&Ctx { quiet }) {
+    match command(&Ctx { quiet, force }) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("{bin}: error: {e:#}");
+            to_stderr(format_args!("{bin}: error: {}", error_text(&e)));
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes on one line, leaving out a cause whose text the
+/// line already holds (a library error that quotes its source).
+pub(crate) fn error_text(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            text.push_str(": ");
+            text.push_str(&c);
+        }
+    }
+    text
 }
 
 /// The end of `walk --help`: examples and the controls.
@@ -247,7 +334,7 @@ pub(crate) fn walk_help(examples: &[&str]) -> String {
 pub(crate) struct WalkArgs {
     #[command(flatten)]
     pub(crate) camera: CameraArgs,
-    /// Exposure multiplier (as for PNG output).
+    /// Exposure multiplier (as for PNG output; finite and > 0).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub(crate) exposure: f32,
     /// Replay a camera path (or camera) file instead of taking input, then exit.
@@ -268,11 +355,11 @@ pub(crate) struct WalkArgs {
 }
 
 /// Checks `walk`'s arguments before anything is loaded: the outputs can be
-/// written and, unless replaying headless, that there is a display.
-pub(crate) fn check_walk_args(a: &WalkArgs) -> Result<()> {
-    if !(a.exposure.is_finite() && a.exposure > 0.0) {
-        bail!("--exposure {} must be a finite number > 0", a.exposure);
-    }
+/// written (the screenshot's, returned) and, unless replaying headless, that
+/// there is a display.
+pub(crate) fn check_walk_args(ctx: &Ctx, a: &WalkArgs, field: &Path) -> Result<Option<Output>> {
+    check_exposure(a.exposure)?;
+    let mut shot_out = None;
     if let Some(shot) = &a.screenshot {
         if lf_core::ImageFormat::from_path(shot)? != lf_core::ImageFormat::Png {
             bail!(
@@ -280,7 +367,8 @@ pub(crate) fn check_walk_args(a: &WalkArgs) -> Result<()> {
                 shot.display()
             );
         }
-        check_output_dir(shot)?;
+        let inputs: Vec<&Path> = std::iter::once(field).chain(a.script.as_deref()).collect();
+        shot_out = Some(ctx.output(shot, lf_core::fsio::IMAGE, &inputs)?);
     }
     if a.script.is_none() && !a.out_dir.is_dir() {
         bail!(
@@ -291,11 +379,17 @@ pub(crate) fn check_walk_args(a: &WalkArgs) -> Result<()> {
     if !(a.script.is_some() && a.headless) {
         lf_walk::display_available()?;
     }
-    Ok(())
+    Ok(shot_out)
 }
 
 /// Runs `walk` on a loaded field: the window, or the scripted replay.
-pub(crate) fn walk(ctx: &Ctx, a: &WalkArgs, field: &lf_walk::WalkField, filter: lf_core::Filter) -> Result<()> {
+pub(crate) fn walk(
+    ctx: &Ctx,
+    a: &WalkArgs,
+    shot: Option<&Output>,
+    field: &lf_walk::WalkField,
+    filter: lf_core::Filter,
+) -> Result<()> {
     let bin = env!("CARGO_BIN_NAME");
     // Without a camera file the default view (outside the scene, looking at
     // its centre, 1280x720) is the base that camera flags adjust.
@@ -314,7 +408,10 @@ pub(crate) fn walk(ctx: &Ctx, a: &WalkArgs, field: &lf_walk::WalkField, filter: 
     opts.title = format!("{bin} walk");
     opts.quiet = ctx.quiet;
     let Some(script_file) = &a.script else {
-        lf_core::check_memory(start.width as u64 * start.height as u64 * 8, "the window's frames")?;
+        lf_core::check_memory(
+            lf_walk::frame_memory_bytes(start.width, start.height),
+            "the window's frames",
+        )?;
         if !field.represents(start.eye) {
             warn(format!(
                 "the camera eye {} is inside the scene's box: a light field only represents views from outside it (the window says so until you move out)",
@@ -334,14 +431,14 @@ pub(crate) fn walk(ctx: &Ctx, a: &WalkArgs, field: &lf_walk::WalkField, filter: 
     }
     let frames = a.frames.map_or(script.len(), |n| n as usize);
     let first = script.camera(0)?;
-    lf_core::check_memory(first.width as u64 * first.height as u64 * 8, "these frames")?;
+    lf_core::check_memory(lf_walk::frame_memory_bytes(first.width, first.height), "these frames")?;
     if let Some((i, c)) = script.first_invalid(field, frames)? {
         warn(format!(
             "the script enters the scene's box (first at frame {i}, eye {}): a light field only represents views from outside it",
             c.eye
         ));
     }
-    let stats = lf_walk::replay(field, &opts, &script, frames, a.screenshot.as_deref(), !a.headless)?;
+    let stats = lf_walk::replay(field, &opts, &script, frames, shot, !a.headless)?;
     ctx.note(format!(
         "replayed {} frames of {}x{} ({}{}) in {:.2} s: median {:.2} ms render + {:.2} ms present, {:.1} frames/s{}",
         stats.frames,

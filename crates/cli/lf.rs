@@ -11,7 +11,7 @@ use common::*;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use lf_core::{Filter, ImageFormat, ViewOptions};
+use lf_core::{Filter, ImageFormat, RadianceField, ViewOptions};
 use lf_slab::{LightField, SlabId, SlabParams};
 use lf_trace::{PathTracer, RenderParams, TraceParams};
 use lf_vq::{AnyLightField, CompressedLightField};
@@ -73,7 +73,7 @@ enum Command {
 #[derive(Args)]
 #[command(
     after_help = "Every tile of SxTxUxV samples becomes the index of its nearest codeword; the index \
-stream and 16-bit depth are zstd-coded. `lf view`, `lf refocus` and `lf info` read the .lfz directly.\n\n\
+stream and the 12-bit depth codes are zstd-coded. `lf view`, `lf refocus` and `lf info` read the .lfz directly.\n\n\
 Example: lf compress cornell.lf -o cornell.lfz --codebook 4096 --tile 2x2x2x2"
 )]
 struct CompressArgs {
@@ -132,8 +132,8 @@ struct RenderArgs {
     spp: u32,
     #[command(flatten)]
     trace: TraceArgs,
-    /// Exposure multiplier for PNG output.
-    #[arg(long, default_value_t = 1.0)]
+    /// Exposure multiplier for PNG output (finite and > 0).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
 }
 
@@ -223,12 +223,9 @@ struct ViewArgs {
     /// Reconstruction filter [default: depth where the light field has depth, else quadrilinear].
     #[arg(long, value_enum)]
     interp: Option<Interp>,
-    /// Exposure multiplier for PNG output.
-    #[arg(long, default_value_t = 1.0)]
+    /// Exposure multiplier for PNG output (finite and > 0).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
-    /// Replace an output directory that exists and is not empty (with --path).
-    #[arg(long)]
-    force: bool,
 }
 
 #[derive(Args)]
@@ -251,12 +248,9 @@ struct RefocusArgs {
     /// uv lookup of each st sample: nearest or bilinear (quadrilinear and depth both mean bilinear here).
     #[arg(long, value_enum, default_value = "quadrilinear")]
     interp: Interp,
-    /// Exposure multiplier for PNG output.
-    #[arg(long, default_value_t = 1.0)]
+    /// Exposure multiplier for PNG output (finite and > 0).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
-    /// Replace an output directory that exists and is not empty.
-    #[arg(long)]
-    force: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -292,12 +286,11 @@ fn parse_slabs(s: &str) -> Result<SlabList, String> {
 }
 
 fn render(ctx: &Ctx, a: &RenderArgs) -> Result<()> {
-    ImageFormat::from_path(&a.output)?;
-    check_output_dir(&a.output)?;
+    let out = image_output(ctx, &a.output, &[&a.scene])?;
+    check_exposure(a.exposure)?;
     let camera = resolve_camera(&a.camera)?;
-    // Film and per-row buffers: radiance and depth, twice.
-    lf_core::check_memory(camera.width as u64 * camera.height as u64 * 32, "this image")?;
-    let scene = load_scene(&a.scene)?;
+    lf_core::check_image_memory(camera.width, camera.height, "this image")?;
+    let scene = load_scene(&a.scene, &[&out])?;
     let tracer = PathTracer::new(
         &scene,
         TraceParams {
@@ -316,7 +309,7 @@ fn render(ctx: &Ctx, a: &RenderArgs) -> Result<()> {
         &Bar::new(ctx.quiet),
     );
     let secs = start.elapsed().as_secs_f64();
-    film.write(&a.output, a.exposure)?;
+    film.write(&out, a.exposure)?;
     ctx.note(format!(
         "rendered {}x{} at {} spp in {:.2} s ({:.2} M paths/s, {:.2} M rays/s) -> {}",
         camera.width,
@@ -342,9 +335,9 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
         },
         slabs: a.slabs.0.clone(),
     };
-    params.validate()?;
-    check_output_dir(&a.output)?;
-    let scene = load_scene(&a.scene)?;
+    params.validate().map_err(as_flag)?;
+    let out = ctx.output(&a.output, lf_slab::LIGHT_FIELD, &[&a.scene])?;
+    let scene = load_scene(&a.scene, &[&out])?;
     ctx.note(format!(
         "building {} slab(s) of st {}² × uv {}² at {} spp: {} samples, {} in memory",
         params.slabs.len(),
@@ -358,7 +351,7 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
     let (field, stats) = lf_slab::build_light_field(&scene, &params, &Bar::new(ctx.quiet))?;
     let secs = start.elapsed().as_secs_f64();
     field
-        .save(&a.output, &a.scene.display().to_string())
+        .save(&out, &a.scene.display().to_string())
         .with_context(|| format!("writing {}", a.output.display()))?;
     ctx.note(format!(
         "built in {:.2} s ({:.2} M paths/s, {:.2} M rays/s) -> {}",
@@ -371,30 +364,33 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
 }
 
 fn info_lfz(a: &InfoArgs) -> Result<()> {
+    let mut o = Stdout::open()?;
     let i = CompressedLightField::info(&a.light_field)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&i)?);
-        return Ok(());
+        outln!(o, "{}", serde_json::to_string_pretty(&i)?);
+        return o.finish();
     }
     let hb = lf_core::human_bytes;
-    println!("light field   {}", a.light_field.display());
-    println!("format        lf-vq version {} (vector-quantised)", i.version);
-    println!("scene         {}", i.scene);
-    println!("st × uv       {}² × {}²", i.st, i.uv);
-    println!("slabs         {}", i.slabs.join(" "));
-    println!("tile          {}", i.tile);
-    println!("codebook      {} codewords", i.codebook_size);
-    println!("depth         {}", if i.depth { "16-bit" } else { "none" });
-    println!("on disk       {}", hb(i.file_bytes));
-    println!("in memory     {}", hb(i.memory_bytes));
-    println!(
+    outln!(o, "light field   {}", a.light_field.display());
+    outln!(o, "format        lf-vq version {} (vector-quantised)", i.version);
+    outln!(o, "scene         {}", i.scene);
+    outln!(o, "st × uv       {}² × {}²", i.st, i.uv);
+    outln!(o, "slabs         {}", i.slabs.join(" "));
+    outln!(o, "tile          {}", i.tile);
+    outln!(o, "codebook      {} codewords", i.codebook_size);
+    outln!(o, "depth         {}", if i.depth { "12-bit codes" } else { "none" });
+    outln!(o, "on disk       {}", hb(i.file_bytes));
+    outln!(o, "in memory     {}", hb(i.memory_bytes));
+    outln!(
+        o,
         "raw RGB24     {} ({:.1}:1 compression)",
         hb(i.raw_rgb24_bytes),
         i.ratio_rgb24
     );
     if let Some(q) = &i.quality {
-        println!("distortion    {:.2} dB PSNR of the samples", q.psnr_db);
-        println!(
+        outln!(o, "distortion    {:.2} dB PSNR of the samples", q.psnr_db);
+        outln!(
+            o,
             "training      {} tiles, {:.1} s; encoding {:.1} s{}",
             q.train_vectors,
             q.train_seconds,
@@ -402,42 +398,48 @@ fn info_lfz(a: &InfoArgs) -> Result<()> {
             if q.padded { "; edge tiles padded" } else { "" }
         );
     }
-    Ok(())
+    o.finish()
 }
 
 fn info(a: &InfoArgs) -> Result<()> {
     if CompressedLightField::is_lfz(&a.light_field) {
         return info_lfz(a);
     }
+    let mut o = Stdout::open()?;
     let i = LightField::info(&a.light_field)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&i)?);
-        return Ok(());
+        outln!(o, "{}", serde_json::to_string_pretty(&i)?);
+        return o.finish();
     }
     let hb = lf_core::human_bytes;
-    println!("light field   {}", a.light_field.display());
-    println!("format        lf-slabs version {}", i.version);
-    println!("scene         {}", i.scene);
-    println!("st × uv       {}² × {}²", i.st, i.uv);
-    println!("paths/sample  {} (seed {}, max depth {})", i.spp, i.seed, i.max_depth);
-    println!("slabs         {}", i.slabs.join(" "));
-    println!("samples       {}", i.samples);
+    outln!(o, "light field   {}", a.light_field.display());
+    outln!(o, "format        lf-slabs version {}", i.version);
+    outln!(o, "scene         {}", i.scene);
+    outln!(o, "st × uv       {}² × {}²", i.st, i.uv);
+    outln!(
+        o,
+        "paths/sample  {} (seed {}, max depth {})",
+        i.spp,
+        i.seed,
+        i.max_depth
+    );
+    outln!(o, "slabs         {}", i.slabs.join(" "));
+    outln!(o, "samples       {}", i.samples);
     for (s, b) in i.slabs.iter().zip(&i.slab_file_bytes) {
-        println!("  slab {s:<3}    {}", hb(*b));
+        outln!(o, "  slab {s:<3}    {}", hb(*b));
     }
-    println!("on disk       {}", hb(i.total_file_bytes));
-    println!("in memory     {}", hb(i.memory_bytes));
-    println!(
+    outln!(o, "on disk       {}", hb(i.total_file_bytes));
+    outln!(o, "in memory     {}", hb(i.memory_bytes));
+    outln!(
+        o,
         "raw RGB24     {} ({:.2}:1 on disk)",
         hb(i.raw_rgb24_bytes),
         i.raw_rgb24_bytes as f64 / i.total_file_bytes.max(1) as f64
     );
-    println!("scene box     {:?} .. {:?}", i.box_min, i.box_max);
-    Ok(())
+    outln!(o, "scene box     {}", show_box(i.box_min, i.box_max));
+    o.finish()
 }
 
-/// Fails early if `dir` (an output directory) exists and is not empty,
-/// unless `force`.
 /// A light field in either form: a raw directory or a compressed `.lfz`.
 fn load_light_field(path: &Path) -> Result<AnyLightField> {
     Ok(AnyLightField::open(path)?)
@@ -466,8 +468,8 @@ fn warn_inside(field: &AnyLightField, eye: glam::Vec3) {
     if !field.represents_viewpoint(eye) {
         let b = field.bounds();
         warn(format!(
-            "the camera eye {} is inside the scene's box {:?}..{:?}: a light field only represents views from outside the scene's convex hull, so this view is not valid",
-            eye, b.min, b.max
+            "the camera eye {eye} is inside the scene's box {}: a light field only represents views from outside the scene's convex hull, so this view is not valid",
+            show_box(b.min, b.max)
         ));
     }
 }
@@ -479,10 +481,7 @@ fn compress(ctx: &Ctx, a: &CompressArgs) -> Result<()> {
             a.light_field.display()
         );
     }
-    if a.output.is_dir() {
-        bail!("cannot write {}: it is a directory", a.output.display());
-    }
-    check_output_dir(&a.output)?;
+    let out = ctx.output(&a.output, lf_vq::LFZ_OUTPUT, &[&a.light_field])?;
     let params = lf_vq::VqParams {
         codebook: a.codebook,
         tile: a.tile,
@@ -512,12 +511,13 @@ fn compress(ctx: &Ctx, a: &CompressArgs) -> Result<()> {
         a.codebook,
         a.train.min(grid.len() * field.slabs.len())
     ));
-    let out = lf_vq::compress(&field, &params, &scene, &Bar::new(ctx.quiet))?;
+    let result = lf_vq::compress(&field, &params, &scene, &Bar::new(ctx.quiet))?;
     drop(field);
-    out.encoded
-        .save(&a.output)
+    result
+        .encoded
+        .save(&out)
         .with_context(|| format!("writing {}", a.output.display()))?;
-    let (s, q) = (&out.stats, &out.stats.quality);
+    let (s, q) = (&result.stats, &result.stats.quality);
     ctx.note(format!(
         "trained in {:.1} s, encoded in {:.1} s; {} -> {} ({:.1}:1 against raw 24-bit RGB), samples at {:.2} dB PSNR -> {}",
         q.train_seconds,
@@ -532,11 +532,11 @@ fn compress(ctx: &Ctx, a: &CompressArgs) -> Result<()> {
 }
 
 fn decompress(ctx: &Ctx, a: &DecompressArgs) -> Result<()> {
-    check_output_dir(&a.output)?;
+    let out = ctx.output(&a.output, lf_slab::LIGHT_FIELD, &[&a.compressed])?;
     let vq = CompressedLightField::load(&a.compressed)?;
     let field = vq.decompress();
     field
-        .save(&a.output, &vq.scene)
+        .save(&out, &vq.scene)
         .with_context(|| format!("writing {}", a.output.display()))?;
     ctx.note(format!("decompressed -> {}", a.output.display()));
     Ok(())
@@ -546,10 +546,12 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     if let Some(path_file) = &a.path {
         return view_path(ctx, a, path_file);
     }
-    ImageFormat::from_path(&a.output)?;
-    check_output_dir(&a.output)?;
+    let mut inputs = vec![a.light_field.as_path()];
+    inputs.extend(a.camera.camera.as_deref());
+    let out = image_output(ctx, &a.output, &inputs)?;
+    check_exposure(a.exposure)?;
     let camera = resolve_camera(&a.camera)?;
-    lf_core::check_memory(camera.width as u64 * camera.height as u64 * 16, "this image")?;
+    lf_core::check_image_memory(camera.width, camera.height, "this image")?;
     let field = load_light_field(&a.light_field)?;
     warn_inside(&field, camera.eye);
     let filter = choose_filter(ctx, &field, a.interp, &a.light_field)?;
@@ -563,7 +565,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
         },
     );
     let secs = start.elapsed().as_secs_f64();
-    film.write(&a.output, a.exposure)?;
+    film.write(&out, a.exposure)?;
     let lens = if camera.is_thin_lens() {
         format!(", aperture {} focused at {}", camera.aperture, camera.focus_distance)
     } else {
@@ -581,13 +583,14 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
 }
 
 fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path) -> Result<()> {
-    check_output_tree(&a.output, a.force)?;
+    let out = ctx.output(&a.output, lf_core::fsio::FRAMES, &[&a.light_field, path_file])?;
+    check_exposure(a.exposure)?;
     let mut path = lf_core::CameraPath::from_file(path_file)?;
     if let Some((w, h)) = a.camera.size {
         path = path.with_size(w, h)?;
     }
     let first = path.keyframes[0].camera;
-    lf_core::check_memory(first.width as u64 * first.height as u64 * 32, "these frames")?;
+    lf_core::check_image_memory(first.width, first.height, "these frames")?;
     let field = load_light_field(&a.light_field)?;
     if let Some((t, c)) = path.frames().find(|(_, c)| !field.represents_viewpoint(c.eye)) {
         warn(format!(
@@ -613,7 +616,7 @@ fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path) -> Result<()> {
             ..ViewOptions::default()
         },
         a.exposure,
-        &a.output,
+        &out,
         &Bar::new(ctx.quiet),
     )
     .with_context(|| format!("writing {}", a.output.display()))?;
@@ -646,7 +649,7 @@ struct WalkCmd {
 }
 
 fn walk(ctx: &Ctx, a: &WalkCmd) -> Result<()> {
-    check_walk_args(&a.walk)?;
+    let shot = check_walk_args(ctx, &a.walk, &a.light_field)?;
     let field = load_light_field(&a.light_field)?;
     let filter = choose_filter(ctx, &field, a.interp, &a.light_field)?;
     let label = a.light_field.display().to_string();
@@ -654,18 +657,20 @@ fn walk(ctx: &Ctx, a: &WalkCmd) -> Result<()> {
         field: &field,
         label: &label,
         bounds: field.bounds(),
-        region: lf_walk::ViewRegion::OutsideBounds,
     };
-    common::walk(ctx, &a.walk, &walk_field, filter)
+    common::walk(ctx, &a.walk, shot.as_ref(), &walk_field, filter)
 }
 
 fn refocus(ctx: &Ctx, a: &RefocusArgs) -> Result<()> {
-    check_output_tree(&a.output, a.force)?;
+    let mut inputs = vec![a.light_field.as_path()];
+    inputs.extend(a.camera.camera.as_deref());
+    let out = ctx.output(&a.output, lf_core::fsio::FOCAL_STACK, &inputs)?;
+    check_exposure(a.exposure)?;
     let camera = resolve_camera_spec(&a.camera)?;
     if camera.aperture <= 0.0 {
         bail!("a focal stack needs a lens: give --aperture R (lens radius, scene units, > 0) or `aperture` in the camera file");
     }
-    lf_core::check_memory(camera.width as u64 * camera.height as u64 * 32, "these images")?;
+    lf_core::check_image_memory(camera.width, camera.height, "these images")?;
     let field = load_light_field(&a.light_field)?;
     warn_inside(&field, camera.eye);
     let (near, far, count) = a.focus_sweep;
@@ -679,7 +684,7 @@ fn refocus(ctx: &Ctx, a: &RefocusArgs) -> Result<()> {
             ..ViewOptions::default()
         },
         &lf_core::StackOutput {
-            dir: &a.output,
+            dir: &out,
             format: match a.format {
                 StackFormat::Png => ImageFormat::Png,
                 StackFormat::Exr => ImageFormat::Exr,

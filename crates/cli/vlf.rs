@@ -11,7 +11,7 @@ use common::*;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use lf_core::{Filter, ImageFormat, ViewOptions};
+use lf_core::{Filter, ViewOptions};
 use lf_slab::{SlabId, SlabParams};
 use lf_vlf::{NormalizeMode, SolveParams, VirtualLightField};
 
@@ -109,8 +109,8 @@ struct SolveArgs {
     /// Reconstruction for --image.
     #[arg(long, value_enum, default_value_t = Interp::Quadrilinear)]
     interp: Interp,
-    /// Exposure multiplier for PNG output.
-    #[arg(long, default_value_t = 1.0)]
+    /// Exposure multiplier for PNG output (finite and > 0).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
 }
 
@@ -150,12 +150,9 @@ struct ViewArgs {
     /// Reconstruction filter.
     #[arg(long, value_enum, default_value_t = Interp::Quadrilinear)]
     interp: Interp,
-    /// Exposure multiplier for PNG output.
-    #[arg(long, default_value_t = 1.0)]
+    /// Exposure multiplier for PNG output (finite and > 0).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
-    /// Replace an output directory that exists and is not empty (with --path).
-    #[arg(long)]
-    force: bool,
 }
 
 #[derive(Args)]
@@ -208,15 +205,15 @@ fn load_vlf(path: &Path) -> Result<VirtualLightField> {
 }
 
 fn solve(ctx: &Ctx, a: &SolveArgs) -> Result<()> {
-    if a.output.is_dir() {
-        bail!("cannot write {}: it is a directory", a.output.display());
-    }
-    check_output_dir(&a.output)?;
+    let out = ctx.output(&a.output, lf_vlf::VLF_OUTPUT, &[&a.scene])?;
     let camera = match &a.image {
         Some(img) => {
-            ImageFormat::from_path(img)?;
-            check_output_dir(img)?;
-            Some(resolve_camera(&a.camera)?)
+            let mut inputs = vec![a.scene.as_path()];
+            inputs.extend(a.camera.camera.as_deref());
+            let img_out = image_output(ctx, img, &inputs)?;
+            img_out.check_distinct(&out)?;
+            check_exposure(a.exposure)?;
+            Some((resolve_camera(&a.camera)?, img_out))
         }
         None => {
             if a.camera.camera.is_some() || a.camera.eye.is_some() {
@@ -225,7 +222,9 @@ fn solve(ctx: &Ctx, a: &SolveArgs) -> Result<()> {
             None
         }
     };
-    let scene = load_scene(&a.scene)?;
+    let mut outs = vec![&out];
+    outs.extend(camera.as_ref().map(|c| &c.1));
+    let scene = load_scene(&a.scene, &outs)?;
     let params = SolveParams {
         n: a.n,
         m: a.m,
@@ -236,21 +235,18 @@ fn solve(ctx: &Ctx, a: &SolveArgs) -> Result<()> {
             Normalize::None => NormalizeMode::None,
         },
     };
-    let rays = lf_vlf::VlfSpace::ray_count_of(a.n.clamp(2, 4096), a.m.clamp(1, 10));
     if lf_vlf::N_RANGE.contains(&a.n) && lf_vlf::M_RANGE.contains(&a.m) {
-        let area: f64 = scene.triangles().iter().map(|t| t.area as f64).sum();
-        let s = scene.normalization(lf_vlf::FIT_MARGIN).scale as f64;
-        let est = lf_vlf::estimate_tints(area * s * s, a.n, a.m);
+        let est = lf_vlf::estimate(&scene, &params);
         ctx.note(format!(
             "solving {} ({} triangles) with n = {}, m = {}: {} directions, {} rays, about {} intersections, about {} of memory",
             a.scene.display(),
             scene.triangles().len(),
             a.n,
             a.m,
-            lf_vlf::direction_count(a.m),
-            rays,
-            est,
-            lf_core::human_bytes(lf_vlf::solve_memory(est, rays))
+            est.directions,
+            est.rays,
+            est.tints,
+            lf_core::human_bytes(est.memory_bytes)
         ));
     }
     let bar = Bar::new(ctx.quiet);
@@ -263,7 +259,7 @@ fn solve(ctx: &Ctx, a: &SolveArgs) -> Result<()> {
     let vlf = lf_vlf::solve(&scene, &name, &params, &bar, &mut |c| {
         if !quiet {
             bar.0.suspend(|| {
-                eprintln!(
+                to_stderr(format_args!(
                     "cycle {:>3}: {:>3} objects, unshot {:>9.5} %, absorbed {:>8.4} %, escaped {:>8.4} %, {:.2} s",
                     c.cycle,
                     c.objects,
@@ -271,7 +267,7 @@ fn solve(ctx: &Ctx, a: &SolveArgs) -> Result<()> {
                     100.0 * c.absorbed,
                     100.0 * c.escaped,
                     c.seconds
-                )
+                ))
             });
         }
     })?;
@@ -290,11 +286,11 @@ fn solve(ctx: &Ctx, a: &SolveArgs) -> Result<()> {
         i.total_seconds
     ));
     let bytes = vlf
-        .save(&a.output)
+        .save(&out)
         .with_context(|| format!("writing {}", a.output.display()))?;
     ctx.note(format!("-> {} ({})", a.output.display(), lf_core::human_bytes(bytes)));
-    if let (Some(camera), Some(img)) = (camera, &a.image) {
-        render_one(ctx, &vlf, &camera, a.interp, a.exposure, img)?;
+    if let Some((camera, img)) = &camera {
+        render_one(ctx, &vlf, camera, a.interp, a.exposure, img)?;
     }
     Ok(())
 }
@@ -305,9 +301,9 @@ fn render_one(
     camera: &lf_core::Camera,
     interp: Interp,
     exposure: f32,
-    out: &Path,
+    out: &lf_core::fsio::Output,
 ) -> Result<()> {
-    lf_core::check_memory(camera.width as u64 * camera.height as u64 * 16, "this image")?;
+    lf_core::check_image_memory(camera.width, camera.height, "this image")?;
     let start = Instant::now();
     let film = lf_core::render_field(
         vlf,
@@ -325,14 +321,15 @@ fn render_one(
         camera.height,
         interp.filter().name(),
         secs * 1e3,
-        out.display()
+        out.path().display()
     ));
     Ok(())
 }
 
 fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     if let Some(path_file) = &a.path {
-        check_output_tree(&a.output, a.force)?;
+        let out = ctx.output(&a.output, lf_core::fsio::FRAMES, &[&a.vlf, path_file])?;
+        check_exposure(a.exposure)?;
         let mut path = lf_core::CameraPath::from_file(path_file)?;
         if let Some((w, h)) = a.camera.size {
             path = path.with_size(w, h)?;
@@ -346,7 +343,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
                 ..ViewOptions::default()
             },
             a.exposure,
-            &a.output,
+            &out,
             &Bar::new(ctx.quiet),
         )
         .with_context(|| format!("writing {}", a.output.display()))?;
@@ -359,11 +356,13 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
         ));
         return Ok(());
     }
-    ImageFormat::from_path(&a.output)?;
-    check_output_dir(&a.output)?;
+    let mut inputs = vec![a.vlf.as_path()];
+    inputs.extend(a.camera.camera.as_deref());
+    let out = image_output(ctx, &a.output, &inputs)?;
+    check_exposure(a.exposure)?;
     let camera = resolve_camera(&a.camera)?;
     let vlf = load_vlf(&a.vlf)?;
-    render_one(ctx, &vlf, &camera, a.interp, a.exposure, &a.output)
+    render_one(ctx, &vlf, &camera, a.interp, a.exposure, &out)
 }
 
 #[derive(Args)]
@@ -384,32 +383,34 @@ struct WalkCmd {
 }
 
 fn walk(ctx: &Ctx, a: &WalkCmd) -> Result<()> {
-    check_walk_args(&a.walk)?;
+    let shot = check_walk_args(ctx, &a.walk, &a.vlf)?;
     let vlf = load_vlf(&a.vlf)?;
     let label = a.vlf.display().to_string();
     let walk_field = lf_walk::WalkField {
         field: &vlf,
         label: &label,
         bounds: vlf.bounds(),
-        region: lf_walk::ViewRegion::Anywhere,
     };
-    common::walk(ctx, &a.walk, &walk_field, a.interp.filter())
+    common::walk(ctx, &a.walk, shot.as_ref(), &walk_field, a.interp.filter())
 }
 
 fn info(a: &InfoArgs) -> Result<()> {
-    let i = VirtualLightField::read_info(&a.vlf)?;
+    let mut o = Stdout::open()?;
+    let i = VirtualLightField::verify(&a.vlf)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&i)?);
-        return Ok(());
+        outln!(o, "{}", serde_json::to_string_pretty(&i)?);
+        return o.finish();
     }
-    let field_bytes = (i.rays + 1) * 4 + i.t_intersections * 10;
-    println!(
+    let field_bytes = i.view_memory_bytes();
+    outln!(
+        o,
         "{}: virtual light field of {} (format version {})",
         a.vlf.display(),
         i.scene,
         i.version
     );
-    println!(
+    outln!(
+        o,
         "  n {}, m {}: {} directions, {} rays, {} T-intersections ({:.2} per ray), {} surface elements",
         i.n,
         i.m,
@@ -419,13 +420,15 @@ fn info(a: &InfoArgs) -> Result<()> {
         i.t_intersections as f64 / i.rays as f64,
         i.elements
     );
-    println!(
+    outln!(
+        o,
         "  memory: {} to view, about {} to solve",
         lf_core::human_bytes(field_bytes),
         lf_core::human_bytes(i.solve_memory_bytes)
     );
-    println!(
-        "  normalisation ({}): p -> (p - [{}, {}, {}]) x {}; scene bounds {:?} .. {:?}",
+    outln!(
+        o,
+        "  normalisation ({}): p -> (p - [{}, {}, {}]) x {}; scene bounds {}",
         match i.normalize {
             NormalizeMode::Fit => "fit",
             NormalizeMode::None => "none",
@@ -434,17 +437,20 @@ fn info(a: &InfoArgs) -> Result<()> {
         i.center[1],
         i.center[2],
         i.scale,
-        i.bounds_min,
-        i.bounds_max
+        show_box(i.bounds_min, i.bounds_max)
     );
-    println!("  objects:");
-    for o in &i.objects {
-        println!(
+    outln!(o, "  objects:");
+    for obj in &i.objects {
+        outln!(
+            o,
             "    {:<24} {:>7} triangles {:>12} T-intersections",
-            o.name, o.triangles, o.t_intersections
+            obj.name,
+            obj.triangles,
+            obj.t_intersections
         );
     }
-    println!(
+    outln!(
+        o,
         "  solve: scan {:.2} s, elements {:.2} s, propagation {:.2} s, total {:.2} s; {} (tolerance {}, at most {} cycles)",
         i.scan_seconds,
         i.element_seconds,
@@ -454,9 +460,10 @@ fn info(a: &InfoArgs) -> Result<()> {
         i.tolerance,
         i.cycles_limit
     );
-    println!("  cycle  objects      unshot    absorbed     escaped    seconds");
+    outln!(o, "  cycle  objects      unshot    absorbed     escaped    seconds");
     for c in &i.convergence {
-        println!(
+        outln!(
+            o,
             "  {:>5} {:>8} {:>10.5}% {:>10.4}% {:>10.4}% {:>10.3}",
             c.cycle,
             c.objects,
@@ -467,13 +474,13 @@ fn info(a: &InfoArgs) -> Result<()> {
         );
     }
     for w in &i.warnings {
-        println!("  warning: {w}");
+        outln!(o, "  warning: {w}");
     }
-    Ok(())
+    o.finish()
 }
 
 fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
-    check_output_dir(&a.output)?;
+    let out = ctx.output(&a.output, lf_slab::LIGHT_FIELD, &[&a.vlf])?;
     let params = SlabParams {
         st: a.st,
         uv: a.uv,
@@ -481,13 +488,16 @@ fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
         slabs: a.slabs.as_ref().map_or(SlabId::ALL.to_vec(), |s| s.0.clone()),
         ..SlabParams::default()
     };
-    params.validate()?;
+    params.validate().map_err(|e| match e {
+        lf_slab::SlabError::Param { name: "spp", message } => anyhow::anyhow!("--samples: {message}"),
+        e => as_flag(e),
+    })?;
     let vlf = load_vlf(&a.vlf)?;
     let start = Instant::now();
     let field = lf_slab::sample_light_field(&vlf, vlf.bounds(), a.interp.filter(), &params, &Bar::new(ctx.quiet))?;
     let secs = start.elapsed().as_secs_f64();
     field
-        .save(&a.output, &format!("{} (from {})", vlf.info.scene, a.vlf.display()))
+        .save(&out, &format!("{} (from {})", vlf.info.scene, a.vlf.display()))
         .with_context(|| format!("writing {}", a.output.display()))?;
     ctx.note(format!(
         "{} slab(s) of st {} × uv {} filled in {:.2} s -> {}",

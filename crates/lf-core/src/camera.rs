@@ -5,6 +5,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::{concentric_disk, Aperture, CoreError, Ray};
 
+/// Largest accepted camera or camera-path file, bytes.
+pub const MAX_CAMERA_FILE: u64 = 16 << 20;
+/// Largest accepted magnitude of a camera coordinate (eye, target, up), in
+/// scene units: beyond it the camera's arithmetic (differences, squared
+/// lengths) leaves f32.
+pub const MAX_CAMERA_COORD: f32 = 1e15;
+
 /// Largest accepted image side, in pixels.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
 
@@ -49,10 +56,7 @@ pub struct CameraSpec {
 impl CameraSpec {
     /// Reads a camera file. Errors name the file and the field at fault.
     pub fn from_file(path: &Path) -> Result<CameraSpec, CoreError> {
-        let text = std::fs::read_to_string(path).map_err(|source| CoreError::CameraRead {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = crate::fsio::read_input_text(path, MAX_CAMERA_FILE, "camera file")?;
         Self::from_json(&text).map_err(|message| CoreError::CameraParse {
             path: path.to_path_buf(),
             message,
@@ -97,13 +101,21 @@ impl CameraSpec {
                 None => Ok(None),
                 Some(a) => {
                     let v = Vec3::from_array(a);
-                    if v.is_finite() {
-                        Ok(Some(v))
-                    } else {
+                    if !v.is_finite() {
                         Err(CoreError::CameraInvalid {
                             field,
                             message: "must be finite".into(),
                         })
+                    } else if v.abs().max_element() > MAX_CAMERA_COORD {
+                        Err(CoreError::CameraInvalid {
+                            field,
+                            message: format!(
+                                "[{}, {}, {}] is beyond ±{MAX_CAMERA_COORD:e}, where single-precision camera arithmetic overflows",
+                                a[0], a[1], a[2]
+                            ),
+                        })
+                    } else {
+                        Ok(Some(v))
                     }
                 }
             }
@@ -122,7 +134,8 @@ impl CameraSpec {
                 message: "equals eye; the view direction is undefined".into(),
             });
         }
-        if forward.normalize().cross(up).length() < 1e-6 {
+        let up_dir = (up.as_dvec3() / up.as_dvec3().length()).as_vec3();
+        if !up_dir.is_finite() || forward.normalize().cross(up_dir).length() < 1e-6 {
             return Err(CoreError::CameraInvalid {
                 field: "up",
                 message: "is parallel to the view direction (or zero)".into(),

@@ -4,14 +4,6 @@ use std::path::PathBuf;
 /// resource limits. Each names the file, field or parameter at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum CoreError {
-    /// A camera file could not be read.
-    #[error("cannot read camera file {path}: {source}")]
-    CameraRead {
-        /// The camera file.
-        path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
-    },
     /// A camera file is not valid JSON or a field has the wrong type.
     #[error("camera file {path}: {message}")]
     CameraParse {
@@ -56,6 +48,22 @@ pub enum CoreError {
         /// The input path.
         path: PathBuf,
         /// The reason.
+        message: String,
+    },
+    /// A file exists but its content is damaged or not of the expected form.
+    #[error("{path}: {message}")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A parameter is out of range.
+    #[error("{name}: {message}")]
+    Param {
+        /// The parameter (as on the command line and in the library).
+        name: &'static str,
+        /// What is wrong and what is accepted.
         message: String,
     },
     /// The estimated memory need exceeds what the machine has.

@@ -44,7 +44,7 @@ impl ExrChannels {
 
 /// Writes a single-layer EXR (ZIP-compressed, lossless) with the given
 /// channels, atomically.
-pub fn write_exr_channels(path: &Path, image: ExrChannels) -> Result<(), CoreError> {
+pub fn write_exr_channels(out: &crate::fsio::Output, image: ExrChannels) -> Result<(), CoreError> {
     let n = image.width * image.height;
     let mut list = smallvec::SmallVec::<[AnyChannel<FlatSamples>; 4]>::new();
     for (name, ch) in image.channels {
@@ -67,7 +67,7 @@ pub fn write_exr_channels(path: &Path, image: ExrChannels) -> Result<(), CoreErr
         AnyChannels::sort(list),
     );
     let img = Image::from_layer(layer);
-    crate::fsio::write_atomic(path, |w| img.write().to_buffered(&mut *w).map_err(|e| e.to_string()))
+    crate::fsio::write_atomic(out, |w| img.write().to_buffered(&mut *w).map_err(|e| e.to_string()))
 }
 
 /// Reads every channel of the first layer of an EXR file. Errors (truncated,

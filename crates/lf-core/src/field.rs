@@ -63,6 +63,14 @@ pub trait RadianceField: Sync {
     /// Whether `filter` is offered.
     fn supports(&self, filter: Filter) -> bool;
 
+    /// Whether views from `eye` are valid views of this field. A light field
+    /// holds only the rays that leave its scene's box, so it represents the
+    /// views from outside that box; a virtual light field holds every line
+    /// through its space and represents views from anywhere (the default).
+    fn represents_viewpoint(&self, _eye: Vec3) -> bool {
+        true
+    }
+
     /// Radiance reaching one pixel through a thin lens: the mean over the
     /// lens disc of the radiance along the rays from the lens towards the
     /// pixel's point of focus (depth of field, refocusing). Rays the field

@@ -3,7 +3,36 @@ use std::sync::OnceLock;
 
 use glam::Vec3;
 
+use crate::fsio::Output;
 use crate::{CoreError, ExrChannel, ExrChannels, Rgb};
+
+/// Refuses an exposure multiplier that is not finite and > 0: it scales
+/// radiance before the sRGB encoding, so 0 or a negative gives a black
+/// image and NaN or ∞ a meaningless one.
+pub fn check_exposure(exposure: f32) -> Result<(), CoreError> {
+    if exposure.is_finite() && exposure > 0.0 {
+        Ok(())
+    } else {
+        Err(CoreError::Param {
+            name: "exposure",
+            message: format!(
+                "{exposure} must be a finite number > 0 (it multiplies radiance before the sRGB encoding)"
+            ),
+        })
+    }
+}
+
+/// Bytes rendering a `width`×`height` image holds at its peak: the film's
+/// radiance and depth, and as much again in per-row buffers.
+pub fn image_memory_bytes(width: u32, height: u32) -> u64 {
+    width as u64 * height as u64 * 32
+}
+
+/// Refuses, before allocating, an image the process cannot hold
+/// ([`image_memory_bytes`], [`crate::check_memory`]); `what` names it.
+pub fn check_image_memory(width: u32, height: u32, what: &str) -> Result<(), CoreError> {
+    crate::check_memory(image_memory_bytes(width, height), what)
+}
 
 /// Output image formats, chosen by file extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -86,8 +115,8 @@ pub fn srgb8(v: f32, exposure: f32) -> u8 {
 
 /// Writes 8-bit RGB bytes (row-major, 3 per pixel) as a PNG, atomically:
 /// the encoder behind every PNG the project writes.
-pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), CoreError> {
-    crate::fsio::write_atomic(path, |w| {
+pub fn write_png_rgb8(out: &Output, width: u32, height: u32, rgb: &[u8]) -> Result<(), CoreError> {
+    crate::fsio::write_atomic(out, |w| {
         image::write_buffer_with_format(
             w,
             rgb,
@@ -167,19 +196,18 @@ impl Film {
         out
     }
 
-    /// Writes the film to `path`, in the format its extension names, atomically.
-    pub fn write(&self, path: &Path, exposure: f32) -> Result<(), CoreError> {
-        match ImageFormat::from_path(path)? {
-            ImageFormat::Png => self.write_png(path, exposure),
-            ImageFormat::Exr => self.write_exr(path),
+    /// Writes the film to `out`, in the format its extension names,
+    /// atomically. `exposure` (PNG only, but checked for both) must be
+    /// finite and > 0.
+    pub fn write(&self, out: &Output, exposure: f32) -> Result<(), CoreError> {
+        check_exposure(exposure)?;
+        match ImageFormat::from_path(out.path())? {
+            ImageFormat::Png => write_png_rgb8(out, self.width, self.height, &self.to_srgb8(exposure)),
+            ImageFormat::Exr => self.write_exr(out),
         }
     }
 
-    fn write_png(&self, path: &Path, exposure: f32) -> Result<(), CoreError> {
-        write_png_rgb8(path, self.width, self.height, &self.to_srgb8(exposure))
-    }
-
-    fn write_exr(&self, path: &Path) -> Result<(), CoreError> {
+    fn write_exr(&self, out: &Output) -> Result<(), CoreError> {
         let mut channels = vec![
             ("R".to_string(), ExrChannel::F32(self.rgb.iter().map(|c| c.x).collect())),
             ("G".to_string(), ExrChannel::F32(self.rgb.iter().map(|c| c.y).collect())),
@@ -189,7 +217,7 @@ impl Film {
             channels.push(("Z".to_string(), ExrChannel::F32(d.clone())));
         }
         crate::write_exr_channels(
-            path,
+            out,
             ExrChannels {
                 width: self.width as usize,
                 height: self.height as usize,
@@ -301,11 +329,19 @@ mod tests {
         let mut f = Film::new(3, 2);
         f.rgb[1] = Vec3::new(0.5, 1.0, 2.0);
         f.depth = Some(vec![1.0, 2.0, 3.0, 4.0, 5.0, f32::INFINITY]);
-        f.write(&dir.path().join("a.png"), 1.0).unwrap();
+        f.write(
+            &crate::fsio::Output::new(&dir.path().join("a.png"), crate::fsio::IMAGE).unwrap(),
+            1.0,
+        )
+        .unwrap();
         let png = image::open(dir.path().join("a.png")).unwrap().to_rgb8();
         // 0.5 linear is 0.7354 in sRGB → 188; 2.0 clamps to 255.
         assert_eq!(png.get_pixel(1, 0).0, [188, 255, 255]);
-        f.write(&dir.path().join("a.exr"), 1.0).unwrap();
+        f.write(
+            &crate::fsio::Output::new(&dir.path().join("a.exr"), crate::fsio::IMAGE).unwrap(),
+            1.0,
+        )
+        .unwrap();
         let mut ch = crate::read_exr_channels(&dir.path().join("a.exr")).unwrap();
         match ch.take("Z", &dir.path().join("a.exr")).unwrap() {
             ExrChannel::F32(z) => assert_eq!(z[4], 5.0),
@@ -315,7 +351,13 @@ mod tests {
             ExrChannel::F32(b) => assert_eq!(b[1], 2.0),
             _ => panic!("B should be f32"),
         }
-        let e = f.write(&dir.path().join("a.jpg"), 1.0).unwrap_err().to_string();
+        let e = f
+            .write(
+                &crate::fsio::Output::new(&dir.path().join("a.jpg"), crate::fsio::IMAGE).unwrap(),
+                1.0,
+            )
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(".exr") && e.contains(".png"), "{e}");
     }
 }

@@ -44,24 +44,29 @@
 #![warn(missing_docs)]
 
 mod camera;
+pub mod container;
 mod error;
 mod exrio;
 mod field;
 mod film;
 pub mod fsio;
+pub mod memory;
 mod path;
 mod ray;
 mod rng;
 mod sequence;
 
-pub use camera::{Camera, CameraSpec, ResolvedCamera, MAX_IMAGE_SIDE};
+pub use camera::{Camera, CameraSpec, ResolvedCamera, MAX_CAMERA_COORD, MAX_CAMERA_FILE, MAX_IMAGE_SIDE};
 pub use error::CoreError;
 pub use exrio::{decode_exr_channels, read_exr_channels, write_exr_channels, ExrChannel, ExrChannels};
 pub use field::{
     disc_pattern, render_field, Aperture, FieldSample, Filter, PixelSampler, RadianceField, RaySpace, ViewOptions,
     MAX_DISC_POINTS,
 };
-pub use film::{srgb8, srgb_encode, write_png_rgb8, Film, ImageFormat};
+pub use film::{
+    check_exposure, check_image_memory, image_memory_bytes, srgb8, srgb_encode, write_png_rgb8, Film, ImageFormat,
+};
+pub use memory::{available_memory, check_memory};
 pub use path::{CameraPath, CameraPathSpec, Keyframe, KeyframeSpec, MAX_FPS, MAX_FRAMES};
 pub use ray::Ray;
 pub use rng::{concentric_disk, Rng};
@@ -96,30 +101,6 @@ pub trait Progress: Sync {
 #[derive(Debug, Default, Clone, Copy)]
 pub struct NoProgress;
 impl Progress for NoProgress {}
-
-/// Memory this process may still allocate, in bytes, read from
-/// `/proc/meminfo` (`MemAvailable`); `None` where that is unknown.
-pub fn available_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
-}
-
-/// Refuses, before allocating, work whose estimated memory `needed` (bytes)
-/// exceeds what the machine has available. `what` names the work.
-pub fn check_memory(needed: u64, what: &str) -> Result<(), CoreError> {
-    if let Some(avail) = available_memory() {
-        if needed > avail {
-            return Err(CoreError::OutOfMemory {
-                what: what.to_string(),
-                needed,
-                available: avail,
-            });
-        }
-    }
-    Ok(())
-}
 
 /// Formats a byte count for people (binary units).
 pub fn human_bytes(bytes: u64) -> String {

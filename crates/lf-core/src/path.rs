@@ -172,7 +172,7 @@ impl CameraPath {
             path: path.to_path_buf(),
             message,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read: {e}")))?;
+        let text = crate::fsio::read_input_text(path, crate::camera::MAX_CAMERA_FILE, "camera path")?;
         Self::from_json(&text).map_err(err)
     }
 

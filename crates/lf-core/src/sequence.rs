@@ -10,6 +10,7 @@ use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, RgbImage, RgbaImage};
 use serde::{Deserialize, Serialize};
 
+use crate::fsio::Output;
 use crate::{
     render_field, Camera, CameraPath, CoreError, Film, ImageFormat, Progress, RadianceField, ResolvedCamera,
     ViewOptions,
@@ -89,9 +90,10 @@ pub fn render_path<F: RadianceField + ?Sized>(
     path: &CameraPath,
     opts: &ViewOptions,
     exposure: f32,
-    out: &Path,
+    out: &Output,
     progress: &dyn Progress,
 ) -> Result<SequenceStats, CoreError> {
+    crate::check_exposure(exposure)?;
     let start = Instant::now();
     let mut render_seconds = 0.0;
     let frames = path.frame_count();
@@ -106,8 +108,7 @@ pub fn render_path<F: RadianceField + ?Sized>(
             let t = Instant::now();
             let film = render_field(field, &Camera::new(&camera), opts);
             render_seconds += t.elapsed().as_secs_f64();
-            let frame_path = dir.join(frame_file(n));
-            film.write(&frame_path, exposure)?;
+            film.write(&Output::new(&dir.join(frame_file(n)), crate::fsio::IMAGE)?, exposure)?;
             gif.encode_frame(Frame::from_parts(preview(&srgb_image(&film, exposure)), 0, 0, delay))
                 .map_err(|e| write_err(&gif_path, e))?;
             progress.advance(1);
@@ -144,10 +145,10 @@ pub fn focus_sweep(near: f32, far: f32, count: usize) -> Vec<f32> {
 }
 
 /// Where and how a focal stack is written.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct StackOutput<'a> {
-    /// The directory to create.
-    pub dir: &'a Path,
+    /// The directory to create (of kind [`crate::fsio::FOCAL_STACK`]).
+    pub dir: &'a Output,
     /// Image format of every image.
     pub format: ImageFormat,
     /// Exposure multiplier for PNG images.
@@ -204,7 +205,7 @@ pub fn render_focal_stack<F: RadianceField + ?Sized>(
             let film = render_field(field, &Camera::new(&cam), opts);
             render_seconds += t.elapsed().as_secs_f64();
             let file = format!("focus-{n:03}.{ext}");
-            film.write(&dir.join(&file), out.exposure)?;
+            film.write(&Output::new(&dir.join(&file), crate::fsio::IMAGE)?, out.exposure)?;
             entries.push(StackEntry {
                 file,
                 focus_distance: f,
@@ -213,7 +214,7 @@ pub fn render_focal_stack<F: RadianceField + ?Sized>(
         }
         let index = dir.join(STACK_INDEX);
         let json = serde_json::to_string_pretty(&entries).expect("plain data serialises");
-        crate::fsio::write_atomic(&index, |w| {
+        crate::fsio::write_atomic(&Output::new(&index, crate::fsio::PART)?, |w| {
             std::io::Write::write_all(w, json.as_bytes()).map_err(|e| e.to_string())
         })?;
         progress.finish();

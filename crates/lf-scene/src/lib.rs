@@ -36,5 +36,6 @@ mod material;
 mod scene;
 
 pub use load::{LoadReport, SceneError};
+pub use load::{MAX_MTL_BYTES, MAX_OBJ_BYTES};
 pub use material::Material;
-pub use scene::{Bounds, EmitterSample, Hit, Normalization, Scene, Triangle};
+pub use scene::{Bounds, EmitterSample, Hit, Normalization, Scene, Triangle, MAX_COORD};

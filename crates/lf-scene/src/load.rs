@@ -1,4 +1,3 @@
-use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
@@ -49,19 +48,69 @@ pub struct LoadReport {
     pub degenerate_skipped: usize,
     /// Triangles kept.
     pub triangles: usize,
+    /// The files read: the OBJ, then each MTL (inputs no output may replace).
+    pub files: Vec<PathBuf>,
+}
+
+/// Largest accepted OBJ file, bytes.
+pub const MAX_OBJ_BYTES: u64 = 4 << 30;
+/// Largest accepted MTL file, bytes.
+pub const MAX_MTL_BYTES: u64 = 64 << 20;
+
+/// The text of an OBJ or MTL file as tobj must see it: without a UTF-8
+/// byte-order mark, and with CR-only (classic Mac) or CRLF line endings
+/// turned into LF, so that line numbers count the lines a text editor shows.
+fn normalise_text(text: String) -> String {
+    let text = match text.strip_prefix('\u{feff}') {
+        Some(t) => t.to_string(),
+        None => text,
+    };
+    if text.contains('\r') {
+        text.replace("\r\n", "\n").replace('\r', "\n")
+    } else {
+        text
+    }
+}
+
+fn read_text(path: &Path, limit: u64, what: &str) -> Result<String, SceneError> {
+    let text = lf_core::fsio::read_input_text(path, limit, what).map_err(|e| SceneError::Format {
+        path: path.to_path_buf(),
+        message: match e {
+            lf_core::CoreError::Read { message, .. } => message,
+            e => e.to_string(),
+        },
+    })?;
+    Ok(normalise_text(text))
+}
+
+/// A finite number no larger than [`MAX_COORD`](crate::MAX_COORD) in
+/// magnitude, or the message saying why not.
+fn coordinate(v: &str) -> Result<f32, String> {
+    match v.parse::<f32>() {
+        Ok(x) if !x.is_finite() => Err(format!("coordinate `{v}` is not finite (NaN or infinite)")),
+        Ok(x) if x.abs() > crate::MAX_COORD => Err(format!(
+            "coordinate `{v}` is beyond ±{:e}, where single-precision ray arithmetic overflows; scale the scene down",
+            crate::MAX_COORD
+        )),
+        Ok(x) => Ok(x),
+        Err(_) => Err(format!("`{v}` is not a number")),
+    }
 }
 
 /// Checks the OBJ syntax that tobj accepts too leniently or reports without a
-/// line number: vertex coordinates (finite numbers), and face indices
-/// (integers that refer to existing vertices).
+/// line number: vertex data (finite numbers in range, every value of the
+/// line), and face indices (integers that refer to existing vertices, texture
+/// coordinates and normals).
 fn validate_obj(path: &Path, text: &str) -> Result<(), SceneError> {
     let err = |line: usize, message: String| SceneError::Parse {
         path: path.to_path_buf(),
         line,
         message,
     };
-    let mut vertices: i64 = 0;
-    let mut forward_refs: Vec<(usize, i64)> = Vec::new();
+    // Counts of v, vt, vn so far, and positive references to check at the end.
+    let mut counts = [0i64; 3];
+    let mut forward_refs: Vec<(usize, usize, i64)> = Vec::new();
+    const KINDS: [&str; 3] = ["vertex", "texture coordinate", "normal"];
     for (n, raw) in text.lines().enumerate() {
         let line = n + 1;
         let l = raw.split('#').next().unwrap_or("").trim();
@@ -76,16 +125,14 @@ fn validate_obj(path: &Path, text: &str) -> Result<(), SceneError> {
                         format!("`{kw}` needs at least {need} numbers, found {}", vals.len()),
                     ));
                 }
-                for v in vals.iter().take(if kw == "v" { 3 } else { vals.len() }) {
-                    match v.parse::<f32>() {
-                        Ok(x) if x.is_finite() => {}
-                        Ok(_) => return Err(err(line, format!("coordinate `{v}` is not finite (NaN or infinite)"))),
-                        Err(_) => return Err(err(line, format!("`{v}` is not a number"))),
-                    }
+                for v in &vals {
+                    coordinate(v).map_err(|m| err(line, m))?;
                 }
-                if kw == "v" {
-                    vertices += 1;
-                }
+                counts[match kw {
+                    "v" => 0,
+                    "vt" => 1,
+                    _ => 2,
+                }] += 1;
             }
             Some("f") => {
                 let verts: Vec<&str> = tok.collect();
@@ -96,34 +143,119 @@ fn validate_obj(path: &Path, text: &str) -> Result<(), SceneError> {
                     ));
                 }
                 for v in verts {
-                    let first = v.split('/').next().unwrap_or("");
-                    let idx: i64 = first
-                        .parse()
-                        .map_err(|_| err(line, format!("face vertex `{v}` is not an index")))?;
-                    if idx == 0 {
-                        return Err(err(line, "face index 0 (OBJ indices start at 1)".into()));
+                    let parts: Vec<&str> = v.split('/').collect();
+                    if parts.len() > 3 {
+                        return Err(err(line, format!("face vertex `{v}` has more than v/vt/vn")));
                     }
-                    if idx < 0 && -idx > vertices {
-                        return Err(err(
-                            line,
-                            format!("relative face index {idx} refers before the first vertex"),
-                        ));
-                    }
-                    if idx > 0 {
-                        forward_refs.push((line, idx));
+                    for (kind, part) in parts.iter().enumerate() {
+                        if kind > 0 && part.is_empty() {
+                            continue;
+                        }
+                        let idx: i64 = part
+                            .parse()
+                            .map_err(|_| err(line, format!("face vertex `{v}` is not an index")))?;
+                        let what = KINDS[kind];
+                        if idx == 0 {
+                            return Err(err(line, format!("{what} index 0 in `{v}` (OBJ indices start at 1)")));
+                        }
+                        if idx < 0 && -idx > counts[kind] {
+                            return Err(err(
+                                line,
+                                format!("relative {what} index {idx} refers before the first {what}"),
+                            ));
+                        }
+                        if idx > 0 {
+                            forward_refs.push((line, kind, idx));
+                        }
                     }
                 }
             }
             _ => {}
         }
     }
-    if let Some(&(line, idx)) = forward_refs.iter().find(|(_, i)| *i > vertices) {
+    if let Some(&(line, kind, idx)) = forward_refs.iter().find(|(_, k, i)| *i > counts[*k]) {
         return Err(err(
             line,
-            format!("face index {idx} is out of range: the file has {vertices} vertices"),
+            format!(
+                "{} index {idx} is out of range: the file has {} {}s",
+                KINDS[kind], counts[kind], KINDS[kind]
+            ),
         ));
     }
     Ok(())
+}
+
+/// Checks the MTL statements that tobj would mis-read or panic on, with
+/// file:line errors, and returns the text tobj should read: colour
+/// statements (`Ka`, `Kd`, `Ks`, `Ke`, `Tf`) hold one or three finite
+/// numbers ≥ 0 — one means grey, as the MTL specification has it, and is
+/// written out as three — and `Ns`, `Ni`, `d`, `Tr` one finite number,
+/// `illum` an integer, `newmtl` a name. The spectral and CIEXYZ colour forms
+/// are refused by name.
+fn validate_mtl(path: &Path, text: &str) -> Result<String, SceneError> {
+    let err = |line: usize, message: String| SceneError::Parse {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    let mut out = String::with_capacity(text.len());
+    for (n, raw) in text.lines().enumerate() {
+        let line = n + 1;
+        let l = raw.split('#').next().unwrap_or("").trim();
+        let mut tok = l.split_whitespace();
+        let kw = tok.next();
+        let vals: Vec<&str> = tok.collect();
+        let number = |v: &str| -> Result<f32, SceneError> {
+            match v.parse::<f32>() {
+                Ok(x) if x.is_finite() => Ok(x),
+                Ok(_) => Err(err(line, format!("`{v}` is not finite (NaN or infinite)"))),
+                Err(_) => Err(err(line, format!("`{v}` is not a number"))),
+            }
+        };
+        match kw {
+            Some(k @ ("Ka" | "Kd" | "Ks" | "Ke" | "Tf")) => {
+                if matches!(vals.first(), Some(&("spectral" | "xyz"))) {
+                    return Err(err(
+                        line,
+                        format!("`{k} {}` colours are not supported; give `{k} r g b`", vals[0]),
+                    ));
+                }
+                let rgb = match vals.len() {
+                    1 => [vals[0]; 3],
+                    3 => [vals[0], vals[1], vals[2]],
+                    c => {
+                        return Err(err(
+                            line,
+                            format!("`{k}` needs 3 numbers (r g b), or 1 for grey; found {c}"),
+                        ))
+                    }
+                };
+                for v in rgb {
+                    if number(v)? < 0.0 {
+                        return Err(err(line, format!("`{k}` value {v} is negative; colours are ≥ 0")));
+                    }
+                }
+                out.push_str(&format!("{k} {} {} {}\n", rgb[0], rgb[1], rgb[2]));
+                continue;
+            }
+            Some(k @ ("Ns" | "Ni" | "d" | "Tr")) => {
+                if vals.len() != 1 {
+                    return Err(err(line, format!("`{k}` needs one number, found {}", vals.len())));
+                }
+                number(vals[0])?;
+            }
+            Some("illum") if vals.len() != 1 || vals[0].parse::<u32>().is_err() => {
+                return Err(err(line, "`illum` needs one non-negative integer".into()));
+            }
+            Some("newmtl") if vals.is_empty() => {
+                return Err(err(line, "`newmtl` needs a material name".into()));
+            }
+            _ => {}
+        }
+        out.push_str(raw);
+        out.push('\n');
+    }
+    Ok(out)
 }
 
 fn convert_material(m: &tobj::Material) -> Material {
@@ -147,13 +279,14 @@ impl Scene {
     /// to the OBJ's directory). A missing MTL is a warning: its faces get the
     /// default grey diffuse material. Syntax errors name the file and line.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = read_text(path, MAX_OBJ_BYTES, "scene")?;
         validate_obj(path, &text)?;
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        let mut report = LoadReport::default();
+        let mut report = LoadReport {
+            files: vec![path.to_path_buf()],
+            ..LoadReport::default()
+        };
+        let mtl_files: std::cell::RefCell<Vec<PathBuf>> = Default::default();
         let mtl_error: std::cell::RefCell<Option<SceneError>> = Default::default();
         let mtl_warnings: std::cell::RefCell<Vec<String>> = Default::default();
         let opts = tobj::LoadOptions {
@@ -161,30 +294,49 @@ impl Scene {
             single_index: true,
             ..Default::default()
         };
-        let (models, materials) = tobj::load_obj_buf(&mut text.as_bytes(), &opts, |p| {
+        let loaded = tobj::load_obj_buf(&mut text.as_bytes(), &opts, |p| {
             let full = dir.join(p);
-            match std::fs::File::open(&full) {
-                Ok(f) => {
-                    let r = tobj::load_mtl_buf(&mut BufReader::new(f));
+            match read_text(&full, MAX_MTL_BYTES, "material file") {
+                Ok(text) => {
+                    mtl_files.borrow_mut().push(full.clone());
+                    let checked = match validate_mtl(&full, &text) {
+                        Ok(t) => t,
+                        Err(e) => {
+                            *mtl_error.borrow_mut() = Some(e);
+                            return Err(tobj::LoadError::MaterialParseError);
+                        }
+                    };
+                    let r = tobj::load_mtl_buf(&mut checked.as_bytes());
                     if let Err(e) = &r {
-                        *mtl_error.borrow_mut() = Some(SceneError::Format { path: full.clone(), message: format!("malformed MTL file ({e})") });
+                        *mtl_error.borrow_mut() = Some(SceneError::Format {
+                            path: full.clone(),
+                            message: format!("malformed MTL file ({e})"),
+                        });
                     }
                     r
                 }
                 Err(e) => {
+                    let why = match e {
+                        SceneError::Format { message, .. } => message,
+                        e => e.to_string(),
+                    };
                     mtl_warnings.borrow_mut().push(format!(
-                        "material file {} cannot be read ({e}); its faces use the default grey diffuse material (Kd 0.5)",
+                        "material file {} cannot be read ({why}); its faces use the default grey diffuse material (Kd 0.5)",
                         full.display()
                     ));
                     Err(tobj::LoadError::OpenFileFailed)
                 }
             }
-        })
-        .map_err(|e| SceneError::Format { path: path.to_path_buf(), message: format!("not a valid OBJ file ({e})") })?;
+        });
         report.warnings.extend(mtl_warnings.into_inner());
+        report.files.extend(mtl_files.into_inner());
         if let Some(e) = mtl_error.into_inner() {
             return Err(e);
         }
+        let (models, materials) = loaded.map_err(|e| SceneError::Format {
+            path: path.to_path_buf(),
+            message: format!("not a valid OBJ file ({e})"),
+        })?;
         let mut mats: Vec<Material> = materials.unwrap_or_default().iter().map(convert_material).collect();
         let default_id = mats.len() as u32;
         let mut used_default = false;

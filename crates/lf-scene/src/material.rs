@@ -54,6 +54,34 @@ impl Material {
         }
     }
 
+    /// Largest accepted emitted radiance (per channel): beyond it the
+    /// emitters' total power leaves f32.
+    pub const MAX_KE: f32 = 1e12;
+
+    /// Checks that every coefficient is finite and ≥ 0 (and Ke at most
+    /// [`Material::MAX_KE`]); the message names the material and the key.
+    pub fn validate(&self) -> Result<(), String> {
+        for (key, v) in [("Kd", self.kd), ("Ks", self.ks), ("Ke", self.ke)] {
+            if !(v.is_finite() && v.min_element() >= 0.0) {
+                return Err(format!(
+                    "material `{}`: {key} {} {} {} must be finite and ≥ 0",
+                    self.name, v.x, v.y, v.z
+                ));
+            }
+        }
+        if self.ke.max_element() > Self::MAX_KE {
+            return Err(format!(
+                "material `{}`: Ke {} {} {} exceeds {:e}",
+                self.name,
+                self.ke.x,
+                self.ke.y,
+                self.ke.z,
+                Self::MAX_KE
+            ));
+        }
+        Ok(())
+    }
+
     /// Scales Kd and Ks down where their sum exceeds 1 in a channel, so that
     /// the material creates no energy. Returns whether anything changed.
     pub fn clamp_energy(&mut self) -> bool {

@@ -8,6 +8,10 @@ use obvhs::BvhBuildParams;
 
 use crate::{LoadReport, Material, SceneError};
 
+/// Largest accepted magnitude of a vertex coordinate, in scene units:
+/// beyond it squared distances leave f32.
+pub const MAX_COORD: f32 = 1e15;
+
 /// A triangle ready for intersection: a vertex, two edges, the unit geometric
 /// normal (counter-clockwise winding seen from the front) and its material.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,18 +35,27 @@ impl Triangle {
     pub fn new(a: Vec3, b: Vec3, c: Vec3, material: u32) -> Option<Triangle> {
         let e1 = b - a;
         let e2 = c - a;
-        let n = e1.cross(e2);
+        // In double precision, so that valid triangles far larger or
+        // smaller than 1 (whose squared edges leave f32) are not called
+        // degenerate: degenerate means the normal is lost to rounding.
+        let (d1, d2) = (e1.as_dvec3(), e2.as_dvec3());
+        let n = d1.cross(d2);
         let len = n.length();
-        let scale = e1.length_squared().max(e2.length_squared());
+        let scale = d1.length_squared().max(d2.length_squared());
         if !(len.is_finite() && len > 1e-7 * scale) || len == 0.0 {
+            return None;
+        }
+        let normal = (n / len).as_vec3();
+        let area = (0.5 * len) as f32;
+        if !(area.is_finite() && area > 0.0 && e1.is_finite() && e2.is_finite()) {
             return None;
         }
         Some(Triangle {
             v0: a,
             e1,
             e2,
-            normal: n / len,
-            area: 0.5 * len,
+            normal,
+            area,
             material,
         })
     }
@@ -329,6 +342,15 @@ impl Scene {
             return Err(SceneError::Invalid(
                 "the scene has no (non-degenerate) triangles".into(),
             ));
+        }
+        if let Some(v) = corners.iter().flatten().find(|v| v.abs().max_element() > MAX_COORD) {
+            return Err(SceneError::Invalid(format!(
+                "vertex [{}, {}, {}] is beyond ±{MAX_COORD:e}, where single-precision ray arithmetic overflows; scale the scene down",
+                v.x, v.y, v.z
+            )));
+        }
+        for m in &materials {
+            m.validate().map_err(SceneError::Invalid)?;
         }
         for m in &mut materials {
             if m.clamp_energy() {

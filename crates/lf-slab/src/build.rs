@@ -65,7 +65,7 @@ impl SlabParams {
         range_check("st", self.st, 1, MAX_ST)?;
         range_check("uv", self.uv, 1, MAX_UV)?;
         range_check("spp", self.spp, 1, MAX_SPP)?;
-        range_check("max-depth", self.trace.max_depth, 0, MAX_DEPTH)?;
+        range_check("max_depth", self.trace.max_depth, 0, MAX_DEPTH)?;
         if self.slabs.is_empty() {
             return Err(SlabError::Param {
                 name: "slabs",
@@ -119,24 +119,75 @@ pub fn unfolded_depth(scene: &Scene, mut ray: lf_core::Ray) -> f32 {
     total
 }
 
-/// Renders the light field of `scene` with the path tracer: every slab's
-/// M² st images of N² samples, in parallel over st images. Sample
-/// (slab, i, j, k, l) is the mean of `spp` paths from the st node (s_i, t_j)
-/// through points jittered uniformly over the uv cell (u_k, v_l): st image
-/// (i, j) is a pinhole image centred on its st node, box-filtered over its
-/// pixels, as METHOD.md §2 and the lumigraph have it; its depth is that of
-/// the node's own line, unfolded through mirrors ([`unfolded_depth`]). Random stream (seed, global sample index, path), so the result
-/// is bit-identical at any thread count. Refuses, before allocating, a light
-/// field larger than the available memory.
-pub fn build_light_field(
-    scene: &Scene,
+/// What fills the samples of a light field: the radiance along one ray of
+/// a sample (a path-traced estimate, or a lookup in another radiance field)
+/// and the depth along the sample's own line. [`fill_light_field`] is the
+/// one loop that uses it.
+pub trait SampleEstimator: Sync {
+    /// Radiance along `ray`, with `rng` the sample's path's own random
+    /// stream (already advanced past the uv jitter); counts go to `stats`.
+    fn radiance(&self, ray: &lf_core::Ray, rng: &mut Rng, stats: &mut PathStats) -> lf_core::Rgb;
+    /// Distance along the sample's line (through its st node and uv node) to
+    /// the surface it sees; infinite where none.
+    fn depth(&self, line: &lf_core::Ray, stats: &mut PathStats) -> f32;
+}
+
+/// The path tracer as a [`SampleEstimator`]: unbiased radiance, and the
+/// depth unfolded through mirrors ([`unfolded_depth`]).
+struct Traced<'a> {
+    scene: &'a Scene,
+    tracer: PathTracer<'a>,
+}
+
+impl SampleEstimator for Traced<'_> {
+    fn radiance(&self, ray: &lf_core::Ray, rng: &mut Rng, stats: &mut PathStats) -> lf_core::Rgb {
+        self.tracer.trace(ray, rng, stats).0
+    }
+    fn depth(&self, line: &lf_core::Ray, stats: &mut PathStats) -> f32 {
+        stats.rays += 1;
+        unfolded_depth(self.scene, *line)
+    }
+}
+
+/// Another radiance field as a [`SampleEstimator`].
+struct Looked<'a> {
+    field: &'a dyn lf_core::RadianceField,
+    filter: lf_core::Filter,
+}
+
+impl SampleEstimator for Looked<'_> {
+    fn radiance(&self, ray: &lf_core::Ray, _: &mut Rng, _: &mut PathStats) -> lf_core::Rgb {
+        self.field
+            .radiance(ray, self.filter)
+            .map_or(lf_core::Rgb::ZERO, |s| s.radiance)
+    }
+    fn depth(&self, line: &lf_core::Ray, _: &mut PathStats) -> f32 {
+        self.field
+            .radiance(line, lf_core::Filter::Nearest)
+            .map_or(f32::INFINITY, |s| s.depth)
+    }
+}
+
+/// Fills every slab of a light field around `bounds` (padded as
+/// [`padded_box`] does) from `estimator`, in parallel over st images:
+/// sample (slab, i, j, k, l) is the mean of `params.spp` rays from the st
+/// node (s_i, t_j) through points jittered uniformly over the uv cell
+/// (u_k, v_l) — st image (i, j) is a pinhole image centred on its st node,
+/// box-filtered over its pixels (docs/METHOD.md, light slabs) — and its
+/// depth is that of the node's own line. Path p of global sample index g
+/// uses the random stream (seed, g, p) for its jitter and its path, so the
+/// result is bit-identical at any thread count. Radiance is rounded to the
+/// half precision the files keep. Refuses, before allocating, a light field
+/// larger than the available memory.
+pub fn fill_light_field(
+    bounds: lf_scene::Bounds,
     params: &SlabParams,
+    estimator: &dyn SampleEstimator,
     progress: &dyn Progress,
 ) -> Result<(LightField, PathStats), SlabError> {
     params.validate()?;
     lf_core::check_memory(params.memory_bytes(), "this light field")?;
-    let bounds = padded_box(scene.bounds());
-    let tracer = PathTracer::new(scene, params.trace);
+    let bounds = padded_box(bounds);
     let (m, n) = (params.st, params.uv);
     let per_image = (n as usize) * (n as usize);
     progress.start("slabs", params.slabs.len() as u64 * (m as u64).pow(2));
@@ -153,7 +204,7 @@ pub fn build_light_field(
             .zip(depth.par_chunks_mut(per_image))
             .enumerate()
             .map(|(img, (rgb, depth))| {
-                let (i, j) = ((img % m as usize) as u32, (img / m as usize) as u32);
+                let (i, j) = ((img % m as usize) as f32, (img / m as usize) as f32);
                 let mut stats = PathStats::default();
                 for l in 0..n {
                     for k in 0..n {
@@ -163,12 +214,11 @@ pub fn build_light_field(
                         for p in 0..params.spp {
                             let mut rng = Rng::new(params.seed, sample, p as u64);
                             let uv = rng.next_2d() - Vec2::splat(0.5);
-                            let ray = g.line(i as f32, j as f32, k as f32 + uv.x, l as f32 + uv.y);
-                            sum += tracer.trace(&ray, &mut rng, &mut stats).0;
+                            let ray = g.line(i, j, k as f32 + uv.x, l as f32 + uv.y);
+                            sum += estimator.radiance(&ray, &mut rng, &mut stats);
                         }
                         rgb[local] = (sum / params.spp as f32).to_array().map(crate::io::to_half_precision);
-                        stats.rays += 1;
-                        depth[local] = unfolded_depth(scene, g.line(i as f32, j as f32, k as f32, l as f32));
+                        depth[local] = estimator.depth(&g.line(i, j, k as f32, l as f32), &mut stats);
                     }
                 }
                 progress.advance(1);
@@ -196,13 +246,26 @@ pub fn build_light_field(
     ))
 }
 
+/// Renders the light field of `scene` with the path tracer
+/// ([`fill_light_field`] with unbiased path-traced radiance and depth
+/// unfolded through mirrors, [`unfolded_depth`]).
+pub fn build_light_field(
+    scene: &Scene,
+    params: &SlabParams,
+    progress: &dyn Progress,
+) -> Result<(LightField, PathStats), SlabError> {
+    let traced = Traced {
+        scene,
+        tracer: PathTracer::new(scene, params.trace),
+    };
+    fill_light_field(scene.bounds(), params, &traced, progress)
+}
+
 /// Fills a light field from any radiance field instead of the path tracer
-/// (the bridge from the virtual light field): each sample is the mean of
-/// `params.spp` lookups through its uv cell from its st node (jittered with
-/// the seeded sequence, as [`build_light_field`] does), and its depth the
-/// field's depth along the node's own line (infinity where unknown).
-/// `bounds` are those of the scene the field shows; `params.trace` is
-/// ignored.
+/// (the bridge from the virtual light field): [`fill_light_field`] with
+/// lookups through `filter`, and the field's depth along each sample's line
+/// (infinity where unknown). `bounds` are those of the scene the field
+/// shows; `params.trace` is ignored.
 pub fn sample_light_field(
     field: &dyn lf_core::RadianceField,
     bounds: lf_scene::Bounds,
@@ -210,56 +273,5 @@ pub fn sample_light_field(
     params: &SlabParams,
     progress: &dyn Progress,
 ) -> Result<LightField, SlabError> {
-    params.validate()?;
-    lf_core::check_memory(params.memory_bytes(), "this light field")?;
-    let bounds = padded_box(bounds);
-    let (m, n) = (params.st, params.uv);
-    let per_image = (n as usize) * (n as usize);
-    progress.start("slabs", params.slabs.len() as u64 * (m as u64).pow(2));
-    let mut slabs = Vec::new();
-    for &id in &params.slabs {
-        let g = SlabGeometry::new(id, bounds, m, n);
-        let count = g.sample_count();
-        let mut rgb = vec![[0.0f32; 3]; count];
-        let mut depth = vec![0.0f32; count];
-        let slab_base = id.index() as u64 * params.samples_per_slab();
-        rgb.par_chunks_mut(per_image)
-            .zip(depth.par_chunks_mut(per_image))
-            .enumerate()
-            .for_each(|(img, (rgb, depth))| {
-                let (i, j) = ((img % m as usize) as f32, (img / m as usize) as f32);
-                for l in 0..n {
-                    for k in 0..n {
-                        let local = (l * n + k) as usize;
-                        let sample = slab_base + (img * per_image + local) as u64;
-                        let mut sum = lf_core::Rgb::ZERO;
-                        for p in 0..params.spp {
-                            let uv = if params.spp == 1 {
-                                Vec2::ZERO
-                            } else {
-                                Rng::new(params.seed, sample, p as u64).next_2d() - Vec2::splat(0.5)
-                            };
-                            let ray = g.line(i, j, k as f32 + uv.x, l as f32 + uv.y);
-                            sum += field.radiance(&ray, filter).map_or(lf_core::Rgb::ZERO, |s| s.radiance);
-                        }
-                        rgb[local] = (sum / params.spp as f32).to_array().map(crate::io::to_half_precision);
-                        depth[local] = field
-                            .radiance(&g.line(i, j, k as f32, l as f32), lf_core::Filter::Nearest)
-                            .map_or(f32::INFINITY, |s| s.depth);
-                    }
-                }
-                progress.advance(1);
-            });
-        slabs.push(LightSlab {
-            geometry: g,
-            rgb,
-            depth,
-        });
-    }
-    progress.finish();
-    Ok(LightField {
-        params: params.clone(),
-        bounds,
-        slabs,
-    })
+    Ok(fill_light_field(bounds, params, &Looked { field, filter }, progress)?.0)
 }

@@ -12,11 +12,25 @@ use lf_trace::TraceParams;
 
 /// The `format` field of every manifest.
 pub const FORMAT_NAME: &str = "lf-slabs";
-/// The version this code writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The version this code writes. Version 1 (the same manifest without
+/// `crc32`) is still read.
+pub const FORMAT_VERSION: u32 = 2;
 /// Name of the manifest inside a light-field directory.
 pub const MANIFEST: &str = "manifest.json";
 const MAX_MANIFEST_BYTES: u64 = 1 << 20;
+
+/// A light-field directory as an output: one whose manifest says
+/// `"format": "lf-slabs"` may be replaced by another.
+pub const LIGHT_FIELD: lf_core::fsio::OutputKind = lf_core::fsio::OutputKind {
+    what: "light-field directory (manifest.json + slab EXRs)",
+    dir: true,
+    recognise: |d| {
+        lf_core::fsio::read_input(&d.join(MANIFEST), MAX_MANIFEST_BYTES, "manifest")
+            .ok()
+            .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+            .is_some_and(|v| v.get("format").and_then(|f| f.as_str()) == Some(FORMAT_NAME))
+    },
+};
 
 /// One slab's entry in the manifest.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -77,6 +91,21 @@ pub struct Manifest {
     pub box_max: [f32; 3],
     /// The slabs present.
     pub slabs: Vec<SlabEntry>,
+    /// CRC-32 (IEEE) of the manifest's compact JSON with this field set to
+    /// 0 (version 2 on; absent in version 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crc32: Option<u32>,
+}
+
+impl Manifest {
+    /// The checksum [`Manifest::crc32`] must hold.
+    pub fn checksum(&self) -> u32 {
+        let canonical = Manifest {
+            crc32: Some(0),
+            ..self.clone()
+        };
+        crc32fast::hash(&serde_json::to_vec(&canonical).expect("a manifest serialises"))
+    }
 }
 
 /// A summary of a light field for people and scripts (`lf info`).
@@ -140,12 +169,13 @@ impl LightField {
     /// Writes the light field as a directory: `manifest.json` plus one EXR
     /// per slab (R, G, B half float; Z float). The directory is written
     /// beside the destination and renamed into place, so an interrupted
-    /// write leaves no light field that looks complete; an existing one is
-    /// replaced only once the new one is whole.
-    pub fn save(&self, path: &Path, scene_name: &str) -> Result<(), SlabError> {
+    /// write leaves no light field that looks complete; an existing one (a
+    /// light field, unless the output was prepared with `force`) is replaced
+    /// only once the new one is whole.
+    pub fn save(&self, out: &lf_core::fsio::Output, scene_name: &str) -> Result<(), SlabError> {
         let (m, n) = (self.params.st as usize, self.params.uv as usize);
         let side = m * n;
-        lf_core::fsio::write_dir_atomic(path, |dir| {
+        lf_core::fsio::write_dir_atomic(out, |dir| {
             let mut entries = Vec::new();
             for slab in &self.slabs {
                 let g = &slab.geometry;
@@ -175,7 +205,7 @@ impl LightField {
                 let name = file_name(g.id);
                 let file = dir.join(&name);
                 lf_core::write_exr_channels(
-                    &file,
+                    &lf_core::fsio::Output::new(&file, lf_core::fsio::PART)?,
                     ExrChannels {
                         width: side,
                         height: side,
@@ -207,7 +237,7 @@ impl LightField {
                     uv_half: g.uv_half.to_array(),
                 });
             }
-            let manifest = Manifest {
+            let mut manifest = Manifest {
                 format: FORMAT_NAME.into(),
                 version: FORMAT_VERSION,
                 created_by: format!("lf {}", env!("CARGO_PKG_VERSION")),
@@ -221,16 +251,29 @@ impl LightField {
                 box_min: self.bounds.min.to_array(),
                 box_max: self.bounds.max.to_array(),
                 slabs: entries,
+                crc32: None,
             };
+            manifest.crc32 = Some(manifest.checksum());
+            if !manifest_is_finite(&manifest) {
+                return Err(lf_core::CoreError::Write {
+                    path: out.path().to_path_buf(),
+                    message: "the scene box is not finite; nothing was written".into(),
+                });
+            }
             let text = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
-            lf_core::fsio::write_atomic(&dir.join(MANIFEST), |w| {
+            let mpath = dir.join(MANIFEST);
+            lf_core::fsio::write_atomic(&lf_core::fsio::Output::new(&mpath, lf_core::fsio::PART)?, |w| {
                 std::io::Write::write_all(w, text.as_bytes()).map_err(|e| e.to_string())
             })
         })?;
         Ok(())
     }
 
-    /// Reads and checks a light-field manifest without loading the slabs.
+    /// Reads and checks a light-field manifest without loading the slabs:
+    /// format, version, checksum (version 2), every parameter against its
+    /// range, the scene box, and every slab's entry (a known id, a plain file
+    /// name, geometry consistent with the box and resolutions). Errors name
+    /// the manifest field at fault.
     pub fn read_manifest(path: &Path) -> Result<Manifest, SlabError> {
         let mpath = path.join(MANIFEST);
         if !path.is_dir() {
@@ -239,16 +282,8 @@ impl LightField {
                 "not a light-field directory (build one with `lf build-slabs`)",
             ));
         }
-        let meta = std::fs::metadata(&mpath).map_err(|e| corrupt(&mpath, format!("cannot read the manifest ({e})")))?;
-        if meta.len() > MAX_MANIFEST_BYTES {
-            return Err(corrupt(
-                &mpath,
-                format!("manifest is {} bytes, larger than any valid one", meta.len()),
-            ));
-        }
-        let text =
-            std::fs::read_to_string(&mpath).map_err(|e| corrupt(&mpath, format!("cannot read the manifest ({e})")))?;
-        let de = &mut serde_json::Deserializer::from_str(&text);
+        let bytes = lf_core::fsio::read_input(&mpath, MAX_MANIFEST_BYTES, "manifest")?;
+        let de = &mut serde_json::Deserializer::from_slice(&bytes);
         let manifest: Manifest = serde_path_to_error::deserialize(de).map_err(|e| {
             let p = e.path().to_string();
             corrupt(&mpath, format!("invalid manifest at `{p}`: {}", e.into_inner()))
@@ -259,41 +294,44 @@ impl LightField {
                 format!("format is `{}`, expected `{FORMAT_NAME}`", manifest.format),
             ));
         }
-        if manifest.version != FORMAT_VERSION {
-            return Err(corrupt(
-                &mpath,
-                format!(
-                    "format version {} is not supported (this build reads version {FORMAT_VERSION})",
-                    manifest.version
-                ),
-            ));
+        match (manifest.version, manifest.crc32) {
+            (1, None) => {}
+            (1, Some(_)) => return Err(corrupt(&mpath, "field `crc32`: not part of format version 1")),
+            (FORMAT_VERSION, None) => return Err(corrupt(&mpath, "field `crc32` is missing")),
+            (FORMAT_VERSION, Some(c)) if c != manifest.checksum() => {
+                return Err(corrupt(
+                    &mpath,
+                    "the manifest fails its checksum (field `crc32`): it was altered or damaged",
+                ))
+            }
+            (FORMAT_VERSION, Some(_)) => {}
+            (v, _) => {
+                return Err(corrupt(
+                    &mpath,
+                    format!("format version {v} is not supported (this build reads versions 1 and {FORMAT_VERSION})"),
+                ))
+            }
         }
+        let field = |e: SlabError| match e {
+            SlabError::Param { name, message } => corrupt(&mpath, format!("field `{name}`: {message}")),
+            e => corrupt(&mpath, e.to_string()),
+        };
         manifest
             .params()
-            .map_err(|e| corrupt(&mpath, e.to_string()))?
+            .map_err(|e| corrupt(&mpath, format!("field `slabs`: {e}")))?
             .validate()
-            .map_err(|e| corrupt(&mpath, e.to_string()))?;
+            .map_err(field)?;
         let (lo, hi) = (Vec3::from_array(manifest.box_min), Vec3::from_array(manifest.box_max));
-        if !(lo.is_finite() && hi.is_finite() && hi.cmpgt(lo).all()) {
-            return Err(corrupt(&mpath, "the scene box is empty or not finite"));
+        let extent = (hi - lo).max_element();
+        if !(lo.is_finite() && hi.is_finite() && hi.cmpgt(lo).all() && extent.is_finite() && extent < 1e15) {
+            return Err(corrupt(
+                &mpath,
+                "fields `box_min`, `box_max`: the scene box is empty, not finite, or too large",
+            ));
         }
-        Ok(manifest)
-    }
-
-    /// Loads a light field written by [`LightField::save`]. Every file is
-    /// checked (size, checksum, image dimensions, channels) and the memory
-    /// need is checked before the samples are allocated; a bad file gives an
-    /// error that names it, never a panic.
-    pub fn load(path: &Path) -> Result<LightField, SlabError> {
-        let manifest = Self::read_manifest(path)?;
-        let params = manifest.params().map_err(|e| corrupt(path, e.to_string()))?;
-        lf_core::check_memory(params.memory_bytes(), "loading this light field")?;
-        let bounds = Bounds {
-            min: Vec3::from_array(manifest.box_min),
-            max: Vec3::from_array(manifest.box_max),
-        };
-        let mut slabs = Vec::new();
-        for (entry, &id) in manifest.slabs.iter().zip(&params.slabs) {
+        let bounds = Bounds { min: lo, max: hi };
+        for entry in &manifest.slabs {
+            let id = SlabId::parse(&entry.id).expect("ids checked by params()");
             let g = SlabGeometry::new(id, bounds, manifest.st, manifest.uv);
             let stored = [
                 (Vec3::from_array(entry.center), g.center),
@@ -309,31 +347,68 @@ impl LightField {
                     Vec3::new(g.uv_half.x, g.uv_half.y, 0.0),
                 ),
             ];
-            let scale = (bounds.max - bounds.min).max_element();
             if stored.iter().any(|(a, b)| {
-                (*a - *b).abs().max_element().partial_cmp(&(1e-4 * scale)) != Some(std::cmp::Ordering::Less)
+                (*a - *b).abs().max_element().partial_cmp(&(1e-4 * extent)) != Some(std::cmp::Ordering::Less)
             }) {
                 return Err(corrupt(
-                    path,
-                    format!("slab {}: geometry in the manifest does not match its box", entry.id),
+                    &mpath,
+                    format!(
+                        "slab {}: its geometry does not match `box_min`, `box_max`, `st` and `uv`",
+                        entry.id
+                    ),
                 ));
             }
-            if entry.file.contains(['/', '\\']) || entry.file.starts_with('.') {
+            if entry.file != file_name(id) {
                 return Err(corrupt(
-                    path,
-                    format!("slab {}: file name `{}` is not a plain file name", entry.id, entry.file),
+                    &mpath,
+                    format!(
+                        "slab {}: field `file` is `{}`, expected `{}`",
+                        entry.id,
+                        entry.file,
+                        file_name(id)
+                    ),
                 ));
             }
+            if entry.bytes > MAX_SLAB_FILE {
+                return Err(corrupt(
+                    &mpath,
+                    format!(
+                        "slab {}: field `bytes` ({}) is larger than any valid slab file",
+                        entry.id, entry.bytes
+                    ),
+                ));
+            }
+        }
+        Ok(manifest)
+    }
+
+    /// Loads a light field written by [`LightField::save`]. Every file is
+    /// checked (size, checksum, image dimensions, channels, radiance finite
+    /// and ≥ 0, depth ≥ 0) and the memory need is checked before the samples
+    /// are allocated; a bad file gives an error that names it, never a panic.
+    pub fn load(path: &Path) -> Result<LightField, SlabError> {
+        let manifest = Self::read_manifest(path)?;
+        let params = manifest.params().map_err(|e| corrupt(path, e))?;
+        lf_core::check_memory(params.memory_bytes(), "loading this light field")?;
+        let bounds = manifest.bounds();
+        let mut slabs = Vec::new();
+        for (entry, &id) in manifest.slabs.iter().zip(&params.slabs) {
+            let g = SlabGeometry::new(id, bounds, manifest.st, manifest.uv);
             slabs.push(read_slab(&path.join(&entry.file), entry, g)?);
         }
         Ok(LightField { params, bounds, slabs })
     }
 
-    /// A summary for `lf info`, from the directory at `path` (file sizes
-    /// are read from disk).
+    /// A summary for `lf info`, from the directory at `path`. What it reports
+    /// is checked: the manifest as [`LightField::read_manifest`] does, and
+    /// every slab file's presence, size and checksum (streamed; the samples
+    /// are not decoded).
     pub fn info(path: &Path) -> Result<LightFieldInfo, SlabError> {
         let m = Self::read_manifest(path)?;
-        let params = m.params().map_err(|e| corrupt(path, e.to_string()))?;
+        let params = m.params().map_err(|e| corrupt(path, e))?;
+        for e in &m.slabs {
+            check_file(&path.join(&e.file), e)?;
+        }
         let samples = params.samples_per_slab() * params.slabs.len() as u64;
         let manifest_bytes = std::fs::metadata(path.join(MANIFEST)).map(|x| x.len()).unwrap_or(0);
         let slab_file_bytes: Vec<u64> = m.slabs.iter().map(|e| e.bytes).collect();
@@ -357,24 +432,23 @@ impl LightField {
     }
 }
 
-/// Reads one slab file: size and checksum first (streamed), then the header
-/// (dimensions, channels), then the pixels, decoded block by block straight
-/// into the slab's sample arrays, so that loading needs little memory beyond
-/// the light field itself.
-fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSlab, SlabError> {
-    use exr::prelude::{read, ReadChannels, ReadLayers, ReadSpecificChannel};
-    use std::io::Read;
+/// Largest accepted slab file, bytes (st 256 × uv 4096 is far below).
+const MAX_SLAB_FILE: u64 = 1 << 44;
 
-    let (m, n) = (g.m as usize, g.n as usize);
-    let side = m * n;
-    let mut f = std::fs::File::open(file).map_err(|e| corrupt(file, format!("cannot read ({e})")))?;
+/// Checks a slab file's size and checksum against its manifest entry,
+/// reading at most one byte more than the manifest declares (a file swapped
+/// for `/dev/zero` or a growing file does not stream forever).
+fn check_file(file: &Path, entry: &SlabEntry) -> Result<(), SlabError> {
+    use std::io::Read;
+    let f = lf_core::fsio::open_input(file, "slab file")?;
     let mut hasher = crc32fast::Hasher::new();
     let mut len = 0u64;
     let mut buf = vec![0u8; 1 << 20];
+    let mut r = f.take(entry.bytes + 1);
     loop {
-        let k = f
+        let k = r
             .read(&mut buf)
-            .map_err(|e| corrupt(file, format!("cannot read ({e})")))?;
+            .map_err(|e| corrupt(file, format!("cannot read ({})", lf_core::fsio::io_text(&e))))?;
         if k == 0 {
             break;
         }
@@ -382,14 +456,49 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
         len += k as u64;
     }
     if len != entry.bytes {
+        let size = if len > entry.bytes {
+            "more".to_string()
+        } else {
+            len.to_string()
+        };
         return Err(corrupt(
             file,
-            format!("truncated or altered: {len} bytes, the manifest says {}", entry.bytes),
+            format!("truncated or altered: {size} bytes, the manifest says {}", entry.bytes),
         ));
     }
     if hasher.finalize() != entry.crc32 {
         return Err(corrupt(file, "checksum mismatch: the file is corrupted"));
     }
+    Ok(())
+}
+
+/// Whether every number a manifest holds is finite (a JSON file cannot
+/// hold the rest).
+fn manifest_is_finite(m: &Manifest) -> bool {
+    m.box_min.iter().chain(&m.box_max).all(|x| x.is_finite())
+        && m.slabs.iter().all(|e| {
+            e.center
+                .iter()
+                .chain(&e.e1)
+                .chain(&e.e2)
+                .chain(&e.normal)
+                .chain(&e.st_half)
+                .chain(&e.uv_half)
+                .chain(std::iter::once(&e.st_distance))
+                .all(|x| x.is_finite())
+        })
+}
+
+/// Reads one slab file: size and checksum first (streamed), then the header
+/// (dimensions, channels), then the pixels, decoded block by block straight
+/// into the slab's sample arrays, so that loading needs little memory beyond
+/// the light field itself.
+fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSlab, SlabError> {
+    use exr::prelude::{read, ReadChannels, ReadLayers, ReadSpecificChannel};
+
+    let (m, n) = (g.m as usize, g.n as usize);
+    let side = m * n;
+    check_file(file, entry)?;
     let meta = exr::meta::MetaData::read_from_file(file, false)
         .map_err(|e| corrupt(file, format!("not a readable EXR image ({e})")))?;
     let header = meta
@@ -437,8 +546,13 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
         .from_file(file)
         .map_err(|e| corrupt(file, format!("not a readable EXR image ({e})")))?;
     let (rgb, mut depth) = image.layer_data.channel_data.pixels;
+    if let Some(c) = rgb.iter().flatten().find(|c| !(c.is_finite() && **c >= 0.0)) {
+        return Err(corrupt(file, format!("holds radiance {c}: radiance is finite and ≥ 0")));
+    }
     if !has_depth {
         depth = Vec::new();
+    } else if let Some(d) = depth.iter().find(|d| d.is_nan() || **d < 0.0) {
+        return Err(corrupt(file, format!("holds depth {d}: depth is ≥ 0 (or infinite)")));
     }
     Ok(LightSlab {
         geometry: g,
@@ -448,6 +562,14 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
 }
 
 impl Manifest {
+    /// The padded scene box the slabs are placed around.
+    pub fn bounds(&self) -> Bounds {
+        Bounds {
+            min: Vec3::from_array(self.box_min),
+            max: Vec3::from_array(self.box_max),
+        }
+    }
+
     /// The build parameters recorded in the manifest.
     pub fn params(&self) -> Result<SlabParams, String> {
         let mut slabs = Vec::new();
@@ -516,7 +638,9 @@ mod tests {
         let (built, _) = crate::build_light_field(&scene, &params, &NoProgress).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("q.lf");
-        built.save(&path, "quads").unwrap();
+        built
+            .save(&lf_core::fsio::Output::new(&path, LIGHT_FIELD).unwrap(), "quads")
+            .unwrap();
         let loaded = LightField::load(&path).unwrap();
         assert_eq!(loaded, built);
         assert!(

@@ -39,14 +39,15 @@ mod io;
 mod slab;
 
 pub use build::{
-    build_light_field, sample_light_field, unfolded_depth, SlabParams, BYTES_PER_SAMPLE, MAX_DEPTH, MAX_SPP, MAX_ST,
-    MAX_UNFOLDED_MIRRORS, MAX_UV,
+    build_light_field, fill_light_field, sample_light_field, unfolded_depth, SampleEstimator, SlabParams,
+    BYTES_PER_SAMPLE, MAX_DEPTH, MAX_SPP, MAX_ST, MAX_UNFOLDED_MIRRORS, MAX_UV,
 };
 pub use geometry::{
     padded_box, GridCoords, SlabGeometry, SlabId, BLEND_SLOPE, BOX_PADDING, DEPTH_TOLERANCE, ST_DISTANCE,
 };
 pub use io::{
-    slab_file, to_half_precision, LightFieldInfo, Manifest, SlabEntry, FORMAT_NAME, FORMAT_VERSION, MANIFEST,
+    slab_file, to_half_precision, LightFieldInfo, Manifest, SlabEntry, FORMAT_NAME, FORMAT_VERSION, LIGHT_FIELD,
+    MANIFEST,
 };
 pub use slab::{blend_aperture, blend_radiance, LightField, LightSlab, SlabRay, SlabSamples};
 
@@ -57,9 +58,9 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum SlabError {
     /// A parameter is out of range.
-    #[error("--{name}: {message}")]
+    #[error("{name}: {message}")]
     Param {
-        /// The parameter (as on the command line).
+        /// The parameter (as named in [`SlabParams`] and the manifest).
         name: &'static str,
         /// What is wrong and what is accepted.
         message: String,

@@ -593,13 +593,6 @@ pub struct SlabRay {
 }
 
 impl LightField {
-    /// Whether a camera at `eye` sees valid radiance: a light field holds the
-    /// radiance leaving the scene's box, so the eye must be outside it (the
-    /// box contains the convex hull of the scene).
-    pub fn represents_viewpoint(&self, eye: glam::Vec3) -> bool {
-        !self.bounds.contains(eye)
-    }
-
     /// The slab with the given id, if present.
     pub fn slab(&self, id: SlabId) -> Option<&LightSlab> {
         self.slabs.iter().find(|s| s.geometry.id == id)
@@ -680,6 +673,12 @@ pub fn blend_aperture<S: SlabSamples>(slabs: &[S], aperture: &Aperture, filter: 
 }
 
 impl RadianceField for LightField {
+    /// A light field holds the radiance leaving the scene's box, so the eye
+    /// must be outside it (the box contains the convex hull of the scene).
+    fn represents_viewpoint(&self, eye: glam::Vec3) -> bool {
+        !self.bounds.contains(eye)
+    }
+
     fn radiance(&self, ray: &Ray, filter: Filter) -> Option<FieldSample> {
         blend_radiance(&self.slabs, ray, filter)
     }

@@ -261,7 +261,11 @@ fn a_light_field_without_depth_offers_every_filter_but_depth_correction() {
     }
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("nodepth.lf");
-    lf.save(&path, "synthetic").unwrap();
+    lf.save(
+        &lf_core::fsio::Output::new(&path, lf_slab::LIGHT_FIELD).unwrap(),
+        "synthetic",
+    )
+    .unwrap();
     let back = LightField::load(&path).unwrap();
     assert_eq!(back, lf);
     assert!(!back.has_depth() && !back.supports(Filter::DepthCorrected));

@@ -5,85 +5,10 @@ use glam::Vec3;
 use half::f16;
 use lf_core::{FieldSample, Filter, RadianceField, Ray, RaySpace, Rgb};
 use lf_scene::{Bounds, Normalization, Scene};
-use serde::{Deserialize, Serialize};
 
+use crate::records::{ObjectInfo, VlfInfo};
 use crate::scan::{TStore, RIGHT, TRIANGLE};
-use crate::solve::{CycleLog, NormalizeMode};
 use crate::space::{VlfRay, VlfSpace};
-
-/// One object of the scene as the ray space sees it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ObjectInfo {
-    /// Its name in the scene file.
-    pub name: String,
-    /// Its triangles.
-    pub triangles: u64,
-    /// Its T-intersections.
-    pub t_intersections: u64,
-}
-
-/// Everything recorded about a solve: parameters, counts, the normalisation,
-/// timings and the convergence history. It is the `.vlf` file's header.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct VlfInfo {
-    /// Always "vlf".
-    pub format: String,
-    /// Format version.
-    pub version: u32,
-    /// The scene file it was solved from.
-    pub scene: String,
-    /// Grid parameter.
-    pub n: u32,
-    /// Direction parameter.
-    pub m: u32,
-    /// D(m).
-    pub directions: u64,
-    /// n²·D(m).
-    pub rays: u64,
-    /// T-intersections in all.
-    pub t_intersections: u64,
-    /// Diffuse surface elements.
-    pub elements: u64,
-    /// T-intersections whose normal ray missed their object nearby (each is
-    /// its own element).
-    pub element_fallbacks: u64,
-    /// Mirror T-intersections whose reflected ray found no T-intersection of
-    /// the mirror to leave from (their reflection is absorbed).
-    pub mirror_lost: u64,
-    /// How the scene was placed into the unit ball.
-    pub normalize: NormalizeMode,
-    /// Scene point mapped to the origin.
-    pub center: [f32; 3],
-    /// Uniform scale, scene units → unit ball.
-    pub scale: f32,
-    /// The scene's bounds, in scene units.
-    pub bounds_min: [f32; 3],
-    /// The scene's bounds, in scene units.
-    pub bounds_max: [f32; 3],
-    /// Per object.
-    pub objects: Vec<ObjectInfo>,
-    /// The cycle limit asked for.
-    pub cycles_limit: u32,
-    /// The tolerance asked for.
-    pub tolerance: f64,
-    /// Whether the unshot power fell below the tolerance.
-    pub converged: bool,
-    /// One entry per cycle (cycle 0: after the emission).
-    pub convergence: Vec<CycleLog>,
-    /// Seconds spent scan-converting the scene into the ray space.
-    pub scan_seconds: f64,
-    /// Seconds spent finding the surface elements and mirror rays.
-    pub element_seconds: f64,
-    /// Seconds spent propagating.
-    pub propagate_seconds: f64,
-    /// Seconds for the whole solve.
-    pub total_seconds: f64,
-    /// Estimated peak memory of the solve, bytes.
-    pub solve_memory_bytes: u64,
-    /// Warnings from the solve.
-    pub warnings: Vec<String>,
-}
 
 pub(crate) fn object_infos(scene: &Scene, store: &TStore) -> Vec<ObjectInfo> {
     let objects = scene.triangle_objects();

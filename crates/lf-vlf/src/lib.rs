@@ -60,6 +60,7 @@
 mod directions;
 mod field;
 mod io;
+mod records;
 mod scan;
 mod solve;
 mod space;
@@ -67,13 +68,14 @@ mod space;
 use std::path::PathBuf;
 
 pub use directions::{direction_count, ring_spacing, Directions, M_RANGE};
-pub use field::{ObjectInfo, VirtualLightField, VlfInfo};
-pub use io::{SectionInfo, VLF_FORMAT, VLF_MAGIC, VLF_VERSION};
+pub use field::VirtualLightField;
+pub use io::{VLF, VLF_OUTPUT};
+pub use records::{CycleLog, NormalizeMode, ObjectInfo, VlfInfo, VLF_FORMAT, VLF_MAGIC, VLF_VERSION};
 pub use scan::{
     estimate_tints, scan_convert, scan_triangle, TStore, BUILD_BYTES_PER_TINT, FIRST, LAST, RIGHT, TRIANGLE,
 };
 pub use solve::{
-    normalization_for, solve, solve_memory, CycleLog, NormalizeMode, SolveParams, FIT_MARGIN, MAX_CYCLES,
+    estimate, normalization_for, solve, solve_memory, SolveEstimate, SolveParams, FIT_MARGIN, MAX_CYCLES,
     SOLVE_BYTES_PER_TINT,
 };
 pub use space::{Located, VlfRay, VlfSpace, N_RANGE};

@@ -11,22 +11,12 @@ use glam::Vec3;
 use lf_core::{luminance, Progress, RaySpace, Rgb};
 use lf_scene::{Normalization, Scene};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
-use crate::field::{VirtualLightField, VlfInfo};
+use crate::field::VirtualLightField;
+use crate::records::{CycleLog, NormalizeMode, VlfInfo};
 use crate::scan::{estimate_tints, scan_convert, TStore, FIRST, LAST, RIGHT, TRIANGLE};
 use crate::space::{VlfSpace, N_RANGE};
 use crate::{direction_count, VlfError, M_RANGE};
-
-/// How the scene is placed into the unit ball.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum NormalizeMode {
-    /// Scale and centre the scene into the unit ball.
-    Fit,
-    /// Take the scene as it is; it must already lie inside the unit ball.
-    None,
-}
 
 /// Parameters of a solve.
 #[derive(Debug, Clone, PartialEq)]
@@ -66,29 +56,6 @@ pub const SOLVE_BYTES_PER_TINT: u64 = 44;
 
 /// Margin left inside the unit ball by [`NormalizeMode::Fit`].
 pub const FIT_MARGIN: f32 = 1e-3;
-
-/// One line of the convergence log. Powers are fractions of the emitted
-/// power (luminance).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct CycleLog {
-    /// Cycle number, from 1; cycle 0 is the emission.
-    pub cycle: u32,
-    /// Objects that passed light on in this cycle.
-    pub objects: u32,
-    /// Unshot power left at the end of the cycle.
-    pub unshot: f64,
-    /// Power absorbed so far.
-    pub absorbed: f64,
-    /// Power that has left the ray space (through openings) so far.
-    pub escaped: f64,
-    /// Diffuse power received by surface elements in this cycle, weighted by
-    /// the reflectance (what they must send out).
-    pub diffuse_gathered: f64,
-    /// Diffuse power the elements sent out in this cycle.
-    pub diffuse_sent: f64,
-    /// Seconds the cycle took.
-    pub seconds: f64,
-}
 
 /// Three f32 that threads may read and write. Within one pass of the solver
 /// every entry has at most one writer (a receiver has exactly one sender),
@@ -565,17 +532,48 @@ impl<'a> Solver<'a> {
 /// The bytes a solve of this many T-intersections and rays needs at its
 /// peak.
 pub fn solve_memory(tints: u64, rays: u64) -> u64 {
-    tints * SOLVE_BYTES_PER_TINT + (rays + 1) * 4
+    tints
+        .saturating_mul(SOLVE_BYTES_PER_TINT)
+        .saturating_add(rays.saturating_add(1).saturating_mul(4))
+}
+
+/// What a solve of a scene will take, estimated before it starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveEstimate {
+    /// D(m).
+    pub directions: u64,
+    /// n²·D(m).
+    pub rays: u64,
+    /// T-intersections expected, from the scene's area in the unit ball.
+    pub tints: u64,
+    /// Peak memory of the solve, bytes ([`solve_memory`]).
+    pub memory_bytes: u64,
+}
+
+/// Estimates a solve of `scene` with `params` (any n and m: out-of-range
+/// values are clamped for the estimate, so that an error can say what they
+/// would need). The scene's area is measured after the placement into the
+/// unit ball that `params.normalize` asks for (scale 1 under `None`).
+pub fn estimate(scene: &Scene, params: &SolveParams) -> SolveEstimate {
+    let area: f64 = scene.triangles().iter().map(|t| t.area as f64).sum();
+    let scale = match params.normalize {
+        NormalizeMode::Fit => scene.normalization(FIT_MARGIN).scale as f64,
+        NormalizeMode::None => 1.0,
+    };
+    let (n, m) = (params.n.max(1), params.m.clamp(1, 20));
+    let directions = direction_count(m);
+    let rays = (n as u64).saturating_pow(2).saturating_mul(directions);
+    let tints = estimate_tints(area * scale * scale, n, m);
+    SolveEstimate {
+        directions,
+        rays,
+        tints,
+        memory_bytes: solve_memory(tints, rays),
+    }
 }
 
 fn check_params(scene: &Scene, p: &SolveParams) -> Result<(), VlfError> {
-    let area: f64 = scene.triangles().iter().map(|t| t.area as f64).sum();
-    let scale = scene.normalization(FIT_MARGIN).scale as f64;
-    let need = |n: u32, m: u32| {
-        let m = m.clamp(1, 20);
-        let rays = (n as u64).saturating_pow(2).saturating_mul(direction_count(m));
-        solve_memory(estimate_tints(area * scale * scale, n, m), rays)
-    };
+    let need = |n: u32, m: u32| estimate(scene, &SolveParams { n, m, ..p.clone() }).memory_bytes;
     if !N_RANGE.contains(&p.n) {
         return Err(VlfError::Param {
             name: "n",
@@ -725,8 +723,8 @@ pub fn solve(
     let objects = crate::field::object_infos(scene, &store);
     let radiance = solver.into_radiance();
     let info = VlfInfo {
-        format: crate::io::VLF_FORMAT.into(),
-        version: crate::io::VLF_VERSION,
+        format: crate::records::VLF_FORMAT.into(),
+        version: crate::records::VLF_VERSION,
         scene: scene_name.into(),
         n: params.n,
         m: params.m,

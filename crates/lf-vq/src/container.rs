@@ -1,8 +1,12 @@
-//! The `.lfz` container: magic, a JSON header, and zstd-compressed,
-//! checksummed sections (docs/FORMAT.md).
+//! The `.lfz` file: the project's container ([`lf_core::container`]) with a
+//! JSON header ([`LfzHeader`]) and zstd-compressed, checksummed sections
+//! (docs/FORMAT.md).
 
 use std::io::Write;
 use std::path::Path;
+
+use lf_core::container::{Codec, Format, Reader, SectionsBuilder};
+use lf_core::fsio::{Output, OutputKind};
 
 use lf_scene::Bounds;
 use lf_slab::{SlabGeometry, SlabId, SlabParams};
@@ -19,26 +23,27 @@ use crate::{
 pub const LFZ_MAGIC: &[u8; 8] = b"LFZ\0VQ\r\n";
 /// `format` in the header.
 pub const LFZ_FORMAT: &str = "lf-vq";
-/// Version written and the only one read.
-pub const LFZ_VERSION: u32 = 1;
+/// Version written and the only one read (version 1 had no header
+/// checksum and no section codecs).
+pub const LFZ_VERSION: u32 = 2;
 /// zstd level of every section.
 pub const ZSTD_LEVEL: i32 = 12;
-/// Largest accepted header, bytes.
-const MAX_HEADER: u64 = 1 << 20;
 
-/// Where one section lies in the data that follows the header.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Section {
-    /// Offset from the start of the data, bytes.
-    pub offset: u64,
-    /// Compressed size, bytes.
-    pub bytes: u64,
-    /// Size once decompressed, bytes.
-    pub raw_bytes: u64,
-    /// CRC-32 (IEEE) of the compressed bytes.
-    pub crc32: u32,
-}
+/// The `.lfz` container format.
+pub const LFZ: Format = Format {
+    magic: LFZ_MAGIC,
+    what: "compressed light field (.lfz)",
+};
+
+/// An `.lfz` file as an output: one with the magic may be replaced.
+pub const LFZ_OUTPUT: OutputKind = OutputKind {
+    what: "compressed light field (.lfz)",
+    dir: false,
+    recognise: |p| lf_core::container::is_format(p, &LFZ),
+};
+
+/// Where a section lies ([`lf_core::container::Section`]).
+pub use lf_core::container::Section;
 
 /// One slab's sections.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -51,10 +56,14 @@ pub struct LfzSlab {
     /// Depth codes per sample (12-bit), u16 little-endian, each stored as
     /// its wrapping difference from a linear prediction by the two samples
     /// before it along u (absent: no depth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub depth: Option<Section>,
     /// Depth of the largest code.
     pub depth_max: f32,
 }
+
+/// The training-space map of every codebook: x ↦ x/(1+x).
+pub const TRANSFORM: &str = "x/(1+x)";
 
 /// The JSON header.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -95,6 +104,7 @@ pub struct LfzHeader {
     /// Slabs in `+x,-x,+y,-y,+z,-z` order.
     pub slabs: Vec<LfzSlab>,
     /// Distortion and timings of the compression.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quality: Option<Quality>,
 }
 
@@ -115,10 +125,11 @@ impl Encoded {
         self.bytes.len() as u64
     }
 
-    /// Writes the file atomically (beside `path`, renamed into place; an
-    /// existing file is replaced only when the new one is complete).
-    pub fn save(&self, path: &Path) -> Result<(), VqError> {
-        lf_core::fsio::write_atomic(path, |w| w.write_all(&self.bytes).map_err(|e| e.to_string()))?;
+    /// Writes the file atomically (beside the destination, renamed into
+    /// place; an existing `.lfz` is replaced only when the new one is
+    /// complete).
+    pub fn save(&self, out: &Output) -> Result<(), VqError> {
+        lf_core::fsio::write_atomic(out, |w| w.write_all(&self.bytes).map_err(|e| e.to_string()))?;
         Ok(())
     }
 }
@@ -159,13 +170,6 @@ fn corrupt(path: &Path, message: impl Into<String>) -> VqError {
         path: path.to_path_buf(),
         message: message.into(),
     }
-}
-
-fn zstd_err(e: std::io::Error) -> VqError {
-    VqError::Core(lf_core::CoreError::Write {
-        path: "(in memory)".into(),
-        message: format!("zstd: {e}"),
-    })
 }
 
 /// The linear prediction of a depth code from the two before it along u
@@ -211,18 +215,8 @@ fn u16_bytes(v: &[u16]) -> Vec<u8> {
 impl CompressedLightField {
     /// Serialises the light field as an `.lfz` file in memory.
     pub fn to_bytes(&self) -> Result<Encoded, VqError> {
-        let mut data: Vec<u8> = Vec::new();
-        let mut add = |raw: &[u8]| -> Result<Section, VqError> {
-            let packed = zstd::bulk::compress(raw, ZSTD_LEVEL).map_err(zstd_err)?;
-            let s = Section {
-                offset: data.len() as u64,
-                bytes: packed.len() as u64,
-                raw_bytes: raw.len() as u64,
-                crc32: crc32fast::hash(&packed),
-            };
-            data.extend_from_slice(&packed);
-            Ok(s)
-        };
+        let mut sections = SectionsBuilder::new();
+        let mut add = |raw: &[u8]| sections.add(raw, Codec::Zstd, ZSTD_LEVEL);
         let codebook_raw: Vec<u8> = self.codebook.words.iter().flat_map(|x| x.to_le_bytes()).collect();
         let codebook = add(&codebook_raw)?;
         let mut slabs = Vec::new();
@@ -260,47 +254,31 @@ impl CompressedLightField {
             box_max: self.bounds.max.to_array(),
             tile: self.tile,
             codebook_size: self.codebook.len(),
-            transform: "x/(1+x)".into(),
+            transform: TRANSFORM.into(),
             codebook,
             slabs,
             quality: self.quality.clone(),
         };
-        let json = serde_json::to_vec_pretty(&header).expect("plain data serialises");
-        let mut bytes = Vec::with_capacity(16 + json.len() + data.len());
-        bytes.extend_from_slice(LFZ_MAGIC);
-        bytes.extend_from_slice(&(json.len() as u64).to_le_bytes());
-        bytes.extend_from_slice(&json);
-        bytes.extend_from_slice(&data);
         Ok(Encoded {
-            bytes,
+            bytes: sections.to_bytes(&LFZ, &header)?,
             slab_bytes,
             depth_bytes,
         })
     }
 
-    /// Writes the `.lfz` file atomically (beside `path`, renamed into place;
-    /// an existing file is replaced only when the new one is complete).
-    /// Returns its size.
-    pub fn save(&self, path: &Path) -> Result<u64, VqError> {
+    /// Writes the `.lfz` file atomically (beside the destination, renamed
+    /// into place; an existing `.lfz` is replaced only when the new one is
+    /// complete). Returns its size.
+    pub fn save(&self, out: &Output) -> Result<u64, VqError> {
         let enc = self.to_bytes()?;
-        enc.save(path)?;
+        enc.save(out)?;
         Ok(enc.total_bytes())
     }
 
-    fn read_header(bytes: &[u8], path: &Path) -> Result<(LfzHeader, usize), VqError> {
-        if bytes.len() < 16 || &bytes[..8] != LFZ_MAGIC {
-            return Err(corrupt(
-                path,
-                "not a compressed light field (.lfz): the magic bytes are missing",
-            ));
-        }
-        let len = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes"));
-        if len > MAX_HEADER || 16 + len > bytes.len() as u64 {
-            return Err(corrupt(path, "truncated: the header runs past the end of the file"));
-        }
-        let start = 16 + len as usize;
-        let value: serde_json::Value =
-            serde_json::from_slice(&bytes[16..start]).map_err(|e| corrupt(path, format!("header is not JSON: {e}")))?;
+    /// The header, with its format, version and transform checked.
+    fn read_header(r: &Reader) -> Result<LfzHeader, VqError> {
+        let path = r.path();
+        let value: serde_json::Value = r.parse()?;
         if value.get("format").and_then(|f| f.as_str()) != Some(LFZ_FORMAT) {
             return Err(corrupt(path, format!("header `format` is not \"{LFZ_FORMAT}\"")));
         }
@@ -314,48 +292,25 @@ impl CompressedLightField {
             }
             None => return Err(corrupt(path, "header has no version")),
         }
-        let header: LfzHeader = serde_json::from_value(value).map_err(|e| corrupt(path, format!("header: {e}")))?;
-        Ok((header, start))
+        let h: LfzHeader = r.parse()?;
+        if h.transform != TRANSFORM {
+            return Err(corrupt(
+                path,
+                format!(
+                    "header `transform` is `{}`; this program knows only `{TRANSFORM}`",
+                    h.transform
+                ),
+            ));
+        }
+        Ok(h)
     }
 
     /// Reads and checks an `.lfz` file: magic, version, header, every
     /// section's bounds, checksum and decompressed size, and every codeword
     /// index. Errors name the file and the problem; never a panic.
     pub fn load(path: &Path) -> Result<CompressedLightField, VqError> {
-        let bytes = std::fs::read(path).map_err(|e| corrupt(path, format!("cannot read: {e}")))?;
-        let (h, start) = Self::read_header(&bytes, path)?;
-        let data = &bytes[start..];
-        let section = |s: &Section, what: &str, expect: u64| -> Result<Vec<u8>, VqError> {
-            let end = s.offset.checked_add(s.bytes).filter(|&e| e <= data.len() as u64);
-            let Some(end) = end else {
-                return Err(corrupt(
-                    path,
-                    format!("truncated: the {what} runs past the end of the file"),
-                ));
-            };
-            let packed = &data[s.offset as usize..end as usize];
-            if crc32fast::hash(packed) != s.crc32 {
-                return Err(corrupt(
-                    path,
-                    format!("checksum mismatch in the {what}: the file is corrupted"),
-                ));
-            }
-            if s.raw_bytes != expect {
-                return Err(corrupt(
-                    path,
-                    format!("the {what} should hold {expect} bytes, the header says {}", s.raw_bytes),
-                ));
-            }
-            let raw = zstd::bulk::decompress(packed, expect as usize)
-                .map_err(|e| corrupt(path, format!("the {what} does not decompress: {e}")))?;
-            if raw.len() as u64 != expect {
-                return Err(corrupt(
-                    path,
-                    format!("the {what} decompresses to {} bytes, not {expect}", raw.len()),
-                ));
-            }
-            Ok(raw)
-        };
+        let mut r = Reader::open(path, &LFZ)?;
+        let h = Self::read_header(&r)?;
         let params = SlabParams {
             st: h.st,
             uv: h.uv,
@@ -390,13 +345,17 @@ impl CompressedLightField {
             per_slab * h.slabs.len() as u64 + (h.codebook_size * dim * 12) as u64,
             "this compressed light field",
         )?;
-        let cb = section(&h.codebook, "codebook", (h.codebook_size * dim * 4) as u64)?;
+        let cb = r.section(&h.codebook, (h.codebook_size * dim * 4) as u64, "codebook")?;
         let words: Vec<f32> = cb
             .chunks_exact(4)
             .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")))
             .collect();
-        if words.iter().any(|w| !w.is_finite()) {
-            return Err(corrupt(path, "the codebook holds a non-finite value"));
+        // The training space x/(1+x) maps radiance in [0, ∞) to [0, 1).
+        if let Some(w) = words.iter().find(|w| !(**w >= 0.0 && **w < 1.0)) {
+            return Err(corrupt(
+                path,
+                format!("the codebook holds {w}, outside the training space [0, 1) of `{TRANSFORM}`"),
+            ));
         }
         let codebook = Codebook { dim, words };
         let decoded = Self::decode_codebook(&codebook, tile);
@@ -409,7 +368,7 @@ impl CompressedLightField {
         for (s, &id) in h.slabs.iter().zip(&params.slabs) {
             let geometry = SlabGeometry::new(id, bounds, h.st, h.uv);
             let grid = TileGrid::new(tile, h.st, h.uv);
-            let raw = section(&s.indices, &format!("indices of slab {}", s.id), grid.len() as u64 * 2)?;
+            let raw = r.section(&s.indices, grid.len() as u64 * 2, &format!("indices of slab {}", s.id))?;
             let indices: Vec<u16> = raw.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
             if let Some(bad) = indices.iter().find(|&&x| x as usize >= h.codebook_size) {
                 return Err(corrupt(
@@ -423,10 +382,10 @@ impl CompressedLightField {
             let depth = match &s.depth {
                 None => Vec::new(),
                 Some(d) => {
-                    let raw = section(
+                    let raw = r.section(
                         d,
-                        &format!("depth of slab {}", s.id),
                         geometry.sample_count() as u64 * 2,
+                        &format!("depth of slab {}", s.id),
                     )?;
                     let residuals: Vec<u16> = raw.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
                     let out = unpredict_depth(&residuals, h.uv as usize);
@@ -462,7 +421,8 @@ impl CompressedLightField {
         })
     }
 
-    /// The header and sizes of an `.lfz` file, for `lf info`.
+    /// The header and sizes of an `.lfz` file, for `lf info` (the whole file
+    /// is checked, as [`CompressedLightField::load`] does).
     pub fn info(path: &Path) -> Result<LfzInfo, VqError> {
         let f = Self::load(path)?;
         let file_bytes = std::fs::metadata(path).map_err(|e| corrupt(path, e.to_string()))?.len();
@@ -484,12 +444,8 @@ impl CompressedLightField {
         })
     }
 
-    /// Whether `path` is an `.lfz` file (by its magic bytes).
+    /// Whether `path` is a regular file starting with the `.lfz` magic.
     pub fn is_lfz(path: &Path) -> bool {
-        use std::io::Read;
-        let mut magic = [0u8; 8];
-        std::fs::File::open(path)
-            .and_then(|mut f| f.read_exact(&mut magic))
-            .is_ok_and(|_| &magic == LFZ_MAGIC)
+        lf_core::container::is_format(path, &LFZ)
     }
 }

@@ -142,11 +142,6 @@ impl CompressedLightField {
         per_slab + (self.codebook.words.len() * 4 * 2) as u64
     }
 
-    /// Whether a camera at `eye` sees valid radiance (outside the box).
-    pub fn represents_viewpoint(&self, eye: glam::Vec3) -> bool {
-        !self.bounds.contains(eye)
-    }
-
     /// The raw light field these indices decode to.
     pub fn decompress(&self) -> LightField {
         let slabs = self
@@ -185,6 +180,11 @@ impl CompressedLightField {
 }
 
 impl RadianceField for CompressedLightField {
+    /// Outside the scene's box, as for the raw light field.
+    fn represents_viewpoint(&self, eye: glam::Vec3) -> bool {
+        !self.bounds.contains(eye)
+    }
+
     fn radiance(&self, ray: &Ray, filter: Filter) -> Option<FieldSample> {
         blend_radiance(&self.slabs, ray, filter)
     }
@@ -233,14 +233,16 @@ impl AnyLightField {
             AnyLightField::Compressed(f) => f.bounds,
         }
     }
-
-    /// Whether a camera at `eye` sees valid radiance.
-    pub fn represents_viewpoint(&self, eye: glam::Vec3) -> bool {
-        !self.bounds().contains(eye)
-    }
 }
 
 impl RadianceField for AnyLightField {
+    fn represents_viewpoint(&self, eye: glam::Vec3) -> bool {
+        match self {
+            AnyLightField::Raw(f) => f.represents_viewpoint(eye),
+            AnyLightField::Compressed(f) => f.represents_viewpoint(eye),
+        }
+    }
+
     fn radiance(&self, ray: &Ray, filter: Filter) -> Option<FieldSample> {
         match self {
             AnyLightField::Raw(f) => f.radiance(ray, filter),

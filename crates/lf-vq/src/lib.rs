@@ -54,7 +54,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 pub use codebook::{train, Codebook, TrainStats, SEARCH_BLOCK};
-pub use container::{Encoded, LfzHeader, LfzInfo, LfzSlab, Section, LFZ_FORMAT, LFZ_MAGIC, LFZ_VERSION, ZSTD_LEVEL};
+pub use container::{
+    Encoded, LfzHeader, LfzInfo, LfzSlab, Section, LFZ, LFZ_FORMAT, LFZ_MAGIC, LFZ_OUTPUT, LFZ_VERSION, TRANSFORM,
+    ZSTD_LEVEL,
+};
 pub use field::{AnyLightField, CompressedLightField, CompressedSlab, Quality};
 
 /// Largest codebook: indices are stored as 16-bit integers.

@@ -101,7 +101,8 @@ fn compressed_views_equal_decompressed_views_bit_for_bit() {
     let Compressed { field: vq, .. } = compress(&field, &params(64), "test", &NoProgress).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("c.lfz");
-    vq.save(&path).unwrap();
+    vq.save(&lf_core::fsio::Output::new(&path, lf_vq::LFZ_OUTPUT).unwrap())
+        .unwrap();
     let loaded = CompressedLightField::load(&path).unwrap();
     assert_eq!(loaded.slabs, vq.slabs);
     let raw = loaded.decompress();
@@ -138,7 +139,11 @@ fn compressed_views_equal_decompressed_views_bit_for_bit() {
     }
     // And the decompressed field survives the raw format unchanged.
     let lf = dir.path().join("d.lf");
-    raw.save(&lf, "cornell").unwrap();
+    raw.save(
+        &lf_core::fsio::Output::new(&lf, lf_slab::LIGHT_FIELD).unwrap(),
+        "cornell",
+    )
+    .unwrap();
     assert_eq!(LightField::load(&lf).unwrap(), raw);
 }
 
@@ -154,10 +159,10 @@ fn the_same_seed_gives_the_same_file_at_any_thread_count() {
     // Timings differ between runs; everything else is the same.
     let strip = |b: &[u8]| {
         let n = u64::from_le_bytes(b[8..16].try_into().unwrap()) as usize;
-        let mut h: serde_json::Value = serde_json::from_slice(&b[16..16 + n]).unwrap();
+        let mut h: serde_json::Value = serde_json::from_slice(&b[20..20 + n]).unwrap();
         h["quality"]["train_seconds"] = 0.into();
         h["quality"]["encode_seconds"] = 0.into();
-        (h, b[16 + n..].to_vec())
+        (h, b[20 + n..].to_vec())
     };
     assert_eq!(strip(&one), strip(&run(2, 5)));
     assert_ne!(
@@ -173,7 +178,8 @@ fn damaged_files_and_bad_parameters_are_errors() {
     let Compressed { field: vq, .. } = compress(&field, &params(16), "test", &NoProgress).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("c.lfz");
-    vq.save(&path).unwrap();
+    vq.save(&lf_core::fsio::Output::new(&path, lf_vq::LFZ_OUTPUT).unwrap())
+        .unwrap();
     let good = std::fs::read(&path).unwrap();
     let expect = |bytes: &[u8], want: &str| {
         std::fs::write(&path, bytes).unwrap();
@@ -181,16 +187,23 @@ fn damaged_files_and_bad_parameters_are_errors() {
         assert!(e.contains(want) && e.contains("c.lfz"), "wanted `{want}`: {e}");
     };
     expect(&good[..good.len() - 10], "truncated");
-    expect(&good[..12], "magic");
+    expect(&good[..6], "magic");
+    expect(&good[..12], "truncated");
     let mut flipped = good.clone();
     let last = flipped.len() - 100;
     flipped[last] ^= 0x40;
     expect(&flipped, "checksum");
-    let key = b"\"version\": 1";
+    // The header is checksummed: an edit that keeps it valid JSON is found.
+    let key = b"\"version\": 2";
     let at = good.windows(key.len()).position(|w| w == key).unwrap();
     let mut b = good.clone();
-    b[at + key.len() - 1] = b'2';
-    expect(&b, "version 2");
+    b[at + key.len() - 1] = b'3';
+    expect(&b, "header fails its checksum");
+    // With the checksum made right, the version itself is refused.
+    let n = u64::from_le_bytes(good[8..16].try_into().unwrap()) as usize;
+    let crc = crc32fast::hash(&b[20..20 + n]).to_le_bytes();
+    b[16..20].copy_from_slice(&crc);
+    expect(&b, "version 3");
     expect(b"not a light field at all", "magic");
 
     // Parameters.

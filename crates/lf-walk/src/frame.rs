@@ -22,6 +22,12 @@ pub fn unpack_rgb8(pixels: &[u32]) -> Vec<u8> {
     out
 }
 
+/// Bytes the viewer holds per frame of `width`×`height`: its own frame
+/// and the window's surface, 4 bytes a pixel each.
+pub fn frame_memory_bytes(width: u32, height: u32) -> u64 {
+    width as u64 * height as u64 * 8
+}
+
 /// One frame of pixels, `0x00RRGGBB`, row-major from the top-left.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Frame {
@@ -40,8 +46,8 @@ pub struct Frame {
 
 impl Frame {
     /// Writes the frame as an 8-bit sRGB PNG, atomically.
-    pub fn write_png(&self, path: &std::path::Path) -> Result<(), lf_core::CoreError> {
-        lf_core::write_png_rgb8(path, self.width, self.height, &unpack_rgb8(&self.pixels))
+    pub fn write_png(&self, out: &lf_core::fsio::Output) -> Result<(), lf_core::CoreError> {
+        lf_core::write_png_rgb8(out, self.width, self.height, &unpack_rgb8(&self.pixels))
     }
 }
 

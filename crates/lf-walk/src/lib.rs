@@ -23,7 +23,7 @@
 //! use glam::Vec3;
 //! use lf_core::{FieldSample, Filter, RadianceField, Ray};
 //! use lf_scene::Bounds;
-//! use lf_walk::{replay, Script, WalkField, WalkOptions, ViewRegion};
+//! use lf_walk::{replay, Script, WalkField, WalkOptions};
 //!
 //! /// A sky that is brighter towards +y.
 //! struct Sky;
@@ -38,7 +38,6 @@
 //!     field: &Sky,
 //!     label: "sky",
 //!     bounds: Bounds { min: Vec3::splat(-1.0), max: Vec3::splat(1.0) },
-//!     region: ViewRegion::Anywhere,
 //! };
 //! let camera = field.default_camera(64, 48);
 //! let opts = WalkOptions::new(camera, Filter::Linear);
@@ -64,23 +63,14 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use glam::Vec3;
+use lf_core::fsio::Output;
 use lf_core::{CameraPath, CoreError, Filter, RadianceField, ResolvedCamera, ViewOptions};
 use lf_scene::Bounds;
 
 pub use controls::{Command, Controller, Governor, Key, Response, FOV_RANGE, HELP, MAX_REDUCTION, SETTLE_SECONDS};
-pub use frame::{pack, render_frame, unpack_rgb8, Frame};
+pub use frame::{frame_memory_bytes, pack, render_frame, unpack_rgb8, Frame};
 pub use overlay::Canvas;
 pub use window::{display_available, run_window};
-
-/// Where a field holds valid views.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ViewRegion {
-    /// Everywhere (a virtual light field: inside the scene too).
-    Anywhere,
-    /// Only from outside the scene's box (a light field holds the radiance
-    /// leaving the convex hull of the scene, which the box contains).
-    OutsideBounds,
-}
 
 /// A radiance field with what the viewer needs to know about it.
 #[derive(Clone, Copy)]
@@ -90,20 +80,15 @@ pub struct WalkField<'a> {
     /// A short name for the window title (the file's name).
     pub label: &'a str,
     /// The scene's box in scene units: it sets the walking speed and the
-    /// default camera, and with [`ViewRegion::OutsideBounds`] where views
-    /// are valid.
+    /// default camera.
     pub bounds: Bounds,
-    /// Where views are valid.
-    pub region: ViewRegion,
 }
 
 impl WalkField<'_> {
-    /// Whether a camera at `eye` sees valid radiance.
+    /// Whether a camera at `eye` sees valid radiance
+    /// ([`RadianceField::represents_viewpoint`]).
     pub fn represents(&self, eye: Vec3) -> bool {
-        match self.region {
-            ViewRegion::Anywhere => true,
-            ViewRegion::OutsideBounds => !contains(&self.bounds, eye),
-        }
+        self.field.represents_viewpoint(eye)
     }
 
     /// Which of nearest, linear and depth-corrected the field offers.
@@ -146,10 +131,6 @@ impl WalkField<'_> {
             focus_distance: distance,
         }
     }
-}
-
-fn contains(b: &Bounds, p: Vec3) -> bool {
-    p.cmpge(b.min).all() && p.cmple(b.max).all()
 }
 
 /// How the viewer starts.
@@ -246,10 +227,7 @@ impl Script {
     /// Reads a camera path file or, where the JSON has no `keyframes`, a
     /// camera file (CONVENTIONS.md).
     pub fn from_file(path: &Path) -> Result<Script, CoreError> {
-        let text = std::fs::read_to_string(path).map_err(|source| CoreError::CameraRead {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = lf_core::fsio::read_input_text(path, lf_core::MAX_CAMERA_FILE, "script")?;
         let is_path = serde_json::from_str::<serde_json::Value>(&text)
             .map(|v| v.get("keyframes").is_some())
             .unwrap_or(true);
@@ -389,7 +367,7 @@ pub fn replay(
     opts: &WalkOptions,
     script: &Script,
     frames: usize,
-    screenshot: Option<&Path>,
+    screenshot: Option<&Output>,
     window: bool,
 ) -> Result<ReplayStats, WalkError> {
     if window {
@@ -415,10 +393,11 @@ pub fn replay(
     Ok(stats)
 }
 
-/// Writes a frame as PNG, atomically.
-pub fn save_frame(frame: &Frame, path: &Path) -> Result<(), WalkError> {
-    frame.write_png(path).map_err(|source| WalkError::Save {
-        path: path.to_path_buf(),
+/// Writes a frame as PNG, atomically, to a destination checked by
+/// [`lf_core::fsio::Output`] (an image may replace only an image).
+pub fn save_frame(frame: &Frame, out: &Output) -> Result<(), WalkError> {
+    frame.write_png(out).map_err(|source| WalkError::Save {
+        path: out.path().to_path_buf(),
         source,
     })
 }
@@ -426,12 +405,12 @@ pub fn save_frame(frame: &Frame, path: &Path) -> Result<(), WalkError> {
 /// Writes a camera file (CONVENTIONS.md), atomically.
 pub fn save_camera(camera: &ResolvedCamera, path: &Path) -> Result<(), WalkError> {
     let text = serde_json::to_string_pretty(&camera.to_spec()).expect("a camera serialises") + "\n";
-    lf_core::fsio::write_atomic(path, |w| w.write_all(text.as_bytes()).map_err(|e| e.to_string())).map_err(|source| {
-        WalkError::Save {
+    Output::new(path, lf_core::fsio::CAMERA_FILE)
+        .and_then(|out| lf_core::fsio::write_atomic(&out, |w| w.write_all(text.as_bytes()).map_err(|e| e.to_string())))
+        .map_err(|source| WalkError::Save {
             path: path.to_path_buf(),
             source,
-        }
-    })
+        })
 }
 
 /// The first `dir/PREFIX-NNN.EXT` (NNN from 001) for which none of the
@@ -459,17 +438,31 @@ mod tests {
         fn supports(&self, f: Filter) -> bool {
             f == Filter::Nearest
         }
+        fn represents_viewpoint(&self, eye: Vec3) -> bool {
+            !BOX.contains(eye)
+        }
     }
+
+    struct GreyAnywhere;
+    impl RadianceField for GreyAnywhere {
+        fn radiance(&self, r: &Ray, f: Filter) -> Option<FieldSample> {
+            Grey.radiance(r, f)
+        }
+        fn supports(&self, f: Filter) -> bool {
+            Grey.supports(f)
+        }
+    }
+
+    const BOX: Bounds = Bounds {
+        min: Vec3::new(-1.0, 0.0, -1.0),
+        max: Vec3::new(1.0, 2.0, 1.0),
+    };
 
     fn field() -> WalkField<'static> {
         WalkField {
             field: &Grey,
             label: "grey",
-            bounds: Bounds {
-                min: Vec3::new(-1.0, 0.0, -1.0),
-                max: Vec3::new(1.0, 2.0, 1.0),
-            },
-            region: ViewRegion::OutsideBounds,
+            bounds: BOX,
         }
     }
 
@@ -494,7 +487,7 @@ mod tests {
         c.to_spec().resolve().unwrap();
         assert_eq!(f.supported(), [true, false, false]);
         let anywhere = WalkField {
-            region: ViewRegion::Anywhere,
+            field: &GreyAnywhere,
             ..f
         };
         assert!(anywhere.represents(Vec3::new(0.0, 1.0, 0.0)));
@@ -511,7 +504,7 @@ mod tests {
             &WalkOptions::new(c, Filter::Nearest),
             &Script::Still(c),
             3,
-            Some(&out),
+            Some(&Output::new(&out, lf_core::fsio::IMAGE).unwrap()),
             false,
         )
         .unwrap();

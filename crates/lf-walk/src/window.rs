@@ -1,11 +1,13 @@
 //! The window: winit's event loop, a softbuffer surface, and the glue from
 //! events to the [`Controller`] and from frames to the screen.
 
+use std::io::Write;
 use std::num::NonZeroU32;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
+use lf_core::fsio::Output;
 use lf_core::{Filter, Ray, ResolvedCamera};
 use winit::application::ApplicationHandler;
 use winit::dpi::{PhysicalPosition, PhysicalSize};
@@ -299,12 +301,14 @@ impl Interactive<'_> {
         match r {
             Ok(m) => {
                 if !self.opts.quiet {
-                    eprintln!("{}: {m}", self.opts.title);
+                    // The window shows it too: a failed write to stderr
+                    // (closed or full) must not end the walk.
+                    let _ = writeln!(std::io::stderr(), "{}: {m}", self.opts.title);
                 }
                 self.say(m, WHITE);
             }
             Err(e) => {
-                eprintln!("{}: {e}", self.opts.title);
+                let _ = writeln!(std::io::stderr(), "{}: {e}", self.opts.title);
                 self.say(e.to_string(), AMBER);
             }
         }
@@ -330,7 +334,11 @@ impl Interactive<'_> {
         };
         let stem: PathBuf = next_free_name(&self.opts.out_dir, "walk", &["png", "camera.json"]);
         let png = stem.with_extension("png");
-        save_frame(frame, &png)?;
+        let out = Output::new(&png, lf_core::fsio::IMAGE).map_err(|source| WalkError::Save {
+            path: png.clone(),
+            source,
+        })?;
+        save_frame(frame, &out)?;
         let cam = stem.with_extension("camera.json");
         save_camera(&camera, &cam)?;
         let mut note = format!("saved {} and {}", png.display(), cam.display());
@@ -625,7 +633,7 @@ pub(crate) fn replay_in_window(
     opts: &WalkOptions,
     script: &Script,
     frames: usize,
-    screenshot: Option<&Path>,
+    screenshot: Option<&Output>,
 ) -> Result<ReplayStats, WalkError> {
     let event_loop = event_loop()?;
     let mut app = Replayer {
