@@ -138,15 +138,37 @@ pub(crate) fn warn(msg: impl std::fmt::Display) {
     to_stderr(format_args!("{}: warning: {msg}", env!("CARGO_BIN_NAME")));
 }
 
+/// Whether the program started with standard output closed (`>&-`).
+static STDOUT_CLOSED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether standard output was closed when the program started (`>&-`).
+/// The Rust runtime opens /dev/null read-write on a standard descriptor it
+/// finds closed (so that no file opened later takes its number); a shell
+/// redirection to /dev/null opens it write-only. So a read-write /dev/null on
+/// descriptor 1 is a closed stdout, and a report to it is an error, not lost.
+#[cfg(unix)]
+fn detect_closed_stdout() {
+    // SAFETY: fstat, stat and fcntl only fill in the structs they are given.
+    unsafe {
+        let (mut out, mut null): (libc::stat, libc::stat) = (std::mem::zeroed(), std::mem::zeroed());
+        if libc::fstat(1, &mut out) != 0 || libc::stat(c"/dev/null".as_ptr(), &mut null) != 0 {
+            return;
+        }
+        let is_null = (out.st_mode & libc::S_IFMT) == libc::S_IFCHR && out.st_rdev == null.st_rdev;
+        let rw = libc::fcntl(1, libc::F_GETFL) & libc::O_ACCMODE == libc::O_RDWR;
+        if is_null && rw {
+            STDOUT_CLOSED.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+}
+
 /// Standard output for reports (`info`): a closed stdout is an error, and
 /// so is any failed write (a full disk), instead of a panic or silence.
 pub(crate) struct Stdout(std::io::StdoutLock<'static>);
 
 impl Stdout {
     pub(crate) fn open() -> Result<Stdout> {
-        #[cfg(unix)]
-        // SAFETY: F_GETFD only reads the descriptor's flags.
-        if unsafe { libc::fcntl(1, libc::F_GETFD) } == -1 {
+        if STDOUT_CLOSED.load(std::sync::atomic::Ordering::Relaxed) {
             bail!("standard output is closed: nothing to write the report to");
         }
         Ok(Stdout(std::io::stdout().lock()))
@@ -270,6 +292,8 @@ pub(crate) fn run(global: &GlobalArgs, command: impl FnOnce(&Ctx) -> Result<()>)
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    #[cfg(unix)]
+    detect_closed_stdout();
     // SIGINT, SIGTERM and SIGHUP remove the run's temporaries, then end the
     // process as the signal would have: no partial output survives.
     #[cfg(unix)]

@@ -111,7 +111,9 @@ impl CameraSpec {
                             field,
                             message: format!(
                                 "[{}, {}, {}] is beyond ±{MAX_CAMERA_COORD:e}, where single-precision camera arithmetic overflows",
-                                a[0], a[1], a[2]
+                                crate::human_number(a[0]),
+                                crate::human_number(a[1]),
+                                crate::human_number(a[2])
                             ),
                         })
                     } else {

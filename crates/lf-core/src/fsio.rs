@@ -341,17 +341,20 @@ impl Output {
         for input in inputs {
             let Some(inp) = resolved(input) else { continue };
             let clash = if inp == out {
-                "is also an input"
+                "it is also an input"
             } else if inp.starts_with(&out) {
-                "contains the input"
+                "it contains the input"
             } else if out.starts_with(&inp) {
-                "lies inside the input"
+                "it lies inside the input"
             } else {
                 continue;
             };
             return Err(write_err(
                 &self.path,
-                format!("the output {clash} {}; choose another output", input.display()),
+                format!(
+                    "{clash} {}, which is never replaced; choose another output",
+                    input.display()
+                ),
             ));
         }
         Ok(())

@@ -346,7 +346,9 @@ impl Scene {
         if let Some(v) = corners.iter().flatten().find(|v| v.abs().max_element() > MAX_COORD) {
             return Err(SceneError::Invalid(format!(
                 "vertex [{}, {}, {}] is beyond ±{MAX_COORD:e}, where single-precision ray arithmetic overflows; scale the scene down",
-                v.x, v.y, v.z
+                lf_core::human_number(v.x),
+                lf_core::human_number(v.y),
+                lf_core::human_number(v.z)
             )));
         }
         for m in &materials {
