@@ -29,7 +29,7 @@ pub(crate) struct CameraArgs {
     /// Vertical field of view in degrees (default 39.3).
     #[arg(long)]
     pub(crate) fov: Option<f32>,
-    /// Image size WIDTHxHEIGHT (default 512x512).
+    /// Image size WIDTHxHEIGHT (default 512x512; walk without --camera: 1280x720).
     #[arg(long, value_parser = parse_size)]
     pub(crate) size: Option<(u32, u32)>,
     /// Lens radius for depth of field, scene units (0: pinhole).
@@ -340,14 +340,15 @@ pub(crate) fn error_text(e: &anyhow::Error) -> String {
     text
 }
 
-/// The end of `walk --help`: examples and the controls.
-pub(crate) fn walk_help(examples: &[&str]) -> String {
+/// The end of `walk --help`: examples and the controls of a field that
+/// offers the filters `supported` (nearest, linear, depth-corrected).
+pub(crate) fn walk_help(examples: &[&str], supported: [bool; 3]) -> String {
     let mut s = String::from("Examples:\n");
     for e in examples {
         s.push_str(&format!("  {e}\n"));
     }
     s.push_str("\nControls (also on screen with H):\n");
-    for (k, what) in lf_walk::HELP {
+    for (k, what) in lf_walk::help_for(supported) {
         s.push_str(&format!("  {k:<22} {what}\n"));
     }
     s

@@ -75,7 +75,7 @@ enum Normalize {
 
 #[derive(Args)]
 #[command(
-    after_help = "Memory grows with n² and D(m): about 44 bytes per ray–surface intersection while solving \
+    after_help = "Memory grows with n² and D(m): about 52 bytes per ray–surface intersection at the peak of a solve \
 (the tool reports its estimate and refuses what the machine cannot hold). The error of a view is dominated by m.\n\n\
 Progress: counting and scan-converting subfields, finding surface elements, then one line per propagation cycle \
 (unshot power left, absorbed and escaped power, time)."
@@ -370,7 +370,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     after_help = walk_help(&[
         "vlf walk sphereman.vlf --camera data/sphereman.camera.json --size 1280x720",
         "vlf walk sphereman.vlf --script data/sphereman.camera.json --frames 100 --headless",
-    ])
+    ], [true, true, false])
 )]
 struct WalkCmd {
     /// Solved virtual light field (.vlf, from `vlf solve`).

@@ -13,7 +13,7 @@ pub const MAX_FPS: f32 = 1000.0;
 pub const MAX_FRAMES: usize = 100_000;
 
 /// One keyframe as written in a camera path file: the camera fields of the
-/// camera file (CONVENTIONS.md) plus `time` in seconds. `time`, `eye` and
+/// camera file (docs/METHOD.md §5) plus `time` in seconds. `time`, `eye` and
 /// `target` are required; the others take the camera file's defaults.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1,6 +1,6 @@
 use lf_core::Rgb;
 
-/// A surface material, with the meaning METHOD.md §1 fixes: `Kd` diffuse
+/// A surface material, with the meaning docs/METHOD.md §1 fixes: `Kd` diffuse
 /// (Lambertian) reflectance, `Ks` perfect-mirror reflectance, `Ke` emitted
 /// radiance (diffuse, on the side of the normal; an emitter also reflects
 /// with its `Kd`).

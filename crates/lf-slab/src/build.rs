@@ -173,7 +173,7 @@ impl SampleEstimator for Looked<'_> {
 /// sample (slab, i, j, k, l) is the mean of `params.spp` rays from the st
 /// node (s_i, t_j) through points jittered uniformly over the uv cell
 /// (u_k, v_l) — st image (i, j) is a pinhole image centred on its st node,
-/// box-filtered over its pixels (docs/METHOD.md, light slabs) — and its
+/// box-filtered over its pixels (docs/METHOD.md §2) — and its
 /// depth is that of the node's own line. Path p of global sample index g
 /// uses the random stream (seed, g, p) for its jitter and its path, so the
 /// result is bit-identical at any thread count. Radiance is rounded to the

@@ -1,4 +1,4 @@
-//! The direction set of METHOD.md §3.1: rings of polar angle on the upper
+//! The direction set of docs/METHOD.md §3.1: rings of polar angle on the upper
 //! hemisphere, ring u holding 3u azimuths.
 
 use std::f32::consts::{FRAC_PI_2, PI, TAU};
@@ -118,7 +118,7 @@ impl Directions {
     /// The nearest discrete direction to the line of `w` (unit, either
     /// orientation), and whether `w` had to be flipped to reach the upper
     /// hemisphere. Rounds φ to the nearest ring, then θ to the nearest
-    /// azimuth, as METHOD.md §3.1 fixes.
+    /// azimuth, as docs/METHOD.md §3.1 fixes.
     #[inline]
     pub fn nearest(&self, w: Vec3) -> (usize, bool) {
         let flip = w.z < 0.0;

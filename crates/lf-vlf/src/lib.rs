@@ -1,4 +1,4 @@
-//! The virtual light field (METHOD.md §3): no separate renderer. A scene is
+//! The virtual light field (docs/METHOD.md §3): no separate renderer. A scene is
 //! rendered into a discrete space of rays — n×n parallel rays in each of
 //! D(m) directions on the hemisphere — keeping every intersection of every
 //! ray (the T-intersections); light is then propagated along those rays to

@@ -1,6 +1,6 @@
 //! Rendering triangles into the ray space: each triangle is rotated into
 //! every subfield's frame and scan-converted over the n×n grid, keeping
-//! every intersection (METHOD.md §3.2).
+//! every intersection (docs/METHOD.md §3.2).
 
 use glam::{Vec2, Vec3};
 use lf_core::{Progress, RaySpace};
@@ -254,7 +254,7 @@ pub fn scan_convert(space: &VlfSpace, tris: &[[Vec3; 3]], progress: &dyn Progres
 
 /// An estimate of the T-intersections a scene will make, before building:
 /// a polygon of area A meets about (A/4)·n²·Σ_d |cos θ_d| rays
-/// (METHOD.md §3.5), with Σ_d |cos θ_d| ≈ D/2 for a direction set that
+/// (docs/METHOD.md §3.5), with Σ_d |cos θ_d| ≈ D/2 for a direction set that
 /// covers the hemisphere evenly.
 pub fn estimate_tints(total_area: f64, n: u32, m: u32) -> u64 {
     (total_area / 4.0 * (n as f64).powi(2) * crate::directions::direction_count(m) as f64 / 2.0).ceil() as u64
@@ -390,7 +390,7 @@ mod tests {
         }
     }
 
-    /// (A/4)·n²·Σ_d |cos θ_d| rays meet a polygon of area A (METHOD.md §3.5).
+    /// (A/4)·n²·Σ_d |cos θ_d| rays meet a polygon of area A (docs/METHOD.md §3.5).
     #[test]
     fn rays_meeting_a_polygon_match_its_projected_area() {
         let space = VlfSpace::new(64, 4);

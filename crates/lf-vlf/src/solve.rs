@@ -1,4 +1,4 @@
-//! Propagating light through the ray space to equilibrium (METHOD.md §3.3):
+//! Propagating light through the ray space to equilibrium (docs/METHOD.md §3.3):
 //! emitters first, then cycles over the objects in decreasing order of
 //! unshot power, each reflecting what it received diffusely (gather into
 //! the normal-ray surface elements, then shoot) and specularly (along the
@@ -49,10 +49,14 @@ impl Default for SolveParams {
 /// Largest accepted cycle limit.
 pub const MAX_CYCLES: u32 = 100_000;
 
-/// Bytes per T-intersection while solving: t and id (8), radiance and
-/// unshot radiance (24), element (4), object list (4), mirror target (4,
-/// only in scenes with mirrors).
-pub const SOLVE_BYTES_PER_TINT: u64 = 44;
+/// Bytes per T-intersection at the solve's peak, while the surface elements
+/// are found: t and id (8), the object list (4), radiance and unshot
+/// radiance (24), the element and mirror targets found (8), their compact
+/// numbering (4) and the element index (4). Afterwards the targets and the
+/// numbering give way to the mirror target (4, scenes with mirrors only).
+/// The sphereman solve's peak resident memory agrees (2.18 GiB for 41.6 M
+/// T-intersections and 40.6 M rays: 52.4 bytes each).
+pub const SOLVE_BYTES_PER_TINT: u64 = 52;
 
 /// Margin left inside the unit ball by [`NormalizeMode::Fit`].
 pub const FIT_MARGIN: f32 = 1e-3;
@@ -245,7 +249,7 @@ impl<'a> Solver<'a> {
 
     /// Every T-intersection's surface element: the T-intersection of the
     /// same object on the discrete ray nearest to the surface normal at its
-    /// hit point (METHOD.md §3.3), numbered compactly; and, for mirrors, the
+    /// hit point (docs/METHOD.md §3.3), numbered compactly; and, for mirrors, the
     /// T-intersection that carries the reflection of light arriving along
     /// its ray.
     fn find_elements(&mut self, progress: &dyn Progress) {

@@ -35,7 +35,7 @@ pub struct Located {
     pub right: bool,
 }
 
-/// The ray space of METHOD.md §3.1 in the cube [−1, 1]³.
+/// The ray space of docs/METHOD.md §3.1 in the cube [−1, 1]³.
 #[derive(Debug, Clone)]
 pub struct VlfSpace {
     n: u32,
@@ -133,7 +133,7 @@ impl VlfSpace {
         ))
     }
 
-    /// The nearest discrete ray to a real ray (METHOD.md §3.1), in constant
+    /// The nearest discrete ray to a real ray (docs/METHOD.md §3.1), in constant
     /// time, or `None` where its line passes outside the grid.
     #[inline]
     pub fn locate(&self, origin: Vec3, dir: Vec3) -> Option<Located> {

@@ -112,6 +112,24 @@ pub const HELP: &[(&str, &str)] = &[
     ("Esc", "quit"),
 ];
 
+/// The controls for a field that offers the filters `supported` (nearest,
+/// linear, depth-corrected, as [`crate::WalkField::supported`] gives them):
+/// [`HELP`] with the filter keys it does not offer left out.
+pub fn help_for(supported: [bool; 3]) -> Vec<(String, String)> {
+    const NAMES: [&str; 3] = ["nearest", "quadrilinear", "depth-corrected"];
+    HELP.iter()
+        .map(|&(k, what)| {
+            if k != "1 2 3" {
+                return (k.to_string(), what.to_string());
+            }
+            let offered: Vec<usize> = (0..3).filter(|&i| supported[i]).collect();
+            let keys: Vec<String> = offered.iter().map(|i| (i + 1).to_string()).collect();
+            let names: Vec<&str> = offered.iter().map(|&i| NAMES[i]).collect();
+            (keys.join(" "), names.join(" / "))
+        })
+        .collect()
+}
+
 /// Seconds after the last wheel step or drag during which the view still
 /// counts as moving (so that the reduced resolution does not flicker
 /// between events).

@@ -67,7 +67,9 @@ use lf_core::fsio::Output;
 use lf_core::{CameraPath, CoreError, Filter, RadianceField, ResolvedCamera, ViewOptions};
 use lf_scene::Bounds;
 
-pub use controls::{Command, Controller, Governor, Key, Response, FOV_RANGE, HELP, MAX_REDUCTION, SETTLE_SECONDS};
+pub use controls::{
+    help_for, Command, Controller, Governor, Key, Response, FOV_RANGE, HELP, MAX_REDUCTION, SETTLE_SECONDS,
+};
 pub use frame::{frame_memory_bytes, pack, render_frame, unpack_rgb8, Frame};
 pub use overlay::Canvas;
 pub use window::{display_available, run_window};
@@ -225,7 +227,7 @@ pub enum Script {
 
 impl Script {
     /// Reads a camera path file or, where the JSON has no `keyframes`, a
-    /// camera file (CONVENTIONS.md).
+    /// camera file (docs/METHOD.md §5).
     pub fn from_file(path: &Path) -> Result<Script, CoreError> {
         let text = lf_core::fsio::read_input_text(path, lf_core::MAX_CAMERA_FILE, "script")?;
         let is_path = serde_json::from_str::<serde_json::Value>(&text)
@@ -402,7 +404,7 @@ pub fn save_frame(frame: &Frame, out: &Output) -> Result<(), WalkError> {
     })
 }
 
-/// Writes a camera file (CONVENTIONS.md), atomically.
+/// Writes a camera file (docs/METHOD.md §5), atomically.
 pub fn save_camera(camera: &ResolvedCamera, path: &Path) -> Result<(), WalkError> {
     let text = serde_json::to_string_pretty(&camera.to_spec()).expect("a camera serialises") + "\n";
     Output::new(path, lf_core::fsio::CAMERA_FILE)

@@ -18,8 +18,8 @@ use winit::window::{Window, WindowId};
 
 use crate::overlay::{Canvas, AMBER, WHITE};
 use crate::{
-    next_free_name, render_frame, save_camera, save_frame, Command, Controller, Frame, Governor, Key, ReplayStats,
-    Response, Script, WalkError, WalkField, WalkOptions, HELP,
+    help_for, next_free_name, render_frame, save_camera, save_frame, Command, Controller, Frame, Governor, Key,
+    ReplayStats, Response, Script, WalkError, WalkField, WalkOptions,
 };
 
 /// Whether a display to open windows on is configured (on X11 systems:
@@ -418,7 +418,10 @@ impl Interactive<'_> {
                         ("valid to show here.".to_string(), WHITE),
                         (String::new(), WHITE),
                         (
-                            format!("box {:.2?} .. {:.2?}", b.min.to_array(), b.max.to_array()),
+                            format!(
+                                "box [{:.2}, {:.2}, {:.2}] .. [{:.2}, {:.2}, {:.2}]",
+                                b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z
+                            ),
                             WHITE,
                         ),
                         ("Move back out (S) or reset the camera (R).".to_string(), WHITE),
@@ -428,7 +431,8 @@ impl Interactive<'_> {
             }
             if help {
                 let mut lines = vec![("Controls".to_string(), AMBER)];
-                lines.extend(HELP.iter().map(|(k, what)| (format!("{k:<20} {what}"), WHITE)));
+                let keys = help_for(self.field.supported());
+                lines.extend(keys.iter().map(|(k, what)| (format!("{k:<20} {what}"), WHITE)));
                 c.panel(&lines, (0.5, 0.5));
             }
             if let Some(m) = message {
