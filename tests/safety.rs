@@ -709,3 +709,52 @@ fn error_messages_say_it_once_and_in_the_files_terms() {
     ]));
     assert!(e.contains("multiplies radiance"), "{e}");
 }
+
+/// Item 10: values a file cannot hold are refused on reading, whatever
+/// wrote them: negative or NaN radiance in a slab, depth below zero, a
+/// codeword outside the training space.
+#[test]
+fn impossible_values_in_files_are_refused() {
+    use lightfield::core::fsio::Output;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scene = cornell(d);
+    let lfp = d.join("a.lf");
+    ok(build(&scene, &lfp, &[]));
+    let good = lightfield::slab::LightField::load(&lfp).unwrap();
+    for (what, change) in [
+        (
+            "radiance",
+            Box::new(|f: &mut lightfield::slab::LightField| f.slabs[0].rgb[3][1] = -1.0) as Box<dyn Fn(&mut _)>,
+        ),
+        (
+            "radiance",
+            Box::new(|f: &mut lightfield::slab::LightField| f.slabs[0].rgb[0][0] = f32::NAN),
+        ),
+        (
+            "depth",
+            Box::new(|f: &mut lightfield::slab::LightField| f.slabs[0].depth[5] = -2.0),
+        ),
+    ] {
+        let mut bad = good.clone();
+        change(&mut bad);
+        let p = d.join("bad.lf");
+        bad.save(&Output::new(&p, lightfield::slab::LIGHT_FIELD).unwrap(), "bad")
+            .unwrap();
+        let e = lightfield::slab::LightField::load(&p).unwrap_err().to_string();
+        assert!(e.contains(what) && e.contains("slab+z.exr"), "{e}");
+    }
+    let params = lightfield::vq::VqParams {
+        codebook: 4,
+        train: 64,
+        ..lightfield::vq::VqParams::default()
+    };
+    let mut vq = lightfield::vq::compress(&good, &params, "a", &lightfield::core::NoProgress)
+        .unwrap()
+        .field;
+    vq.codebook.words[0] = 1.5;
+    let p = d.join("bad.lfz");
+    vq.save(&Output::new(&p, lightfield::vq::LFZ_OUTPUT).unwrap()).unwrap();
+    let e = lightfield::vq::CompressedLightField::load(&p).unwrap_err().to_string();
+    assert!(e.contains("training space"), "{e}");
+}

@@ -300,7 +300,7 @@ impl Output {
             Err(_) => return Err(write_err(path, format!("directory {} does not exist", dir.display()))),
         }
         tempfile::Builder::new()
-            .prefix(PARTIAL_PREFIX)
+            .prefix(&partial_prefixes(path).1)
             .tempfile_in(&dir)
             .map_err(|e| {
                 write_err(
@@ -492,9 +492,16 @@ fn process_alive(_pid: u32) -> bool {
 
 /// Removes the temporaries for `path` left by processes that have ended,
 /// and puts back a previous output that such a process had moved aside but
-/// not yet replaced.
+/// not yet replaced. Nothing to do inside a directory that is itself one of
+/// our temporaries (the files of an output being written).
 pub fn remove_stale(path: &Path) {
     let dir = parent_dir(path);
+    if dir
+        .file_name()
+        .is_some_and(|n| n.to_string_lossy().starts_with(PARTIAL_PREFIX))
+    {
+        return;
+    }
     let (shared, _) = partial_prefixes(path);
     let old_shared = format!("{OLD_PREFIX}{}", &shared[PARTIAL_PREFIX.len()..]);
     let Ok(entries) = std::fs::read_dir(&dir) else { return };

@@ -106,6 +106,7 @@ pub enum VqError {
 
 /// Shape of a tile in samples along (s, t, u, v).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TileShape {
     /// Samples along s.
     pub s: u32,
