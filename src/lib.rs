@@ -32,6 +32,18 @@
 //! assert_eq!(film.rgb.len(), 32 * 32);
 //! ```
 
+//! # Versions of the types in the API
+//!
+//! The public API takes [`glam`] vectors (`glam::Vec3` is also
+//! [`core::Rgb`]) and, for half-float EXR channels, [`struct@f16`]. Both are
+//! re-exported here: use `lightfield::glam::Vec3` and `lightfield::f16`, and
+//! the versions always match the ones the API was built with (today glam
+//! 0.34 and half 2). Until 1.0, a change of either is a minor version of
+//! `lightfield` (0.1 → 0.2), as Cargo's rules for 0.x versions make it
+//! breaking; patch versions never change them.
+
+pub use lf_core::{f16, glam};
+
 pub use lf_core as core;
 pub use lf_scene as scene;
 pub use lf_slab as slab;

@@ -56,6 +56,13 @@ mod ray;
 mod rng;
 mod sequence;
 
+/// The half-precision float of [`ExrChannel::F16`] (the `half` crate's, as
+/// `exr` uses it).
+pub use exr::prelude::f16;
+/// The vector crate of the public API (`Vec3`, `Vec2`, …; [`Rgb`] is a
+/// `glam::Vec3`), re-exported so that users need not pin it themselves.
+pub use glam;
+
 pub use camera::{Camera, CameraSpec, ResolvedCamera, MAX_CAMERA_COORD, MAX_CAMERA_FILE, MAX_IMAGE_SIDE};
 pub use error::CoreError;
 pub use exrio::{decode_exr_channels, read_exr_channels, write_exr_channels, ExrChannel, ExrChannels};

@@ -287,10 +287,10 @@ impl TileGrid {
 
     /// Whether the tiles cover the grid exactly (no padding).
     pub fn divides(&self) -> bool {
-        self.m.is_multiple_of(self.shape.s)
-            && self.m.is_multiple_of(self.shape.t)
-            && self.n.is_multiple_of(self.shape.u)
-            && self.n.is_multiple_of(self.shape.v)
+        self.m % self.shape.s == 0
+            && self.m % self.shape.t == 0
+            && self.n % self.shape.u == 0
+            && self.n % self.shape.v == 0
     }
 
     /// The tile holding sample (i, j, k, l), and the sample's place in it.

@@ -3,7 +3,7 @@
 //! peak memory), 512×512 view times on it and on a version with about ten
 //! times the triangles, and the image error of Cornell-box views against
 //! the path tracer for n ∈ {80, 160}, m ∈ {5, 6, 7}.
-//! `cargo run --release --example vlf_bench [-- --quick]`.
+//! `cargo run --release --example bench_vlf [-- --quick]`.
 
 #[path = "sphereman.rs"]
 #[allow(dead_code)]

@@ -5,7 +5,7 @@
 //! bundled Cornell box light field and the sphereman virtual light field.
 //! Prints one JSON object.
 //!
-//! `cargo run --release --example walk_bench -- LIGHT_FIELD VLF [FRAMES]`,
+//! `cargo run --release --example bench_walk -- LIGHT_FIELD VLF [FRAMES]`,
 //! with LIGHT_FIELD from `lf build-slabs data/cornell-box.obj` and VLF from
 //! `vlf solve data/sphereman.obj` (their defaults). Each measurement replays
 //! FRAMES frames (default 60) of a camera path through the scene: the
@@ -74,7 +74,7 @@ fn measure(name: &str, field: &dyn RadianceField, path: &CameraPath, frames: usi
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let (Some(lf_path), Some(vlf_path)) = (args.first(), args.get(1)) else {
-        eprintln!("usage: walk_bench LIGHT_FIELD VLF [FRAMES]");
+        eprintln!("usage: bench_walk LIGHT_FIELD VLF [FRAMES]");
         std::process::exit(2);
     };
     let frames: usize = args.get(2).map_or(60, |s| s.parse().expect("FRAMES is a number"));

@@ -4,7 +4,7 @@
 //! st samples, and the reconstruction-quality table (PSNR and SSIM of
 //! light-field views against the path tracer, per filter, resolution, scene
 //! and camera). Run with
-//! `cargo run --release --example pipeline [-- --quick] [--part main|compression] [--write-docs]`;
+//! `cargo run --release --example bench_pipeline [-- --quick] [--part main|compression] [--write-docs]`;
 //! `--write-docs` also rewrites the generated sections of
 //! `docs/benchmarks.md` (between `<!-- BEGIN generated: NAME -->` and
 //! `<!-- END generated: NAME -->`) from these results, so the tables there
