@@ -20,6 +20,10 @@ use lightfield::trace::{render, PathTracer, RenderParams, TraceParams};
 use lightfield::vq::{compress, TileShape, VqParams};
 use serde_json::json;
 
+#[path = "support/docs.rs"]
+mod docs;
+use docs::replace_section;
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
     v[v.len() / 2]
@@ -71,7 +75,7 @@ fn main() {
     if part == "compression" {
         let trace = TraceParams {
             max_depth: 15,
-            rr_depth: 3,
+            ..TraceParams::default()
         };
         out.insert(
             "compression".into(),
@@ -84,7 +88,7 @@ fn main() {
     // Path tracer throughput: Cornell box, 256×256, 16 spp, up to 15 bounces.
     let trace = TraceParams {
         max_depth: 15,
-        rr_depth: 3,
+        ..TraceParams::default()
     };
     let tracer = PathTracer::new(&scene, trace);
     for threads in [1, 2] {
@@ -327,21 +331,6 @@ fn finish(root: &Path, out: serde_json::Value, write_docs: bool) {
 }
 
 /// Replaces the text between the markers of section `name`.
-fn replace_section(text: &str, name: &str, body: &str) -> String {
-    let (begin, end) = (
-        format!("<!-- BEGIN generated: {name} -->\n"),
-        format!("<!-- END generated: {name} -->"),
-    );
-    let a = text
-        .find(&begin)
-        .unwrap_or_else(|| panic!("docs/benchmarks.md lacks {begin}"))
-        + begin.len();
-    let b = text
-        .find(&end)
-        .unwrap_or_else(|| panic!("docs/benchmarks.md lacks {end}"));
-    format!("{}{body}{}", &text[..a], &text[b..])
-}
-
 fn views_markdown(out: &serde_json::Value) -> String {
     let fps = |k: String| out[&k].as_f64().unwrap();
     let mut md = String::from("| filter | front camera | oblique camera |\n|---|---|---|\n");

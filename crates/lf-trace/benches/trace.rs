@@ -16,7 +16,7 @@ fn paths(c: &mut Criterion) {
         &scene,
         TraceParams {
             max_depth: 15,
-            rr_depth: 3,
+            ..TraceParams::default()
         },
     );
     let n = 4096u64;

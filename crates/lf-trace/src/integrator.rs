@@ -18,7 +18,7 @@ impl Default for TraceParams {
     fn default() -> Self {
         TraceParams {
             max_depth: 16,
-            rr_depth: 3,
+            rr_depth: 5,
         }
     }
 }
