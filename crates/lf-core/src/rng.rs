@@ -4,10 +4,109 @@ use glam::Vec2;
 /// from a tuple of integers so that every random number in a render derives
 /// from (seed, pixel or ray, sample) and the output does not depend on how work
 /// is split between threads.
+///
+/// A generator made by [`Rng::sobol`] also draws [`Rng::next_4d`] from a
+/// shuffled, Owen-scrambled 4D Sobol sequence (Burley, *Practical Hash-based
+/// Owen Scrambling*, JCGT 2020): the samples of one stream (one pixel, one
+/// light-field sample) then stratify their 4D blocks against each other,
+/// while every point stays uniformly distributed, so estimates stay unbiased
+/// with less variance than independent samples.
 #[derive(Debug, Clone)]
 pub struct Rng {
     state: u64,
     inc: u64,
+    /// Sobol index (the sample's number within its stream), the stream's
+    /// scrambling seed and the next 4D block; `None`: independent.
+    qmc: Option<(u32, u32, u32)>,
+}
+
+/// Direction numbers of the first four Sobol dimensions: van der Corput,
+/// then the primitive polynomials x + 1, x² + x + 1 and x³ + x + 1 with the
+/// initial numbers (1), (1, 3), (1, 3, 1) of Joe and Kuo's table.
+const fn sobol_directions() -> [[u32; 32]; 4] {
+    let mut v = [[0u32; 32]; 4];
+    let mut k = 0;
+    while k < 32 {
+        v[0][k] = 1 << (31 - k);
+        k += 1;
+    }
+    // (degree s, coefficients a, initial m) per dimension.
+    let polys: [(usize, u32, [u32; 3]); 3] = [(1, 0, [1, 0, 0]), (2, 1, [1, 3, 0]), (3, 1, [1, 3, 1])];
+    let mut d = 0;
+    while d < 3 {
+        let (s, a, m) = polys[d];
+        let mut k = 0;
+        while k < 32 {
+            v[d + 1][k] = if k < s {
+                m[k] << (31 - k)
+            } else {
+                let mut x = v[d + 1][k - s] ^ (v[d + 1][k - s] >> s);
+                let mut j = 1;
+                while j < s {
+                    if (a >> (s - 1 - j)) & 1 == 1 {
+                        x ^= v[d + 1][k - j];
+                    }
+                    j += 1;
+                }
+                x
+            };
+            k += 1;
+        }
+        d += 1;
+    }
+    v
+}
+
+static SOBOL: [[u32; 32]; 4] = sobol_directions();
+
+/// Point `index` of Sobol dimension `dim` (one XOR per set bit).
+#[inline]
+fn sobol(index: u32, dim: usize) -> u32 {
+    let (mut x, mut i) = (0u32, index);
+    let v = &SOBOL[dim];
+    while i != 0 {
+        x ^= v[i.trailing_zeros() as usize];
+        i &= i - 1;
+    }
+    x
+}
+
+/// Bits of the shuffled Sobol index that are used: the first 2^k samples of
+/// a stream (k ≤ 16) land in one aligned block of 2^k consecutive indices
+/// (the shuffle is a nested scramble, which permutes the low bits and fixes
+/// the rest), so they stay stratified, and each point stays uniform for any
+/// count.
+const INDEX_MASK: u32 = 0xffff;
+
+/// 4D blocks drawn from the Sobol sequence before a stream falls back to
+/// independent numbers: the camera's (pixel and lens) and the first two
+/// bounces', where stratification pays; deeper bounces carry little of the
+/// image and their stratification in so many dimensions little of the
+/// variance, so they do not pay for the scrambling (measured:
+/// docs/DECISIONS.md).
+pub const QMC_BLOCKS: u32 = 3;
+
+/// Laine and Karras' permutation: every output bit depends only on the
+/// input bits below it, so applied to bit-reversed values it is a nested
+/// uniform (Owen) scramble.
+#[inline]
+fn laine_karras(mut x: u32, seed: u32) -> u32 {
+    x = x.wrapping_add(seed);
+    x ^= x.wrapping_mul(0x6c50_b47c);
+    x ^= x.wrapping_mul(0xb82f_1e52);
+    x ^= x.wrapping_mul(0xc7af_e638);
+    x ^= x.wrapping_mul(0x8d22_f6e6);
+    x
+}
+
+#[inline]
+fn owen(x: u32, seed: u32) -> u32 {
+    laine_karras(x.reverse_bits(), seed).reverse_bits()
+}
+
+#[inline]
+fn unit(x: u32) -> f32 {
+    (x >> 8) as f32 * (1.0 / 16_777_216.0)
 }
 
 #[inline]
@@ -27,11 +126,43 @@ impl Rng {
         let mut rng = Rng {
             state: 0,
             inc: (mix64(h ^ 0xda3e_39cb_94b9_5bdb) << 1) | 1,
+            qmc: None,
         };
         rng.next_u32();
         rng.state = rng.state.wrapping_add(h);
         rng.next_u32();
         rng
+    }
+
+    /// A generator for sample `index` of the stream `(seed, stream)` whose
+    /// [`Rng::next_4d`] blocks are stratified across the samples of that
+    /// stream (a shuffled, Owen-scrambled Sobol sequence indexed by `index`);
+    /// everything else is the independent stream `(seed, stream, index)`.
+    #[inline]
+    pub fn sobol(seed: u64, stream: u64, index: u64) -> Rng {
+        let mut rng = Rng::new(seed, stream, index);
+        let scramble = mix64(seed ^ mix64(stream ^ 0x5851_f42d_4c95_7f2d)) as u32;
+        rng.qmc = Some((index as u32, scramble, 0));
+        rng
+    }
+
+    /// Four numbers in [0, 1): the next 4D block of the Sobol sequence for a
+    /// generator made by [`Rng::sobol`] (block b of every sample uses its own
+    /// shuffle and scramble, so blocks are independent of each other; after
+    /// [`QMC_BLOCKS`] blocks, independent numbers), and four independent
+    /// numbers otherwise.
+    #[inline]
+    pub fn next_4d(&mut self) -> [f32; 4] {
+        match &mut self.qmc {
+            Some((index, scramble, block)) if *block < QMC_BLOCKS => {
+                let seed = mix64(((*scramble as u64) << 32) | *block as u64) as u32;
+                *block += 1;
+                let i = owen(*index, seed) & INDEX_MASK;
+                let dim = |d: usize| unit(owen(sobol(i, d), seed ^ 0x9e37_79b9u32.wrapping_mul(d as u32 + 1)));
+                [dim(0), dim(1), dim(2), dim(3)]
+            }
+            _ => [self.next_f32(), self.next_f32(), self.next_f32(), self.next_f32()],
+        }
     }
 
     /// The next 32 random bits.
@@ -117,6 +248,42 @@ mod tests {
             .collect();
         assert_eq!(a, b);
         assert_ne!(a, c);
+    }
+
+    #[test]
+    fn sobol_points_stratify_and_stay_uniform() {
+        // The first dimension is the van der Corput sequence.
+        assert_eq!([0u32, 1, 2, 3].map(|i| sobol(i, 0)), [0, 1 << 31, 1 << 30, 3 << 30]);
+        // Unscrambled, 2^k points put one point in every 1/2^k interval of
+        // each dimension (a (0, k, 1)-net per dimension).
+        for d in 0..4 {
+            let mut cells: Vec<u32> = (0..64).map(|i| sobol(i, d) >> 26).collect();
+            cells.sort();
+            assert_eq!(cells, (0..64).collect::<Vec<_>>(), "dimension {d}");
+        }
+        // Scrambled points of one stream keep that stratification in every
+        // dimension and every block.
+        for block in 0..3 {
+            let pts: Vec<[f32; 4]> = (0..64)
+                .map(|i| {
+                    let mut r = Rng::sobol(9, 77, i);
+                    for _ in 0..block {
+                        r.next_4d();
+                    }
+                    r.next_4d()
+                })
+                .collect();
+            for d in 0..4 {
+                let mut cells: Vec<u32> = pts.iter().map(|p| (p[d] * 64.0) as u32).collect();
+                cells.sort();
+                assert_eq!(cells, (0..64).collect::<Vec<_>>(), "block {block}, dimension {d}");
+            }
+        }
+        // Over many streams each coordinate is uniform: the mean of 4096
+        // streams' first points is 1/2 within 5 standard errors.
+        let n = 4096;
+        let mean: f64 = (0..n).map(|s| Rng::sobol(1, s, 0).next_4d()[2] as f64).sum::<f64>() / n as f64;
+        assert!((mean - 0.5).abs() < 5.0 * (1.0 / (12.0 * n as f64)).sqrt(), "{mean}");
     }
 
     #[test]

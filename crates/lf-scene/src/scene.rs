@@ -569,6 +569,37 @@ impl Scene {
         })
     }
 
+    /// [`Scene::sample_emitter`] from two numbers: `u.x` picks the emitter
+    /// and, rescaled to [0, 1) within the emitter's share of the CDF, becomes
+    /// the first coordinate of the point, `u.y` the second. A stratified `u`
+    /// (a Sobol pair) so stays stratified over the emitters' whole area. The
+    /// density is the same as [`Scene::sample_emitter`]'s.
+    #[inline]
+    pub fn sample_emitter_2d(&self, u: Vec2) -> Option<EmitterSample> {
+        if self.emitters.is_empty() {
+            return None;
+        }
+        let k = self
+            .emitter_cdf
+            .partition_point(|&c| c <= u.x)
+            .min(self.emitters.len() - 1);
+        let lo = if k == 0 { 0.0 } else { self.emitter_cdf[k - 1] };
+        let width = self.emitter_cdf[k] - lo;
+        let x = if width > 0.0 {
+            ((u.x - lo) / width).clamp(0.0, 1.0 - f32::EPSILON)
+        } else {
+            0.5
+        };
+        let i = self.emitters[k];
+        let tri = &self.triangles[i as usize];
+        Some(EmitterSample {
+            point: tri.sample_point(Vec2::new(x, u.y)),
+            normal: tri.normal,
+            triangle: i,
+            pdf_area: self.emitter_pmf[i as usize] / tri.area,
+        })
+    }
+
     /// The area density with which [`Scene::sample_emitter`] picks points on
     /// triangle `triangle` (zero for non-emitters).
     #[inline]

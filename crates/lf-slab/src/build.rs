@@ -175,8 +175,10 @@ impl SampleEstimator for Looked<'_> {
 /// (u_k, v_l) — st image (i, j) is a pinhole image centred on its st node,
 /// box-filtered over its pixels (docs/METHOD.md §2) — and its
 /// depth is that of the node's own line. Path p of global sample index g
-/// uses the random stream (seed, g, p) for its jitter and its path, so the
-/// result is bit-identical at any thread count. Radiance is rounded to the
+/// uses the random stream (seed, g, p) for its jitter and its path — the
+/// jitter and each bounce's light point and direction from sample g's
+/// scrambled Sobol sequence at index p ([`Rng::sobol`]), stratified across
+/// the sample's paths — so the result is bit-identical at any thread count. Radiance is rounded to the
 /// half precision the files keep. Refuses, before allocating, a light field
 /// larger than the available memory.
 pub fn fill_light_field(
@@ -212,8 +214,9 @@ pub fn fill_light_field(
                         let sample = slab_base + (img * per_image + local) as u64;
                         let mut sum = lf_core::Rgb::ZERO;
                         for p in 0..params.spp {
-                            let mut rng = Rng::new(params.seed, sample, p as u64);
-                            let uv = rng.next_2d() - Vec2::splat(0.5);
+                            let mut rng = Rng::sobol(params.seed, sample, p as u64);
+                            let [a, b, _, _] = rng.next_4d();
+                            let uv = Vec2::new(a, b) - Vec2::splat(0.5);
                             let ray = g.line(i, j, k as f32 + uv.x, l as f32 + uv.y);
                             sum += estimator.radiance(&ray, &mut rng, &mut stats);
                         }

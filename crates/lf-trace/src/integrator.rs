@@ -137,10 +137,11 @@ impl<'a> PathTracer<'a> {
                 specular = true;
             } else {
                 let beta_d = beta / (1.0 - p_spec);
-                // Next-event estimation.
-                let u_pick = rng.next_f32();
-                let u_point = rng.next_2d();
-                if let Some(s) = scene.sample_emitter(u_pick, u_point) {
+                // Next-event estimation. The light (emitter and point) and
+                // the BSDF direction are one 4D block: stratified across the
+                // samples of a pixel where `rng` is a Sobol stream.
+                let [a, b, c, d] = rng.next_4d();
+                if let Some(s) = scene.sample_emitter_2d(Vec2::new(a, b)) {
                     let to = s.point - origin;
                     let dist2 = to.length_squared();
                     let dist = dist2.sqrt();
@@ -158,7 +159,7 @@ impl<'a> PathTracer<'a> {
                         }
                     }
                 }
-                dir = cosine_hemisphere(ns, rng.next_2d());
+                dir = cosine_hemisphere(ns, Vec2::new(c, d));
                 pdf_bsdf = ns.dot(dir).max(0.0) / PI;
                 beta = beta_d * m.kd;
                 specular = false;
@@ -342,5 +343,108 @@ mod tests {
             (mean - expected).abs() < 4.5 * se + 0.002 * expected,
             "{mean} ± {se} vs {expected}"
         );
+    }
+
+    /// Irradiance at the origin (normal +z) from a one-sided polygonal
+    /// emitter of radiance `le` facing it: Lambert's contour integral,
+    /// E = (Le/2) |Σ θ_i (n · ĝ_i)|, θ_i the angle edge i subtends and ĝ_i
+    /// the unit normal of the plane through the point and the edge.
+    fn polygon_irradiance(verts: &[Vec3], le: f64) -> f64 {
+        let n = glam::DVec3::Z;
+        let mut sum = 0.0;
+        for i in 0..verts.len() {
+            let (a, b) = (
+                verts[i].as_dvec3().normalize(),
+                verts[(i + 1) % verts.len()].as_dvec3().normalize(),
+            );
+            let theta = a.dot(b).clamp(-1.0, 1.0).acos();
+            sum += theta * n.dot(a.cross(b).normalize());
+        }
+        0.5 * le * sum.abs()
+    }
+
+    #[test]
+    fn sobol_streams_are_unbiased_for_a_polygon_light_in_closed_form() {
+        // A hexagonal emitter at height 0.5, off to the side of the shaded
+        // point, over a diffuse floor; one bounce (direct light by NEE and
+        // BSDF sampling under MIS), so the answer is ρ/π · E exactly.
+        let (rho, le) = (0.6f32, 5.0f32);
+        let centre = Vec3::new(0.4, 0.2, 0.5);
+        let hex: Vec<Vec3> = (0..6)
+            .map(|k| {
+                let a = k as f32 * std::f32::consts::TAU / 6.0;
+                centre + 0.3 * Vec3::new(a.cos(), a.sin(), 0.0)
+            })
+            .collect();
+        // Facing down: clockwise seen from above.
+        let mut tris: Vec<[Vec3; 3]> = (0..6).map(|k| [centre, hex[(k + 1) % 6], hex[k]]).collect();
+        let big = 50.0;
+        let (pa, pb, pc, pd) = (
+            Vec3::new(-big, -big, 0.0),
+            Vec3::new(big, -big, 0.0),
+            Vec3::new(big, big, 0.0),
+            Vec3::new(-big, big, 0.0),
+        );
+        tris.extend([[pa, pb, pc], [pa, pc, pd]]);
+        let light = Material {
+            kd: Vec3::ZERO,
+            ke: Vec3::splat(le),
+            ..Material::default()
+        };
+        let floor = Material {
+            kd: Vec3::splat(rho),
+            ..Material::default()
+        };
+        let scene = Scene::from_triangles(tris, vec![0, 0, 0, 0, 0, 0, 1, 1], vec![light, floor]).unwrap();
+        assert!(scene
+            .triangles()
+            .iter()
+            .all(|t| scene.materials()[t.material as usize].ke == Vec3::ZERO || t.normal.z < 0.0));
+        let tracer = PathTracer::new(
+            &scene,
+            TraceParams {
+                max_depth: 1,
+                rr_depth: 10,
+            },
+        );
+        // A ray that meets the floor at the origin without crossing the light.
+        let ray = Ray::new(Vec3::new(-0.5, -0.5, 0.6), Vec3::new(0.5, 0.5, -0.6).normalize());
+        // The tracer shades from the hit point lifted by the scene's epsilon
+        // along the normal; the closed form is taken there.
+        let lifted: Vec<Vec3> = hex.iter().map(|v| *v - Vec3::Z * scene.epsilon()).collect();
+        let expected = rho as f64 / std::f64::consts::PI * polygon_irradiance(&lifted, le as f64);
+        // 32 independent streams (different scrambles) of 1024 stratified
+        // samples each: the spread of the stream means bounds the error.
+        let means: Vec<f64> = (0..32)
+            .map(|stream| {
+                (0..1024)
+                    .map(|k| tracer.radiance(&ray, &mut Rng::sobol(17, stream, k)).x as f64)
+                    .sum::<f64>()
+                    / 1024.0
+            })
+            .collect();
+        let m = means.iter().sum::<f64>() / 32.0;
+        let se = (means.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (31.0 * 32.0)).sqrt();
+        assert!(
+            (m - expected).abs() < 4.5 * se + 1e-4 * expected,
+            "{m} ± {se} vs {expected}"
+        );
+        // And the stratification pays: the same number of independent
+        // samples spread more.
+        let indep: Vec<f64> = (0..32)
+            .map(|stream| {
+                (0..1024)
+                    .map(|k| tracer.radiance(&ray, &mut Rng::new(17, stream, k)).x as f64)
+                    .sum::<f64>()
+                    / 1024.0
+            })
+            .collect();
+        let mi = indep.iter().sum::<f64>() / 32.0;
+        let se_indep = (indep.iter().map(|x| (x - mi).powi(2)).sum::<f64>() / (31.0 * 32.0)).sqrt();
+        assert!(
+            (mi - expected).abs() < 4.5 * se_indep + 1e-4 * expected,
+            "{mi} ± {se_indep} vs {expected}"
+        );
+        assert!(se < 0.7 * se_indep, "Sobol {se} vs independent {se_indep}");
     }
 }

@@ -24,7 +24,9 @@ impl Default for RenderParams {
 
 /// Renders an image with the path tracer, in parallel over rows. Sample k of
 /// pixel p uses the random stream (seed, p, k), so the image is bit-identical
-/// at any thread count. Depth is the distance to the first surface along the
+/// at any thread count; its pixel and lens position, and the light point and
+/// direction of each bounce, come from the pixel's scrambled Sobol sequence
+/// ([`Rng::sobol`]), stratified across the pixel's samples. Depth is the distance to the first surface along the
 /// pixel-centre ray. Returns the film and the work counts.
 pub fn render(
     tracer: &PathTracer<'_>,
@@ -45,10 +47,9 @@ pub fn render(
                 let pixel = (y * w + x) as u64;
                 let mut sum = Rgb::ZERO;
                 for k in 0..spp {
-                    let mut rng = Rng::new(params.seed, pixel, k as u64);
-                    let jitter = rng.next_2d();
-                    let lens = rng.next_2d();
-                    let ray = camera.ray(x as f32 + jitter.x, y as f32 + jitter.y, lens);
+                    let mut rng = Rng::sobol(params.seed, pixel, k as u64);
+                    let [jx, jy, lx, ly] = rng.next_4d();
+                    let ray = camera.ray(x as f32 + jx, y as f32 + jy, Vec2::new(lx, ly));
                     sum += tracer.trace(&ray, &mut rng, &mut stats).0;
                 }
                 let centre = camera.ray(x as f32 + 0.5, y as f32 + 0.5, Vec2::splat(0.5));
