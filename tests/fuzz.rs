@@ -226,9 +226,11 @@ fn config() -> ProptestConfig {
     ProptestConfig {
         cases: cases(),
         max_shrink_iters: 2000,
-        failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::SourceParallel(
+        // tests/fuzz.proptest-regressions: failing cases, replayed first.
+        failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::WithSource(
             "proptest-regressions",
         ))),
+        source_file: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fuzz.rs")),
         ..ProptestConfig::default()
     }
 }

@@ -138,7 +138,7 @@ pub(crate) fn warn(msg: impl std::fmt::Display) {
     to_stderr(format_args!("{}: warning: {msg}", env!("CARGO_BIN_NAME")));
 }
 
-/// Whether the program started with standard output closed (`>&-`).
+/// Set by [`detect_closed_stdout`].
 static STDOUT_CLOSED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// Whether standard output was closed when the program started (`>&-`).
@@ -202,11 +202,6 @@ pub(crate) fn as_flag(e: lf_slab::SlabError) -> anyhow::Error {
         lf_slab::SlabError::Param { name, message } => anyhow::anyhow!("--{}: {message}", name.replace('_', "-")),
         e => e.into(),
     }
-}
-
-/// Refuses an exposure that is not finite and > 0, before any work.
-pub(crate) fn check_exposure(exposure: f32) -> Result<()> {
-    Ok(lf_core::check_exposure(exposure)?)
 }
 
 /// An image output (`.png` or `.exr`), checked before any work.
@@ -383,7 +378,7 @@ pub(crate) struct WalkArgs {
 /// written (the screenshot's, returned) and, unless replaying headless, that
 /// there is a display.
 pub(crate) fn check_walk_args(ctx: &Ctx, a: &WalkArgs, field: &Path) -> Result<Option<Output>> {
-    check_exposure(a.exposure)?;
+    lf_core::check_exposure(a.exposure)?;
     let mut shot_out = None;
     if let Some(shot) = &a.screenshot {
         if lf_core::ImageFormat::from_path(shot)? != lf_core::ImageFormat::Png {

@@ -287,7 +287,7 @@ fn parse_slabs(s: &str) -> Result<SlabList, String> {
 
 fn render(ctx: &Ctx, a: &RenderArgs) -> Result<()> {
     let out = image_output(ctx, &a.output, &[&a.scene])?;
-    check_exposure(a.exposure)?;
+    lf_core::check_exposure(a.exposure)?;
     let camera = resolve_camera(&a.camera)?;
     lf_core::check_image_memory(camera.width, camera.height, "this image")?;
     let scene = load_scene(&a.scene, &[&out])?;
@@ -549,7 +549,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     let mut inputs = vec![a.light_field.as_path()];
     inputs.extend(a.camera.camera.as_deref());
     let out = image_output(ctx, &a.output, &inputs)?;
-    check_exposure(a.exposure)?;
+    lf_core::check_exposure(a.exposure)?;
     let camera = resolve_camera(&a.camera)?;
     lf_core::check_image_memory(camera.width, camera.height, "this image")?;
     let field = load_light_field(&a.light_field)?;
@@ -584,7 +584,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
 
 fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path) -> Result<()> {
     let out = ctx.output(&a.output, lf_core::fsio::FRAMES, &[&a.light_field, path_file])?;
-    check_exposure(a.exposure)?;
+    lf_core::check_exposure(a.exposure)?;
     let mut path = lf_core::CameraPath::from_file(path_file)?;
     if let Some((w, h)) = a.camera.size {
         path = path.with_size(w, h)?;
@@ -665,7 +665,7 @@ fn refocus(ctx: &Ctx, a: &RefocusArgs) -> Result<()> {
     let mut inputs = vec![a.light_field.as_path()];
     inputs.extend(a.camera.camera.as_deref());
     let out = ctx.output(&a.output, lf_core::fsio::FOCAL_STACK, &inputs)?;
-    check_exposure(a.exposure)?;
+    lf_core::check_exposure(a.exposure)?;
     let camera = resolve_camera_spec(&a.camera)?;
     if camera.aperture <= 0.0 {
         bail!("a focal stack needs a lens: give --aperture R (lens radius, scene units, > 0) or `aperture` in the camera file");

@@ -212,7 +212,7 @@ fn solve(ctx: &Ctx, a: &SolveArgs) -> Result<()> {
             inputs.extend(a.camera.camera.as_deref());
             let img_out = image_output(ctx, img, &inputs)?;
             img_out.check_distinct(&out)?;
-            check_exposure(a.exposure)?;
+            lf_core::check_exposure(a.exposure)?;
             Some((resolve_camera(&a.camera)?, img_out))
         }
         None => {
@@ -329,7 +329,7 @@ fn render_one(
 fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     if let Some(path_file) = &a.path {
         let out = ctx.output(&a.output, lf_core::fsio::FRAMES, &[&a.vlf, path_file])?;
-        check_exposure(a.exposure)?;
+        lf_core::check_exposure(a.exposure)?;
         let mut path = lf_core::CameraPath::from_file(path_file)?;
         if let Some((w, h)) = a.camera.size {
             path = path.with_size(w, h)?;
@@ -359,7 +359,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     let mut inputs = vec![a.vlf.as_path()];
     inputs.extend(a.camera.camera.as_deref());
     let out = image_output(ctx, &a.output, &inputs)?;
-    check_exposure(a.exposure)?;
+    lf_core::check_exposure(a.exposure)?;
     let camera = resolve_camera(&a.camera)?;
     let vlf = load_vlf(&a.vlf)?;
     render_one(ctx, &vlf, &camera, a.interp, a.exposure, &out)
