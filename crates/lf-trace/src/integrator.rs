@@ -415,32 +415,27 @@ mod tests {
         let expected = rho as f64 / std::f64::consts::PI * polygon_irradiance(&lifted, le as f64);
         // 32 independent streams (different scrambles) of 1024 stratified
         // samples each: the spread of the stream means bounds the error.
-        let means: Vec<f64> = (0..32)
-            .map(|stream| {
-                (0..1024)
-                    .map(|k| tracer.radiance(&ray, &mut Rng::sobol(17, stream, k)).x as f64)
-                    .sum::<f64>()
-                    / 1024.0
-            })
-            .collect();
-        let m = means.iter().sum::<f64>() / 32.0;
-        let se = (means.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (31.0 * 32.0)).sqrt();
+        let stream_means = |make: fn(u64, u64) -> Rng| {
+            let means: Vec<f64> = (0..32)
+                .map(|stream| {
+                    (0..1024)
+                        .map(|k| tracer.radiance(&ray, &mut make(stream, k)).x as f64)
+                        .sum::<f64>()
+                        / 1024.0
+                })
+                .collect();
+            let m = means.iter().sum::<f64>() / 32.0;
+            let se = (means.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (31.0 * 32.0)).sqrt();
+            (m, se)
+        };
+        let (m, se) = stream_means(|stream, k| Rng::sobol(17, stream, k));
         assert!(
             (m - expected).abs() < 4.5 * se + 1e-4 * expected,
             "{m} ± {se} vs {expected}"
         );
-        // And the stratification pays: the same number of independent
-        // samples spread more.
-        let indep: Vec<f64> = (0..32)
-            .map(|stream| {
-                (0..1024)
-                    .map(|k| tracer.radiance(&ray, &mut Rng::new(17, stream, k)).x as f64)
-                    .sum::<f64>()
-                    / 1024.0
-            })
-            .collect();
-        let mi = indep.iter().sum::<f64>() / 32.0;
-        let se_indep = (indep.iter().map(|x| (x - mi).powi(2)).sum::<f64>() / (31.0 * 32.0)).sqrt();
+        // The same number of independent samples: also unbiased, but with
+        // more spread; the stratification pays.
+        let (mi, se_indep) = stream_means(|stream, k| Rng::new(17, stream, k));
         assert!(
             (mi - expected).abs() < 4.5 * se_indep + 1e-4 * expected,
             "{mi} ± {se_indep} vs {expected}"
