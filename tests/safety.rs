@@ -212,14 +212,12 @@ fn outputs_never_overwrite_inputs() {
     assert!(!x.exists());
     assert_eq!(std::fs::read(&scene).unwrap(), obj_before);
     assert_eq!(std::fs::read(&mtl).unwrap(), mtl_before);
-    assert!(LightFieldIsWhole(&lfp).check());
+    assert!(is_whole(&lfp));
 }
 
-struct LightFieldIsWhole<'a>(&'a Path);
-impl LightFieldIsWhole<'_> {
-    fn check(&self) -> bool {
-        lightfield::slab::LightField::load(self.0).is_ok()
-    }
+/// Whether a light field loads, every check passed.
+fn is_whole(lf: &Path) -> bool {
+    lightfield::slab::LightField::load(lf).is_ok()
 }
 
 /// Item 3: output problems are found before the work: a missing parent, a
@@ -317,7 +315,7 @@ fn interrupted_runs_leave_nothing_behind() {
         assert_eq!(partials(d), 0, "a temporary was left behind");
         if status.success() {
             // It finished before the signal: the new output is whole.
-            assert!(LightFieldIsWhole(&lfp).check());
+            assert!(is_whole(&lfp));
         } else {
             assert_eq!(status.signal(), Some(signal), "{status:?}");
             assert_eq!(std::fs::read(lfp.join("manifest.json")).unwrap(), old);
