@@ -47,34 +47,14 @@ fn png_size(p: &Path) -> (u32, u32) {
 fn build_and_view_writes_the_light_field_and_the_view() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let out = run(
-        "build_and_view",
-        d,
-        &[
-            &data("cornell-box.obj"),
-            &data("cornell-box.camera.json"),
-            "v.png",
-            "4",
-            "16",
-            "1",
-        ],
-    );
+    let (scene, camera) = (data("cornell-box.obj"), data("cornell-box.camera.json"));
+    let args = [scene.as_str(), camera.as_str(), "v.png", "4", "16", "1"];
+    let out = run("build_and_view", d, &args);
     assert!(out.contains("written"), "{out}");
     assert_eq!(png_size(&d.join("v.png")), (512, 512));
     lightfield::slab::LightField::load(&d.join("v.lf")).unwrap();
-    // A second run replaces its own outputs.
-    run(
-        "build_and_view",
-        d,
-        &[
-            &data("cornell-box.obj"),
-            &data("cornell-box.camera.json"),
-            "v.png",
-            "4",
-            "16",
-            "1",
-        ],
-    );
+    // A second run may replace its own outputs (they are of their kind).
+    run("build_and_view", d, &args);
 }
 
 #[test]

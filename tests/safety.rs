@@ -659,7 +659,7 @@ fn error_messages_say_it_once_and_in_the_files_terms() {
         "--target",
         "0,0,0",
         "-o",
-        "x.png",
+        s(&d.join("x.png")),
     ]));
     assert_eq!(e.matches("No such file").count(), 1, "{e}");
     assert!(!e.contains("os error"), "{e}");
@@ -701,7 +701,7 @@ fn error_messages_say_it_once_and_in_the_files_terms() {
         "--target",
         "0,0,0",
         "-o",
-        "x.png",
+        s(&d.join("x.png")),
         "--exposure",
         "-1",
     ]));
