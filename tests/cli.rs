@@ -46,6 +46,7 @@ fn read_film(path: &Path) -> Film {
     let mut get = |n: &str| match ch.take(n, path).unwrap() {
         ExrChannel::F32(v) => v,
         ExrChannel::F16(v) => v.into_iter().map(|x| x.to_f32()).collect(),
+        ExrChannel::U32(_) => panic!("channel {n} holds integers"),
     };
     let (r, g, b) = (get("R"), get("G"), get("B"));
     let rgb = r
@@ -89,7 +90,9 @@ fn build_info_view_matches_the_path_tracer() {
     assert_eq!(j["uv"], 64);
     assert_eq!(j["slabs"], serde_json::json!(["+z"]));
     assert_eq!(j["samples"], 16 * 16 * 64 * 64);
-    assert_eq!(j["memory_bytes"], 16 * 16 * 64 * 64 * 16);
+    // RGB f32, depth f32, packed surface u32.
+    assert_eq!(j["memory_bytes"], 16 * 16 * 64 * 64 * (12 + 4 + 4));
+    assert_eq!(j["denoise"], "views:2", "denoising is on by default");
     let human = ok(&["info", s(&lfp)]);
     assert!(String::from_utf8_lossy(&human.stdout).contains("st × uv"));
 
@@ -369,7 +372,7 @@ fn damaged_light_fields_are_errors_not_panics() {
     let v = copy("version.lf");
     let text = std::fs::read_to_string(v.join("manifest.json"))
         .unwrap()
-        .replace("\"version\": 2", "\"version\": 99");
+        .replace("\"version\": 3", "\"version\": 99");
     std::fs::write(v.join("manifest.json"), text).unwrap();
     let e = fails(&["info", s(&v)]);
     assert!(e.contains("version 99"), "{e}");

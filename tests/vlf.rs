@@ -48,6 +48,7 @@ fn read_rgb(path: &Path) -> Vec<Vec3> {
     let mut get = |n: &str| match ch.take(n, path).unwrap() {
         ExrChannel::F32(v) => v,
         ExrChannel::F16(v) => v.into_iter().map(|x| x.to_f32()).collect(),
+        ExrChannel::U32(_) => panic!("channel {n} holds integers"),
     };
     let (r, g, b) = (get("R"), get("G"), get("B"));
     r.iter()

@@ -160,12 +160,22 @@ struct BuildArgs {
     /// uv grid resolution N (pixels per side of each st image).
     #[arg(long, default_value_t = 128)]
     uv: u32,
-    /// Paths per sample, from the st node through points jittered over the uv cell.
-    #[arg(long, default_value_t = 8)]
+    /// Paths per sample, from the st node through points jittered over the uv
+    /// cell (denoising across views then averages about 18 samples of every
+    /// diffuse point; docs/benchmarks.md has quality against time).
+    #[arg(long, default_value_t = 4)]
     spp: u32,
     /// Slabs to build: a comma-separated list of +x,-x,+y,-y,+z,-z, or `all`.
     #[arg(long, default_value = "all", value_parser = parse_slabs)]
     slabs: SlabList,
+    /// Denoising once each slab is traced: `views` averages every sample of
+    /// a diffuse (or emitting) surface with the samples of the st images
+    /// within 2 st nodes that see the same surface point (found by its depth,
+    /// confirmed by material, plane and normal), `views:R` within R nodes;
+    /// samples seen through glossy or partly mirror surfaces keep their own
+    /// value. `none` keeps every sample's own path-traced mean.
+    #[arg(long, default_value = "views", value_parser = lf_slab::Denoise::parse)]
+    denoise: lf_slab::Denoise,
     #[command(flatten)]
     trace: TraceArgs,
 }
@@ -334,6 +344,7 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
             ..TraceParams::default()
         },
         slabs: a.slabs.0.clone(),
+        denoise: a.denoise,
     };
     params.validate().map_err(as_flag)?;
     let out = ctx.output(&a.output, lf_slab::LIGHT_FIELD, &[&a.scene])?;
@@ -353,13 +364,25 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
     field
         .save(&out, &a.scene.display().to_string())
         .with_context(|| format!("writing {}", a.output.display()))?;
+    let trace_secs = secs - stats.denoise_seconds;
     ctx.note(format!(
         "built in {:.2} s ({:.2} M paths/s, {:.2} M rays/s) -> {}",
         secs,
-        stats.paths as f64 / secs / 1e6,
-        stats.rays as f64 / secs / 1e6,
+        stats.paths as f64 / trace_secs / 1e6,
+        stats.rays as f64 / trace_secs / 1e6,
         a.output.display()
     ));
+    if params.denoise != lf_slab::Denoise::None {
+        let d = stats.denoise;
+        ctx.note(format!(
+            "denoised ({}) in {:.2} s: {:.1} % of the samples, each over {:.1} views on average; {:.1} % kept (view-dependent or seeing nothing)",
+            params.denoise,
+            stats.denoise_seconds,
+            100.0 * d.filtered as f64 / (d.filtered + d.kept).max(1) as f64,
+            d.mean_views(),
+            100.0 * d.kept as f64 / (d.filtered + d.kept).max(1) as f64,
+        ));
+    }
     Ok(())
 }
 
@@ -375,6 +398,7 @@ fn info_lfz(a: &InfoArgs) -> Result<()> {
     outln!(o, "format        lf-vq version {} (vector-quantised)", i.version);
     outln!(o, "scene         {}", i.scene);
     outln!(o, "st × uv       {}² × {}²", i.st, i.uv);
+    outln!(o, "denoise       {}", i.denoise);
     outln!(o, "slabs         {}", i.slabs.join(" "));
     outln!(o, "tile          {}", i.tile);
     outln!(o, "codebook      {} codewords", i.codebook_size);
@@ -423,6 +447,7 @@ fn info(a: &InfoArgs) -> Result<()> {
         i.seed,
         i.max_depth
     );
+    outln!(o, "denoise       {}", i.denoise);
     outln!(o, "slabs         {}", i.slabs.join(" "));
     outln!(o, "samples       {}", i.samples);
     for (s, b) in i.slabs.iter().zip(&i.slab_file_bytes) {

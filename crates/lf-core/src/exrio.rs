@@ -14,6 +14,8 @@ pub enum ExrChannel {
     F16(Vec<f16>),
     /// Single-precision samples.
     F32(Vec<f32>),
+    /// Unsigned 32-bit integers (identifiers, not radiance).
+    U32(Vec<u32>),
 }
 
 /// The channels of a single-layer EXR image, by name.
@@ -56,6 +58,10 @@ pub fn write_exr_channels(out: &crate::fsio::Output, image: ExrChannels) -> Resu
             ExrChannel::F32(v) => {
                 assert_eq!(v.len(), n, "channel {name} has the wrong length");
                 FlatSamples::F32(v)
+            }
+            ExrChannel::U32(v) => {
+                assert_eq!(v.len(), n, "channel {name} has the wrong length");
+                FlatSamples::U32(v)
             }
         };
         list.push(AnyChannel::new(name.as_str(), samples));
@@ -102,7 +108,7 @@ pub fn decode_exr_channels(bytes: &[u8], path: &Path) -> Result<ExrChannels, Cor
         let data = match ch.sample_data {
             FlatSamples::F16(v) => ExrChannel::F16(v),
             FlatSamples::F32(v) => ExrChannel::F32(v),
-            FlatSamples::U32(_) => return Err(err(format!("channel `{}` holds integers, not floats", ch.name))),
+            FlatSamples::U32(v) => ExrChannel::U32(v),
         };
         channels.push((ch.name.to_string(), data));
     }

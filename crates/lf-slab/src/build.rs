@@ -4,8 +4,22 @@ use lf_scene::Scene;
 use lf_trace::{PathStats, PathTracer, TraceParams};
 use rayon::prelude::*;
 
+use crate::denoise::{denoise_slab, Denoise, DenoiseStats, DENOISE_BYTES_PER_SAMPLE};
 use crate::geometry::{padded_box, SlabGeometry, SlabId};
 use crate::{LightField, LightSlab, SlabError};
+
+/// What building a light field did: path-tracer counts and denoising.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BuildStats {
+    /// Paths traced.
+    pub paths: u64,
+    /// Rays traced (path segments, shadow rays, depth rays).
+    pub rays: u64,
+    /// What denoising did (all zero for [`Denoise::None`]).
+    pub denoise: DenoiseStats,
+    /// Wall time spent denoising, in seconds.
+    pub denoise_seconds: f64,
+}
 
 /// Largest accepted st resolution M.
 pub const MAX_ST: u32 = 256;
@@ -15,8 +29,9 @@ pub const MAX_UV: u32 = 4096;
 pub const MAX_SPP: u32 = 65_536;
 /// Largest accepted path depth.
 pub const MAX_DEPTH: u32 = 1024;
-/// Bytes of memory per stored sample (RGB f32 + depth f32).
-pub const BYTES_PER_SAMPLE: u64 = 16;
+/// Bytes of memory per stored sample (RGB f32 + depth f32 + packed
+/// surface u32).
+pub const BYTES_PER_SAMPLE: u64 = 20;
 
 /// Parameters of a light field: grid resolutions, sampling, and which slabs.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,6 +48,8 @@ pub struct SlabParams {
     pub trace: TraceParams,
     /// Slabs to build.
     pub slabs: Vec<SlabId>,
+    /// What is done with the samples once a slab is traced.
+    pub denoise: Denoise,
 }
 
 impl Default for SlabParams {
@@ -40,10 +57,11 @@ impl Default for SlabParams {
         SlabParams {
             st: 16,
             uv: 128,
-            spp: 8,
+            spp: 4,
             seed: 0,
             trace: TraceParams::default(),
             slabs: SlabId::ALL.to_vec(),
+            denoise: Denoise::default(),
         }
     }
 }
@@ -66,6 +84,7 @@ impl SlabParams {
         range_check("uv", self.uv, 1, MAX_UV)?;
         range_check("spp", self.spp, 1, MAX_SPP)?;
         range_check("max_depth", self.trace.max_depth, 0, MAX_DEPTH)?;
+        self.denoise.validate()?;
         if self.slabs.is_empty() {
             return Err(SlabError::Param {
                 name: "slabs",
@@ -84,10 +103,54 @@ impl SlabParams {
     pub fn memory_bytes(&self) -> u64 {
         self.samples_per_slab() * self.slabs.len() as u64 * BYTES_PER_SAMPLE
     }
+
+    /// Memory building it needs at most: the light field, and one slab's
+    /// surface features and denoising work space.
+    pub fn build_memory_bytes(&self) -> u64 {
+        // The normals and keys of the slab being built (16 bytes), and the
+        // denoiser's work space.
+        let work = match self.denoise {
+            Denoise::None => 16,
+            Denoise::Views { .. } => 16 + DENOISE_BYTES_PER_SAMPLE,
+        };
+        self.memory_bytes() + self.samples_per_slab() * work
+    }
 }
 
 /// Most mirror reflections followed by [`unfolded_depth`].
 pub const MAX_UNFOLDED_MIRRORS: u32 = 8;
+
+/// What a sample's line sees, for depth correction and denoising: the
+/// depth (see [`unfolded_depth`]), the normal of the surface found there
+/// (turned towards the line that reaches it), and a key that says which
+/// samples may share their radiance. Key 0: the radiance depends on the
+/// direction of view (a glossy or partly mirror surface, an escaped line,
+/// more mirrors than [`MAX_UNFOLDED_MIRRORS`]), so the sample keeps its own.
+/// Otherwise the surface and every mirror on the way are of the kinds whose
+/// radiance is the same from every direction that reaches the same point
+/// (diffuse or emitting surfaces without a mirror part, seen directly or
+/// through perfect mirrors without a diffuse part), and the key names the
+/// chain of materials, so that two samples with the same key that see the
+/// same point see the same radiance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleSurface {
+    /// Distance along the line to the (unfolded) surface; infinite for none.
+    pub depth: f32,
+    /// Unit normal of the surface, facing the ray that meets it (zero where
+    /// `depth` is infinite).
+    pub normal: glam::Vec3,
+    /// 0, or the chain of materials (mirrors, then the surface) as a hash.
+    pub key: u32,
+}
+
+impl SampleSurface {
+    /// The surface of a line that meets nothing.
+    pub const NONE: SampleSurface = SampleSurface {
+        depth: f32::INFINITY,
+        normal: glam::Vec3::ZERO,
+        key: 0,
+    };
+}
 
 /// The depth stored with a sample: the distance along `ray` to the first
 /// surface, where a surface that is mostly mirror (Ks above Kd, not
@@ -97,26 +160,47 @@ pub const MAX_UNFOLDED_MIRRORS: u32 = 8;
 /// mirror, so this is the depth at which depth correction must look for
 /// it; for diffuse surfaces it is the plain distance. Infinite where the
 /// ray escapes.
-pub fn unfolded_depth(scene: &Scene, mut ray: lf_core::Ray) -> f32 {
+pub fn unfolded_depth(scene: &Scene, ray: lf_core::Ray) -> f32 {
+    unfolded_surface(scene, ray).depth
+}
+
+/// The surface a sample's line sees, unfolded through mirrors as
+/// [`unfolded_depth`] does, with its normal and denoising key
+/// ([`SampleSurface`]).
+pub fn unfolded_surface(scene: &Scene, mut ray: lf_core::Ray) -> SampleSurface {
     let mut total = 0.0;
+    // FNV-1a over the material ids of the chain.
+    let mut hash: u32 = 0x811c_9dc5;
+    let mut shareable = true;
     for _ in 0..=MAX_UNFOLDED_MIRRORS {
         let Some(h) = scene.intersect(&ray, f32::INFINITY) else {
-            return f32::INFINITY;
+            return SampleSurface::NONE;
         };
         total += h.t;
         let m = scene.material_of(&h);
-        if m.ks.max_element() <= m.kd.max_element() || m.ke != glam::Vec3::ZERO {
-            return total;
-        }
+        hash = (hash ^ h.material).wrapping_mul(0x0100_0193);
         let ns = if ray.dir.dot(h.normal) < 0.0 {
             h.normal
         } else {
             -h.normal
         };
+        if m.ks.max_element() <= m.kd.max_element() || m.ke != glam::Vec3::ZERO {
+            shareable &= m.ks == glam::Vec3::ZERO;
+            return SampleSurface {
+                depth: total,
+                normal: ns,
+                key: if shareable { hash | 1 } else { 0 },
+            };
+        }
+        shareable &= m.kd == glam::Vec3::ZERO;
         let dir = ray.dir - 2.0 * ray.dir.dot(ns) * ns;
         ray = lf_core::Ray::new(h.point + ns * scene.epsilon(), dir);
     }
-    total
+    SampleSurface {
+        depth: total,
+        normal: glam::Vec3::ZERO,
+        key: 0,
+    }
 }
 
 /// What fills the samples of a light field: the radiance along one ray of
@@ -127,9 +211,10 @@ pub trait SampleEstimator: Sync {
     /// Radiance along `ray`, with `rng` the sample's path's own random
     /// stream (already advanced past the uv jitter); counts go to `stats`.
     fn radiance(&self, ray: &lf_core::Ray, rng: &mut Rng, stats: &mut PathStats) -> lf_core::Rgb;
-    /// Distance along the sample's line (through its st node and uv node) to
-    /// the surface it sees; infinite where none.
-    fn depth(&self, line: &lf_core::Ray, stats: &mut PathStats) -> f32;
+    /// What the sample's line (through its st node and uv node) sees: the
+    /// distance to the surface (infinite where none), and its normal and
+    /// key for denoising ([`SampleSurface`]; key 0 where unknown).
+    fn surface(&self, line: &lf_core::Ray, stats: &mut PathStats) -> SampleSurface;
 }
 
 /// The path tracer as a [`SampleEstimator`]: unbiased radiance, and the
@@ -143,9 +228,9 @@ impl SampleEstimator for Traced<'_> {
     fn radiance(&self, ray: &lf_core::Ray, rng: &mut Rng, stats: &mut PathStats) -> lf_core::Rgb {
         self.tracer.trace(ray, rng, stats).0
     }
-    fn depth(&self, line: &lf_core::Ray, stats: &mut PathStats) -> f32 {
+    fn surface(&self, line: &lf_core::Ray, stats: &mut PathStats) -> SampleSurface {
         stats.rays += 1;
-        unfolded_depth(self.scene, *line)
+        unfolded_surface(self.scene, *line)
     }
 }
 
@@ -161,10 +246,14 @@ impl SampleEstimator for Looked<'_> {
             .radiance(ray, self.filter)
             .map_or(lf_core::Rgb::ZERO, |s| s.radiance)
     }
-    fn depth(&self, line: &lf_core::Ray, _: &mut PathStats) -> f32 {
-        self.field
-            .radiance(line, lf_core::Filter::Nearest)
-            .map_or(f32::INFINITY, |s| s.depth)
+    fn surface(&self, line: &lf_core::Ray, _: &mut PathStats) -> SampleSurface {
+        SampleSurface {
+            depth: self
+                .field
+                .radiance(line, lf_core::Filter::Nearest)
+                .map_or(f32::INFINITY, |s| s.depth),
+            ..SampleSurface::NONE
+        }
     }
 }
 
@@ -186,32 +275,37 @@ pub fn fill_light_field(
     params: &SlabParams,
     estimator: &dyn SampleEstimator,
     progress: &dyn Progress,
-) -> Result<(LightField, PathStats), SlabError> {
+) -> Result<(LightField, BuildStats), SlabError> {
     params.validate()?;
-    lf_core::check_memory(params.memory_bytes(), "this light field")?;
+    lf_core::check_memory(params.build_memory_bytes(), "this light field")?;
     let bounds = padded_box(bounds);
     let (m, n) = (params.st, params.uv);
     let per_image = (n as usize) * (n as usize);
     progress.start("slabs", params.slabs.len() as u64 * (m as u64).pow(2));
     let mut slabs = Vec::new();
-    let mut total = PathStats::default();
+    let mut total = BuildStats::default();
     for &id in &params.slabs {
         let g = SlabGeometry::new(id, bounds, m, n);
         let count = g.sample_count();
         let mut rgb = vec![[0.0f32; 3]; count];
         let mut depth = vec![0.0f32; count];
+        // The surface features of the slab being built (for denoising).
+        let mut normal = vec![glam::Vec3::ZERO; count];
+        let mut key = vec![0u32; count];
         let slab_base = id.index() as u64 * params.samples_per_slab();
         let stats: Vec<PathStats> = rgb
             .par_chunks_mut(per_image)
             .zip(depth.par_chunks_mut(per_image))
+            .zip(normal.par_chunks_mut(per_image).zip(key.par_chunks_mut(per_image)))
             .enumerate()
-            .map(|(img, (rgb, depth))| {
+            .map(|(img, ((rgb, depth), (normal, key)))| {
                 let (i, j) = ((img % m as usize) as f32, (img / m as usize) as f32);
                 let mut stats = PathStats::default();
                 for l in 0..n {
                     for k in 0..n {
                         let local = (l * n + k) as usize;
                         let sample = slab_base + (img * per_image + local) as u64;
+                        let surface = estimator.surface(&g.line(i, j, k as f32, l as f32), &mut stats);
                         let mut sum = lf_core::Rgb::ZERO;
                         for p in 0..params.spp {
                             let mut rng = Rng::sobol(params.seed, sample, p as u64);
@@ -221,7 +315,9 @@ pub fn fill_light_field(
                             sum += estimator.radiance(&ray, &mut rng, &mut stats);
                         }
                         rgb[local] = (sum / params.spp as f32).to_array().map(crate::io::to_half_precision);
-                        depth[local] = estimator.depth(&g.line(i, j, k as f32, l as f32), &mut stats);
+                        depth[local] = surface.depth;
+                        normal[local] = surface.normal;
+                        key[local] = surface.key;
                     }
                 }
                 progress.advance(1);
@@ -232,10 +328,29 @@ pub fn fill_light_field(
             total.paths += s.paths;
             total.rays += s.rays;
         }
+        if let Denoise::Views { radius } = params.denoise {
+            let start = std::time::Instant::now();
+            let (filtered, ds) = denoise_slab(&g, &rgb, &depth, &normal, &key, radius);
+            rgb = filtered;
+            total.denoise.add(&ds);
+            total.denoise_seconds += start.elapsed().as_secs_f64();
+        }
+        // Packed surfaces, where the estimator knows any (the path tracer
+        // does; a lookup in another field does not).
+        let surface = if key.iter().all(|&k| k == 0) {
+            Vec::new()
+        } else {
+            normal
+                .iter()
+                .zip(&key)
+                .map(|(&n, &k)| crate::pack_surface(k, n))
+                .collect()
+        };
         slabs.push(LightSlab {
             geometry: g,
             rgb,
             depth,
+            surface,
         });
     }
     progress.finish();
@@ -256,7 +371,7 @@ pub fn build_light_field(
     scene: &Scene,
     params: &SlabParams,
     progress: &dyn Progress,
-) -> Result<(LightField, PathStats), SlabError> {
+) -> Result<(LightField, BuildStats), SlabError> {
     let traced = Traced {
         scene,
         tracer: PathTracer::new(scene, params.trace),
@@ -276,5 +391,9 @@ pub fn sample_light_field(
     params: &SlabParams,
     progress: &dyn Progress,
 ) -> Result<LightField, SlabError> {
-    Ok(fill_light_field(bounds, params, &Looked { field, filter }, progress)?.0)
+    let params = SlabParams {
+        denoise: Denoise::None,
+        ..params.clone()
+    };
+    Ok(fill_light_field(bounds, &params, &Looked { field, filter }, progress)?.0)
 }

@@ -7,14 +7,15 @@ use lf_scene::Bounds;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{SlabGeometry, SlabId};
-use crate::{LightField, LightSlab, SlabError, SlabParams, SlabSamples};
+use crate::{Denoise, LightField, LightSlab, SlabError, SlabParams, SlabSamples};
 use lf_trace::TraceParams;
 
 /// The `format` field of every manifest.
 pub const FORMAT_NAME: &str = "lf-slabs";
-/// The version this code writes. Version 1 (the same manifest without
-/// `crc32`) is still read.
-pub const FORMAT_VERSION: u32 = 2;
+/// The version this code writes: version 2 with the optional `denoise`
+/// field and the optional `S` (packed surface) channel of the slab images.
+/// Versions 2 (without those) and 1 (also without `crc32`) are still read.
+pub const FORMAT_VERSION: u32 = 3;
 /// Name of the manifest inside a light-field directory.
 pub const MANIFEST: &str = "manifest.json";
 const MAX_MANIFEST_BYTES: u64 = 1 << 20;
@@ -91,6 +92,10 @@ pub struct Manifest {
     pub box_max: [f32; 3],
     /// The slabs present.
     pub slabs: Vec<SlabEntry>,
+    /// How the samples were denoised after tracing ([`Denoise`] in its
+    /// command-line form, `views:R`); absent for none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub denoise: Option<String>,
     /// CRC-32 (IEEE) of the manifest's compact JSON with this field set to
     /// 0 (version 2 on; absent in version 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -125,6 +130,8 @@ pub struct LightFieldInfo {
     pub seed: u64,
     /// Path depth.
     pub max_depth: u32,
+    /// How the samples were denoised (`none`, `views:R`).
+    pub denoise: String,
     /// Slabs present.
     pub slabs: Vec<String>,
     /// Samples (discrete rays) in total.
@@ -183,6 +190,7 @@ impl LightField {
                 let mut gch = vec![f16::ZERO; side * side];
                 let mut b = vec![f16::ZERO; side * side];
                 let mut z = vec![0.0f32; if slab.has_depth() { side * side } else { 0 }];
+                let mut surf = vec![0u32; if slab.surface.is_empty() { 0 } else { side * side }];
                 for j in 0..m {
                     for i in 0..m {
                         for l in 0..n {
@@ -197,6 +205,9 @@ impl LightField {
                                 b[dst] = f16::from_f32(c[2]);
                                 if let Some(d) = slab.depth.get(src) {
                                     z[dst] = *d;
+                                }
+                                if let Some(x) = slab.surface.get(src) {
+                                    surf[dst] = *x;
                                 }
                             }
                         }
@@ -216,6 +227,7 @@ impl LightField {
                         ]
                         .into_iter()
                         .chain((!z.is_empty()).then(|| ("Z".into(), ExrChannel::F32(z))))
+                        .chain((!surf.is_empty()).then(|| ("S".into(), ExrChannel::U32(surf))))
                         .collect(),
                     },
                 )?;
@@ -251,6 +263,7 @@ impl LightField {
                 box_min: self.bounds.min.to_array(),
                 box_max: self.bounds.max.to_array(),
                 slabs: entries,
+                denoise: (self.params.denoise != Denoise::None).then(|| self.params.denoise.to_string()),
                 crc32: None,
             };
             manifest.crc32 = Some(manifest.checksum());
@@ -297,20 +310,26 @@ impl LightField {
         match (manifest.version, manifest.crc32) {
             (1, None) => {}
             (1, Some(_)) => return Err(corrupt(&mpath, "field `crc32`: not part of format version 1")),
-            (FORMAT_VERSION, None) => return Err(corrupt(&mpath, "field `crc32` is missing")),
-            (FORMAT_VERSION, Some(c)) if c != manifest.checksum() => {
+            (2 | FORMAT_VERSION, None) => return Err(corrupt(&mpath, "field `crc32` is missing")),
+            (2 | FORMAT_VERSION, Some(c)) if c != manifest.checksum() => {
                 return Err(corrupt(
                     &mpath,
                     "the manifest fails its checksum (field `crc32`): it was altered or damaged",
                 ))
             }
-            (FORMAT_VERSION, Some(_)) => {}
+            (2 | FORMAT_VERSION, Some(_)) => {}
             (v, _) => {
                 return Err(corrupt(
                     &mpath,
-                    format!("format version {v} is not supported (this build reads versions 1 and {FORMAT_VERSION})"),
+                    format!("format version {v} is not supported (this build reads versions 1 to {FORMAT_VERSION})"),
                 ))
             }
+        }
+        if manifest.version < 3 && manifest.denoise.is_some() {
+            return Err(corrupt(
+                &mpath,
+                format!("field `denoise`: not part of format version {}", manifest.version),
+            ));
         }
         let field = |e: SlabError| match e {
             SlabError::Param { name, message } => corrupt(&mpath, format!("field `{name}`: {message}")),
@@ -318,7 +337,7 @@ impl LightField {
         };
         manifest
             .params()
-            .map_err(|e| corrupt(&mpath, format!("field `slabs`: {e}")))?
+            .map_err(|e| corrupt(&mpath, e))?
             .validate()
             .map_err(field)?;
         let (lo, hi) = (Vec3::from_array(manifest.box_min), Vec3::from_array(manifest.box_max));
@@ -420,6 +439,7 @@ impl LightField {
             spp: m.spp,
             seed: m.seed,
             max_depth: m.max_depth,
+            denoise: params.denoise.to_string(),
             slabs: m.slabs.iter().map(|e| e.id.clone()).collect(),
             samples,
             total_file_bytes: slab_file_bytes.iter().sum::<u64>() + manifest_bytes,
@@ -521,6 +541,9 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
     // Depth is optional: a slab without it supports every filter but depth
     // correction.
     let has_depth = has("Z");
+    // So are the packed surfaces (`S`, unsigned integers) that gate the
+    // blend at edges.
+    let has_surface = has("S");
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -529,9 +552,19 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
         .required("G")
         .required("B")
         .optional("Z", f32::INFINITY)
+        .optional("S", 0u32)
         .collect_pixels(
-            move |_, _| (vec![[0.0f32; 3]; g.sample_count()], vec![0.0f32; g.sample_count()]),
-            move |(rgb, depth): &mut (Vec<[f32; 3]>, Vec<f32>), pos, (r, gr, b, z): (f32, f32, f32, f32)| {
+            move |_, _| {
+                let count = g.sample_count();
+                (
+                    vec![[0.0f32; 3]; count],
+                    vec![0.0f32; count],
+                    vec![0u32; if has_surface { count } else { 0 }],
+                )
+            },
+            move |(rgb, depth, surface): &mut (Vec<[f32; 3]>, Vec<f32>, Vec<u32>),
+                  pos,
+                  (r, gr, b, z, id): (f32, f32, f32, f32, u32)| {
                 // Inverse of the mosaic layout of docs/FORMAT.md.
                 let (x, y) = (pos.x(), pos.y());
                 let (i, k) = (x / n, x % n);
@@ -539,13 +572,16 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
                 let dst = g.index(i as u32, j as u32, k as u32, l as u32);
                 rgb[dst] = [r, gr, b].map(to_half_precision);
                 depth[dst] = z;
+                if let Some(x) = surface.get_mut(dst) {
+                    *x = id;
+                }
             },
         )
         .first_valid_layer()
         .all_attributes()
         .from_file(file)
         .map_err(|e| corrupt(file, format!("not a readable EXR image ({e})")))?;
-    let (rgb, mut depth) = image.layer_data.channel_data.pixels;
+    let (rgb, mut depth, surface) = image.layer_data.channel_data.pixels;
     if let Some(c) = rgb.iter().flatten().find(|c| !(c.is_finite() && **c >= 0.0)) {
         return Err(corrupt(file, format!("holds radiance {c}: radiance is finite and ≥ 0")));
     }
@@ -558,6 +594,7 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
         geometry: g,
         rgb,
         depth,
+        surface,
     })
 }
 
@@ -574,15 +611,19 @@ impl Manifest {
     pub fn params(&self) -> Result<SlabParams, String> {
         let mut slabs = Vec::new();
         for e in &self.slabs {
-            let id = SlabId::parse(&e.id).ok_or_else(|| format!("unknown slab id `{}`", e.id))?;
+            let id = SlabId::parse(&e.id).ok_or_else(|| format!("field `slabs`: unknown slab id `{}`", e.id))?;
             if slabs.contains(&id) {
-                return Err(format!("slab {} listed twice", e.id));
+                return Err(format!("field `slabs`: slab {} listed twice", e.id));
             }
             slabs.push(id);
         }
         if slabs.windows(2).any(|w| w[0].index() > w[1].index()) {
-            return Err("slabs are not in +x,-x,+y,-y,+z,-z order".into());
+            return Err("field `slabs`: slabs are not in +x,-x,+y,-y,+z,-z order".into());
         }
+        let denoise = match &self.denoise {
+            None => Denoise::None,
+            Some(d) => Denoise::parse(d).map_err(|e| format!("field `denoise`: {e}"))?,
+        };
         Ok(SlabParams {
             st: self.st,
             uv: self.uv,
@@ -593,6 +634,7 @@ impl Manifest {
                 rr_depth: self.rr_depth,
             },
             slabs,
+            denoise,
         })
     }
 }
@@ -647,8 +689,55 @@ mod tests {
             built.slabs[0].depth.iter().any(|d| d.is_finite()) && built.slabs[0].depth.iter().any(|d| d.is_infinite())
         );
         assert!(built.slabs[0].rgb.iter().any(|c| c[0] > 0.0));
+        assert!(built.slabs[0].surface.iter().any(|&x| x != 0), "surfaces are kept");
         let info = LightField::info(&path).unwrap();
         assert_eq!(info.samples, 2 * 9 * 25);
         assert_eq!(info.scene, "quads");
+    }
+
+    #[test]
+    fn version_2_manifests_are_read_and_cannot_claim_denoising() {
+        let scene = Scene::from_triangles(
+            vec![[
+                Vec3::new(-1.0, -1.0, 0.0),
+                Vec3::new(1.0, -1.0, 0.0),
+                Vec3::new(0.0, 1.0, 0.0),
+            ]],
+            vec![0],
+            vec![Material::default()],
+        )
+        .unwrap();
+        let params = SlabParams {
+            st: 2,
+            uv: 4,
+            spp: 1,
+            slabs: vec![SlabId::ALL[4]],
+            ..SlabParams::default()
+        };
+        let (built, _) = crate::build_light_field(&scene, &params, &NoProgress).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.lf");
+        built
+            .save(&lf_core::fsio::Output::new(&path, LIGHT_FIELD).unwrap(), "t")
+            .unwrap();
+        let rewrite = |edit: &dyn Fn(&mut Manifest)| {
+            let mut m: Manifest = serde_json::from_slice(&std::fs::read(path.join(MANIFEST)).unwrap()).unwrap();
+            edit(&mut m);
+            m.crc32 = Some(m.checksum());
+            std::fs::write(path.join(MANIFEST), serde_json::to_string_pretty(&m).unwrap()).unwrap();
+        };
+        assert_eq!(LightField::read_manifest(&path).unwrap().version, 3);
+        assert_eq!(LightField::load(&path).unwrap().params.denoise, Denoise::default());
+        rewrite(&|m| m.version = 2);
+        let e = LightField::load(&path).unwrap_err().to_string();
+        assert!(e.contains("`denoise`") && e.contains("version 2"), "{e}");
+        rewrite(&|m| m.denoise = None);
+        assert_eq!(LightField::load(&path).unwrap().params.denoise, Denoise::None);
+        rewrite(&|m| {
+            m.version = 3;
+            m.denoise = Some("views:99".into());
+        });
+        let e = LightField::load(&path).unwrap_err().to_string();
+        assert!(e.contains("field `denoise`"), "{e}");
     }
 }

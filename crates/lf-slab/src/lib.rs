@@ -34,13 +34,19 @@
 #![warn(missing_docs)]
 
 mod build;
+mod denoise;
 mod geometry;
 mod io;
 mod slab;
 
 pub use build::{
-    build_light_field, fill_light_field, sample_light_field, unfolded_depth, SampleEstimator, SlabParams,
-    BYTES_PER_SAMPLE, MAX_DEPTH, MAX_SPP, MAX_ST, MAX_UNFOLDED_MIRRORS, MAX_UV,
+    build_light_field, fill_light_field, sample_light_field, unfolded_depth, unfolded_surface, BuildStats,
+    SampleEstimator, SampleSurface, SlabParams, BYTES_PER_SAMPLE, MAX_DEPTH, MAX_SPP, MAX_ST, MAX_UNFOLDED_MIRRORS,
+    MAX_UV,
+};
+pub use denoise::{
+    denoise_slab, Denoise, DenoiseStats, DEFAULT_DENOISE_RADIUS, DENOISE_BYTES_PER_SAMPLE, DENOISE_NORMAL_COS,
+    MAX_DENOISE_RADIUS,
 };
 pub use geometry::{
     padded_box, GridCoords, SlabGeometry, SlabId, BLEND_SLOPE, BOX_PADDING, DEPTH_TOLERANCE, ST_DISTANCE,
@@ -49,7 +55,10 @@ pub use io::{
     slab_file, to_half_precision, LightFieldInfo, Manifest, SlabEntry, FORMAT_NAME, FORMAT_VERSION, LIGHT_FIELD,
     MANIFEST,
 };
-pub use slab::{blend_aperture, blend_radiance, LightField, LightSlab, SlabRay, SlabSamples};
+pub use slab::{
+    blend_aperture, blend_radiance, pack_surface, surfaces_agree, LightField, LightSlab, SlabRay, SlabSamples,
+    SURFACE_NORMAL_STEPS,
+};
 
 use std::path::PathBuf;
 

@@ -19,6 +19,64 @@ pub struct LightSlab {
     pub rgb: Vec<[f32; 3]>,
     /// Depth per sample, same order; empty where the light field has none.
     pub depth: Vec<f32>,
+    /// The surface each sample's line sees ([`pack_surface`]), same order;
+    /// empty where the light field has none.
+    pub surface: Vec<u32>,
+}
+
+/// Largest difference, per octahedral coordinate (of 255 steps over
+/// [−1, 1]), between the normals of two samples that see the same surface
+/// in [`surfaces_agree`] (about 10° on a face).
+pub const SURFACE_NORMAL_STEPS: i32 = 7;
+
+/// The unit normal of a packed surface ([`pack_surface`]), `None` for 0.
+#[inline(always)]
+pub fn surface_normal(id: u32) -> Option<Vec3> {
+    if id == 0 {
+        return None;
+    }
+    let d = |v: u32| (v & 0xff) as f32 / 127.5 - 1.0;
+    let (x, y) = (d(id >> 8), d(id));
+    let z = 1.0 - x.abs() - y.abs();
+    let (x, y) = if z < 0.0 {
+        ((1.0 - y.abs()) * x.signum(), (1.0 - x.abs()) * y.signum())
+    } else {
+        (x, y)
+    };
+    Some(Vec3::new(x, y, z).normalize())
+}
+
+/// A sample's surface as one word for reconstruction: 16 bits from its
+/// denoising key ([`crate::SampleSurface`]) and its normal in octahedral
+/// coordinates, 8 bits each. 0 where nothing is known (a view-dependent
+/// surface, or nothing seen).
+pub fn pack_surface(key: u32, normal: Vec3) -> u32 {
+    if key == 0 || !normal.is_finite() || normal == Vec3::ZERO {
+        return 0;
+    }
+    let n = normal / normal.abs().element_sum();
+    let (mut x, mut y) = (n.x, n.y);
+    if n.z < 0.0 {
+        (x, y) = ((1.0 - y.abs()) * x.signum(), (1.0 - x.abs()) * y.signum());
+    }
+    let q = |v: f32| (((v + 1.0) * 127.5).round() as u32).min(255);
+    let k16 = ((key ^ (key >> 16)) & 0xffff).max(1);
+    (k16 << 16) | (q(x) << 8) | q(y)
+}
+
+/// Whether two packed surfaces ([`pack_surface`]) may be blended: either is
+/// unknown, or they have the same key and normals within
+/// [`SURFACE_NORMAL_STEPS`].
+#[inline(always)]
+pub fn surfaces_agree(a: u32, b: u32) -> bool {
+    if a == b || a == 0 || b == 0 {
+        return true;
+    }
+    let near = |s: u32| {
+        let (x, y) = (((a >> s) & 0xff) as i32, ((b >> s) & 0xff) as i32);
+        (x - y).abs() <= SURFACE_NORMAL_STEPS
+    };
+    (a >> 16) == (b >> 16) && near(8) && near(0)
 }
 
 /// Base index and fraction for linear interpolation at continuous grid
@@ -183,6 +241,18 @@ pub trait SlabSamples: Sync {
             self.depth_at(i, j, k1, l1),
         ]
     }
+    /// Whether per-sample surfaces ([`pack_surface`]) are present.
+    fn has_surface(&self) -> bool {
+        false
+    }
+
+    /// Packed surfaces of the same 2×2 block as [`SlabSamples::rgb_block`]
+    /// (0, unknown, where the slab has none).
+    #[inline(always)]
+    fn surface_block(&self, _i: u32, _j: u32, _k: u32, _l: u32) -> [u32; 4] {
+        [0; 4]
+    }
+
     /// Whether the line with these coordinates lies inside both rectangles.
     #[inline]
     fn contains(&self, c: &GridCoords) -> bool {
@@ -277,9 +347,17 @@ pub trait SlabSamples: Sync {
         let p = surface.map(|t| loc.o + loc.dir * t);
         let (i0, fs) = lerp_index(c.s, g.m);
         let (j0, ft) = lerp_index(c.t, g.m);
-        let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
-        let (mut all, mut all_w) = (Rgb::ZERO, 0.0f32);
         let inv_tau = 1.0 / loc.tau;
+        let (mut all, mut all_w) = (Rgb::ZERO, 0.0f32);
+        // The 16 candidates: weight (st × uv × depth agreement), radiance,
+        // surface.
+        let mut cw = [0.0f32; 16];
+        let mut crgb = [Rgb::ZERO; 16];
+        let mut cid = [0u32; 16];
+        let mut count = 0;
+        let mut mixed = false;
+        let surfaces = self.has_surface();
+        let normal_local = |id: u32| surface_normal(id).map(|n| Vec3::new(n.dot(g.e1), n.dot(g.e2), n.dot(g.normal)));
         for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
             for (di, wi) in [(0, 1.0 - fs), (1, fs)] {
                 let w_st = wi * wj;
@@ -299,6 +377,11 @@ pub trait SlabSamples: Sync {
                 let (l0, fv) = lerp_index(uv.y, g.n);
                 let rgb = self.rgb_block(i, j, k0, l0);
                 let depth = self.depth_block(i, j, k0, l0);
+                let ids = if surfaces {
+                    self.surface_block(i, j, k0, l0)
+                } else {
+                    [0; 4]
+                };
                 let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
                 for q in 0..4 {
                     let w = w_st * wq[q];
@@ -308,6 +391,25 @@ pub trait SlabSamples: Sync {
                     let radiance = rgb[q];
                     all += w * radiance;
                     let d = depth[q];
+                    // Where the sample's surface is known, the depth its
+                    // line would have on the plane through P with that
+                    // normal (exact at grazing angles); else the distance
+                    // to P itself.
+                    let expected = match (p, normal_local(ids[q])) {
+                        (Some(p), Some(nl)) => {
+                            let node = if q & 1 == 0 { k0 } else { (k0 + 1).min(g.n - 1) };
+                            let nodel = if q & 2 == 0 { l0 } else { (l0 + 1).min(g.n - 1) };
+                            let s3 = st.extend(loc.d);
+                            let dir = (loc.uv_local(node, nodel).extend(0.0) - s3).normalize();
+                            let den = dir.dot(nl);
+                            if den.abs() > 1e-3 {
+                                (p - s3).dot(nl) / den
+                            } else {
+                                expected
+                            }
+                        }
+                        _ => expected,
+                    };
                     let sees_p = if expected.is_finite() {
                         let x = (d - expected) * inv_tau;
                         (1.0 - x * x).max(0.0)
@@ -317,13 +419,45 @@ pub trait SlabSamples: Sync {
                         0.0
                     };
                     if sees_p > 0.0 {
-                        agree += (w * sees_p) * radiance;
-                        agree_w += w * sees_p;
+                        cw[count] = w * sees_p;
+                        crgb[count] = radiance;
+                        cid[count] = ids[q];
+                        mixed |= cid[count] != cid[0];
+                        count += 1;
                     }
                 }
             }
         }
         let depth = surface.unwrap_or(f32::INFINITY);
+        // Where the agreeing samples see more than one surface (an emitter
+        // in its ceiling, the two faces of a box's edge, an albedo edge),
+        // the surface with the most weight is the one the ray sees, and only
+        // its samples are blended: so such edges neither bleed nor blur.
+        let winner = if mixed {
+            let mut best = (0.0f32, 0u32);
+            for a in 0..count {
+                if cid[a] == 0 {
+                    continue;
+                }
+                let support: f32 = (0..count)
+                    .filter(|&b| surfaces_agree(cid[a], cid[b]))
+                    .map(|b| cw[b])
+                    .sum();
+                if support > best.0 {
+                    best = (support, cid[a]);
+                }
+            }
+            best.1
+        } else {
+            0
+        };
+        let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
+        for a in 0..count {
+            if surfaces_agree(winner, cid[a]) {
+                agree += cw[a] * crgb[a];
+                agree_w += cw[a];
+            }
+        }
         if agree_w > 0.0 {
             (agree / agree_w, depth)
         } else if all_w > 0.0 {
@@ -544,6 +678,17 @@ impl SlabSamples for LightSlab {
         self.block(i, j, k, l).map(|x| self.depth[x])
     }
     #[inline(always)]
+    fn has_surface(&self) -> bool {
+        !self.surface.is_empty()
+    }
+    #[inline(always)]
+    fn surface_block(&self, i: u32, j: u32, k: u32, l: u32) -> [u32; 4] {
+        if self.surface.is_empty() {
+            return [0; 4];
+        }
+        self.block(i, j, k, l).map(|x| self.surface[x])
+    }
+    #[inline(always)]
     fn geometry(&self) -> &SlabGeometry {
         &self.geometry
     }
@@ -608,7 +753,7 @@ impl LightField {
     pub fn memory_bytes(&self) -> u64 {
         self.slabs
             .iter()
-            .map(|s| (s.rgb.len() * 12 + s.depth.len() * 4) as u64)
+            .map(|s| (s.rgb.len() * 12 + s.depth.len() * 4 + s.surface.len() * 4) as u64)
             .sum()
     }
 }
@@ -758,6 +903,7 @@ mod tests {
             geometry: g,
             rgb,
             depth,
+            surface: Vec::new(),
         }
     }
 

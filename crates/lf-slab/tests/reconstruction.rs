@@ -214,9 +214,25 @@ fn an_aperture_blurs_what_is_off_the_focal_plane_and_keeps_the_focal_plane_sharp
     checker(far_z, (0.0, 0.84), (-0.84, 0.84), square, &mut tris, &mut ids);
     let lf = build(&scene(tris, ids), 16, 96);
     let eye = [0.0, 0.0, 2.5];
-    let pin = view(&lf, &camera(eye, 24.0, 64, None, None), Filter::DepthCorrected);
+    // The contrast of the exact image of the two checkers (each pixel the
+    // colour where its centre ray meets its plane) is the reference.
+    let pin_cam = camera(eye, 24.0, 64, None, None);
+    let mut exact = Film::new(64, 64);
+    for y in 0..64 {
+        for x in 0..64 {
+            let ray: Ray = pin_cam.ray(x as f32 + 0.5, y as f32 + 0.5, Vec2::ZERO);
+            let z = if x < 32 { near_z } else { far_z };
+            let p = ray.at((z - ray.origin.z) / ray.dir.z);
+            let (x0, y0) = (if x < 32 { -0.84 } else { 0.0 }, -0.84);
+            let (a, b) = (
+                ((p.x - x0) / square).floor() as i32,
+                ((p.y - y0) / square).floor() as i32,
+            );
+            exact.rgb[(y * 64 + x) as usize] = Vec3::splat(if (a + b).rem_euclid(2) == 0 { BRIGHT } else { DARK });
+        }
+    }
     let (left, right) = ((6, 24), (40, 58));
-    let (pin_l, pin_r) = (contrast(&pin, left.0, left.1), contrast(&pin, right.0, right.1));
+    let (pin_l, pin_r) = (contrast(&exact, left.0, left.1), contrast(&exact, right.0, right.1));
     for (focus_z, sharp, blurred) in [(near_z, left, right), (far_z, right, left)] {
         // A lens of radius 1.5 covers about 2 st cells of this slab (0.46
         // wide) on either side.
@@ -224,16 +240,18 @@ fn an_aperture_blurs_what_is_off_the_focal_plane_and_keeps_the_focal_plane_sharp
         let f = view(&lf, &cam, Filter::Linear);
         let s = contrast(&f, sharp.0, sharp.1) / if sharp == left { pin_l } else { pin_r };
         let b = contrast(&f, blurred.0, blurred.1) / if blurred == left { pin_l } else { pin_r };
-        // The blur is a sum of the ~16 st images under the aperture, so a
-        // faint alias of the far checker remains (about half its contrast
-        // here); the plane in focus keeps nearly all of its contrast.
+        // Against the exact image: the plane in focus keeps what the grids
+        // resolve of it (st 16 / uv 96 resolve the far checker's small
+        // squares to about half their contrast), while the other plane,
+        // a sum of the ~16 st images under the aperture, keeps only a faint
+        // alias.
         assert!(
-            s > 0.8,
-            "focused at z = {focus_z}: the plane in focus lost contrast ({s:.2} of the pinhole's)"
+            s > 0.45,
+            "focused at z = {focus_z}: the plane in focus lost contrast ({s:.2} of the exact image's)"
         );
         assert!(
-            b < 0.65 && s > b + 0.3,
-            "focused at z = {focus_z}: the other plane is not blurred ({b:.2} of the pinhole's)"
+            b < 0.4 && s > b + 0.3,
+            "focused at z = {focus_z}: the other plane is not blurred ({b:.2} of the exact image's)"
         );
     }
 }

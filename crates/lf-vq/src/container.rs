@@ -9,7 +9,7 @@ use lf_core::container::{Codec, Format, Reader, SectionsBuilder};
 use lf_core::fsio::{Output, OutputKind};
 
 use lf_scene::Bounds;
-use lf_slab::{SlabGeometry, SlabId, SlabParams};
+use lf_slab::{Denoise, SlabGeometry, SlabId, SlabParams};
 use lf_trace::TraceParams;
 use serde::{Deserialize, Serialize};
 
@@ -23,9 +23,10 @@ use crate::{
 pub const LFZ_MAGIC: &[u8; 8] = b"LFZ\0VQ\r\n";
 /// `format` in the header.
 pub const LFZ_FORMAT: &str = "lf-vq";
-/// Version written and the only one read (version 1 had no header
-/// checksum and no section codecs).
-pub const LFZ_VERSION: u32 = 2;
+/// Version written: version 2 with the optional header field `denoise`
+/// and the optional per-slab `surface` sections. Version 2 (without them)
+/// is still read; version 1 (no header checksum, no section codecs) is not.
+pub const LFZ_VERSION: u32 = 3;
 /// zstd level of every section.
 pub const ZSTD_LEVEL: i32 = 12;
 
@@ -60,6 +61,10 @@ pub struct LfzSlab {
     pub depth: Option<Section>,
     /// Depth of the largest code.
     pub depth_max: f32,
+    /// Packed surface per sample ([`lf_slab::pack_surface`]), u32
+    /// little-endian (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface: Option<Section>,
 }
 
 /// The training-space map of every codebook: x ↦ x/(1+x).
@@ -106,6 +111,10 @@ pub struct LfzHeader {
     /// Distortion and timings of the compression.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quality: Option<Quality>,
+    /// How the raw light field's samples were denoised (`views:R`); absent
+    /// for none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub denoise: Option<String>,
 }
 
 /// A serialised compressed light field and the sizes of its parts.
@@ -113,9 +122,9 @@ pub struct LfzHeader {
 pub struct Encoded {
     /// The whole file.
     pub bytes: Vec<u8>,
-    /// Per slab: compressed index and depth bytes.
+    /// Per slab: compressed index, depth and surface bytes.
     pub slab_bytes: Vec<u64>,
-    /// Compressed depth bytes, all slabs.
+    /// Compressed depth and surface bytes, all slabs.
     pub depth_bytes: u64,
 }
 
@@ -147,6 +156,8 @@ pub struct LfzInfo {
     pub uv: u32,
     /// Slabs present.
     pub slabs: Vec<String>,
+    /// How the raw light field was denoised (`none`, `views:R`).
+    pub denoise: String,
     /// Tile shape, `SxTxUxV`.
     pub tile: String,
     /// Codewords.
@@ -229,7 +240,13 @@ impl CompressedLightField {
                 let deltas = predict_depth(&s.depth, s.geometry.n as usize);
                 Some(add(&u16_bytes(&deltas))?)
             };
-            let db = depth.map_or(0, |d| d.bytes);
+            let surface = if s.surface.is_empty() {
+                None
+            } else {
+                let raw: Vec<u8> = s.surface.iter().flat_map(|x| x.to_le_bytes()).collect();
+                Some(add(&raw)?)
+            };
+            let db = depth.map_or(0, |d| d.bytes) + surface.map_or(0, |d| d.bytes);
             depth_bytes += db;
             slab_bytes.push(indices.bytes + db);
             slabs.push(LfzSlab {
@@ -237,6 +254,7 @@ impl CompressedLightField {
                 indices,
                 depth,
                 depth_max: s.depth_max,
+                surface,
             });
         }
         let header = LfzHeader {
@@ -258,6 +276,7 @@ impl CompressedLightField {
             codebook,
             slabs,
             quality: self.quality.clone(),
+            denoise: (self.params.denoise != Denoise::None).then(|| self.params.denoise.to_string()),
         };
         Ok(Encoded {
             bytes: sections.to_bytes(&LFZ, &header)?,
@@ -283,16 +302,25 @@ impl CompressedLightField {
             return Err(corrupt(path, format!("header `format` is not \"{LFZ_FORMAT}\"")));
         }
         match value.get("version").and_then(|v| v.as_u64()) {
-            Some(v) if v == LFZ_VERSION as u64 => {}
+            Some(v) if v == 2 || v == LFZ_VERSION as u64 => {}
             Some(v) => {
                 return Err(corrupt(
                     path,
-                    format!("version {v}, but this program reads version {LFZ_VERSION}"),
+                    format!("version {v}, but this program reads versions 2 and {LFZ_VERSION}"),
                 ))
             }
             None => return Err(corrupt(path, "header has no version")),
         }
         let h: LfzHeader = r.parse()?;
+        if h.version < 3 && (h.denoise.is_some() || h.slabs.iter().any(|s| s.surface.is_some())) {
+            return Err(corrupt(
+                path,
+                format!(
+                    "header fields `denoise` and `surface` are not part of version {}",
+                    h.version
+                ),
+            ));
+        }
         if h.transform != TRANSFORM {
             return Err(corrupt(
                 path,
@@ -325,6 +353,10 @@ impl CompressedLightField {
                 .iter()
                 .map(|s| SlabId::parse(&s.id).ok_or_else(|| corrupt(path, format!("unknown slab `{}`", s.id))))
                 .collect::<Result<_, _>>()?,
+            denoise: match &h.denoise {
+                None => Denoise::None,
+                Some(d) => Denoise::parse(d).map_err(|e| corrupt(path, format!("header `denoise`: {e}")))?,
+            },
         };
         params.validate().map_err(|e| corrupt(path, e.to_string()))?;
         let tile = TileShape::parse(&h.tile.name()).map_err(|e| corrupt(path, format!("tile: {e}")))?;
@@ -401,12 +433,26 @@ impl CompressedLightField {
                     out
                 }
             };
+            let surface = match &s.surface {
+                None => Vec::new(),
+                Some(sec) => {
+                    let raw = r.section(
+                        sec,
+                        geometry.sample_count() as u64 * 4,
+                        &format!("surfaces of slab {}", s.id),
+                    )?;
+                    raw.chunks_exact(4)
+                        .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                        .collect()
+                }
+            };
             slabs.push(CompressedSlab::new(
                 geometry,
                 grid,
                 indices,
                 depth,
                 s.depth_max,
+                surface,
                 decoded.clone(),
             ));
         }
@@ -425,14 +471,16 @@ impl CompressedLightField {
     /// is checked, as [`CompressedLightField::load`] does).
     pub fn info(path: &Path) -> Result<LfzInfo, VqError> {
         let f = Self::load(path)?;
+        let version = Self::read_header(&Reader::open(path, &LFZ)?)?.version;
         let file_bytes = std::fs::metadata(path).map_err(|e| corrupt(path, e.to_string()))?.len();
         let raw: u64 = f.slabs.iter().map(|s| 3 * s.geometry.sample_count() as u64).sum();
         Ok(LfzInfo {
-            version: LFZ_VERSION,
+            version,
             scene: f.scene.clone(),
             st: f.params.st,
             uv: f.params.uv,
             slabs: f.params.slabs.iter().map(|s| s.name().to_string()).collect(),
+            denoise: f.params.denoise.to_string(),
             tile: f.tile.name(),
             codebook_size: f.codebook.len(),
             depth: f.has_depth(),

@@ -26,28 +26,38 @@ pub struct CompressedSlab {
     pub depth: Vec<u16>,
     /// Depth of code [`DEPTH_LEVELS`].
     pub depth_max: f32,
+    /// Packed surface of every sample ([`lf_slab::pack_surface`]), same
+    /// order (empty: none), kept losslessly.
+    pub surface: Vec<u32>,
     /// Decoded codewords: radiance of each sample of each codeword.
     words: Arc<Vec<Rgb>>,
 }
 
 impl CompressedSlab {
-    /// Assembles a slab from its parts; `words` holds the decoded codebook
-    /// (K × samples per tile).
+    /// Assembles a slab from its parts; `surface` is empty or one packed
+    /// surface per sample; `words` holds the decoded codebook (K × samples
+    /// per tile).
     pub fn new(
         geometry: SlabGeometry,
         grid: TileGrid,
         indices: Vec<u16>,
         depth: Vec<u16>,
         depth_max: f32,
+        surface: Vec<u32>,
         words: Arc<Vec<Rgb>>,
     ) -> CompressedSlab {
         assert_eq!(indices.len(), grid.len(), "one index per tile");
+        assert!(
+            surface.is_empty() || surface.len() == geometry.sample_count(),
+            "one surface per sample"
+        );
         CompressedSlab {
             geometry,
             grid,
             indices,
             depth,
             depth_max,
+            surface,
             words,
         }
     }
@@ -66,6 +76,19 @@ impl SlabSamples for CompressedSlab {
     fn rgb_at(&self, i: u32, j: u32, k: u32, l: u32) -> Rgb {
         let (tile, offset) = self.grid.locate(i, j, k, l);
         self.words[self.indices[tile] as usize * self.grid.shape.samples() + offset]
+    }
+    #[inline(always)]
+    fn has_surface(&self) -> bool {
+        !self.surface.is_empty()
+    }
+    #[inline(always)]
+    fn surface_block(&self, i: u32, j: u32, k: u32, l: u32) -> [u32; 4] {
+        if self.surface.is_empty() {
+            return [0; 4];
+        }
+        let n = self.geometry.n - 1;
+        let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
+        [(k, l), (k1, l), (k, l1), (k1, l1)].map(|(k, l)| self.surface[self.geometry.index(i, j, k, l)])
     }
     #[inline(always)]
     fn depth_at(&self, i: u32, j: u32, k: u32, l: u32) -> f32 {
@@ -132,12 +155,13 @@ impl CompressedLightField {
         !self.slabs.is_empty() && self.slabs.iter().all(SlabSamples::has_depth)
     }
 
-    /// Bytes held in memory: indices, depth codes and decoded codebook.
+    /// Bytes held in memory: indices, depth codes, surfaces and decoded
+    /// codebook.
     pub fn memory_bytes(&self) -> u64 {
         let per_slab: u64 = self
             .slabs
             .iter()
-            .map(|s| (s.indices.len() * 2 + s.depth.len() * 2) as u64)
+            .map(|s| (s.indices.len() * 2 + s.depth.len() * 2 + s.surface.len() * 4) as u64)
             .sum();
         per_slab + (self.codebook.words.len() * 4 * 2) as u64
     }
@@ -168,6 +192,7 @@ impl CompressedLightField {
                     geometry: g,
                     rgb,
                     depth,
+                    surface: s.surface.clone(),
                 }
             })
             .collect();

@@ -536,12 +536,19 @@ pub fn compress(
         } else {
             (Vec::new(), 0.0)
         };
+        // Surfaces serve depth-corrected views only: kept with the depth.
+        let surface = if depth.is_empty() {
+            Vec::new()
+        } else {
+            slab.surface.clone()
+        };
         slabs.push(CompressedSlab::new(
             slab.geometry,
             grid,
             indices,
             depth,
             depth_max,
+            surface,
             decoded.clone(),
         ));
     }

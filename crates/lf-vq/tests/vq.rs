@@ -3,7 +3,7 @@
 use glam::Vec3;
 use lf_core::{render_field, Camera, CameraSpec, Filter, NoProgress, Rng, ViewOptions};
 use lf_scene::{Bounds, Scene};
-use lf_slab::{build_light_field, padded_box, LightField, LightSlab, SlabGeometry, SlabId, SlabParams};
+use lf_slab::{build_light_field, padded_box, LightField, LightSlab, SlabGeometry, SlabId, SlabParams, SlabSamples};
 use lf_vq::{compress, Compressed, CompressedLightField, TileGrid, TileShape, VqError, VqParams};
 
 /// A slab of M = 4, N = 8 whose 2×2×2×2 tiles are each one of `patterns`
@@ -48,6 +48,7 @@ fn patterned(patterns: usize, seed: u64) -> LightField {
             geometry: g,
             rgb,
             depth,
+            surface: Vec::new(),
         }],
     }
 }
@@ -105,6 +106,7 @@ fn compressed_views_equal_decompressed_views_bit_for_bit() {
         .unwrap();
     let loaded = CompressedLightField::load(&path).unwrap();
     assert_eq!(loaded.slabs, vq.slabs);
+    assert!(loaded.slabs[0].has_surface(), "packed surfaces travel with the depth");
     let raw = loaded.decompress();
     let spec = CameraSpec {
         eye: Some([0.1, 0.05, 2.3]),
@@ -194,16 +196,23 @@ fn damaged_files_and_bad_parameters_are_errors() {
     flipped[last] ^= 0x40;
     expect(&flipped, "checksum");
     // The header is checksummed: an edit that keeps it valid JSON is found.
-    let key = b"\"version\": 2";
+    let key = b"\"version\": 3";
     let at = good.windows(key.len()).position(|w| w == key).unwrap();
     let mut b = good.clone();
-    b[at + key.len() - 1] = b'3';
+    b[at + key.len() - 1] = b'4';
     expect(&b, "header fails its checksum");
     // With the checksum made right, the version itself is refused.
     let n = u64::from_le_bytes(good[8..16].try_into().unwrap()) as usize;
-    let crc = crc32fast::hash(&b[20..20 + n]).to_le_bytes();
-    b[16..20].copy_from_slice(&crc);
-    expect(&b, "version 3");
+    let recrc = |b: &mut Vec<u8>| {
+        let crc = crc32fast::hash(&b[20..20 + n]).to_le_bytes();
+        b[16..20].copy_from_slice(&crc);
+    };
+    recrc(&mut b);
+    expect(&b, "version 4");
+    // Version 2 is read, but has no packed surfaces (nor denoising).
+    b[at + key.len() - 1] = b'2';
+    recrc(&mut b);
+    expect(&b, "not part of version 2");
     expect(b"not a light field at all", "magic");
 
     // Parameters.
