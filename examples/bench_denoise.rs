@@ -249,8 +249,8 @@ fn plot(out: &serde_json::Value, file: &Path) {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         root.fill(&WHITE).unwrap();
         let pts = series.iter().flat_map(|s| s.1.iter());
-        let (xmax, ymin, ymax) = pts.fold((1.0f64, f64::INFINITY, 0.0f64), |(a, b, c), p| {
-            (a.max(p.0), b.min(p.1), c.max(p.1))
+        let (xmin, xmax, ymin, ymax) = pts.fold((f64::INFINITY, 1.0f64, f64::INFINITY, 0.0f64), |(a, b, c, d), p| {
+            (a.min(p.0), b.max(p.0), c.min(p.1), d.max(p.1))
         });
         let mut chart = ChartBuilder::on(&root)
             .caption(
@@ -261,13 +261,15 @@ fn plot(out: &serde_json::Value, file: &Path) {
             .x_label_area_size(40)
             .y_label_area_size(50)
             .build_cartesian_2d(
-                (1.0f64..xmax * 1.3).log_scale(),
+                (xmin * 0.3..xmax * 1.3).log_scale(),
                 (ymin - 0.5).floor()..(ymax + 0.5).ceil(),
             )
             .unwrap();
         chart
             .configure_mesh()
             .x_desc("build time (s, log scale)")
+            .x_labels(6)
+            .x_label_formatter(&|x| format!("{x:.0}"))
             .y_desc("PSNR (dB)")
             .label_style(("sans-serif", 14))
             .draw()
@@ -290,7 +292,7 @@ fn plot(out: &serde_json::Value, file: &Path) {
         }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
+            .position(SeriesLabelPosition::UpperLeft)
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .label_font(("sans-serif", 14))

@@ -266,31 +266,43 @@ pub fn denoise_slab(
             let mut stats = DenoiseStats::default();
             let (i0, i1) = (i.saturating_sub(radius), (i + radius).min(m - 1));
             let (j0, j1) = (j.saturating_sub(radius), (j + radius).min(m - 1));
-            for (x, out) in out.iter_mut().enumerate() {
-                let s = img * per_image + x;
-                let Cell { p, id } = cells[s];
-                if id == 0 {
-                    *out = rgb[s];
-                    stats.kept += 1;
-                    continue;
-                }
-                let nrm = normal[s];
-                let mut sum = Vec3::ZERO;
-                let mut wsum = 0.0f32;
-                for jj in j0..=j1 {
-                    for ii in i0..=i1 {
-                        let st = st_of(ii, jj);
-                        let den = d - p.z;
-                        if den.abs() < 1e-9 {
+            let base_s = img * per_image;
+            let own = &cells[base_s..base_s + per_image];
+            // Per sample: the factor D/(D − z) of its reprojection (0 where
+            // it is not filtered), and its running sum and weight.
+            let scale: Vec<f32> = own
+                .iter()
+                .map(|c| {
+                    let den = d - c.p.z;
+                    if c.id == 0 || den.abs() < 1e-9 {
+                        0.0
+                    } else {
+                        d / den
+                    }
+                })
+                .collect();
+            let mut acc = vec![(Vec3::ZERO, 0.0f32); per_image];
+            // Neighbour images in the outer loop: the two images in use
+            // stay in cache.
+            for jj in j0..=j1 {
+                for ii in i0..=i1 {
+                    let st = st_of(ii, jj);
+                    let base = (jj as usize * m as usize + ii as usize) * per_image;
+                    let theirs = &cells[base..base + per_image];
+                    for (x, cell) in own.iter().enumerate() {
+                        let f = scale[x];
+                        if f == 0.0 {
                             continue;
                         }
-                        let uv = (st + (p.truncate() - st) * (d / den) - uv_offset) * inv_uv_scale;
+                        let Cell { p, id } = *cell;
+                        let uv = (st + (p.truncate() - st) * f - uv_offset) * inv_uv_scale;
                         if !(uv.x > -1.0 && uv.y > -1.0 && uv.x < n as f32 && uv.y < n as f32) {
                             continue;
                         }
                         let (k0, l0) = (uv.x.floor() as i64, uv.y.floor() as i64);
                         let (fu, fv) = (uv.x - k0 as f32, uv.y - l0 as f32);
-                        let base = (jj as usize * m as usize + ii as usize) * per_image;
+                        let nrm = normal[base_s + x];
+                        let (sum, wsum) = &mut acc[x];
                         for (dk, dl, w) in [
                             (0, 0, (1.0 - fu) * (1.0 - fv)),
                             (1, 0, fu * (1.0 - fv)),
@@ -301,8 +313,8 @@ pub fn denoise_slab(
                             if w <= 0.0 || kq < 0 || lq < 0 || kq >= n as i64 || lq >= n as i64 {
                                 continue;
                             }
-                            let q = base + (lq as usize) * n as usize + kq as usize;
-                            let c = cells[q];
+                            let q = (lq as usize) * n as usize + kq as usize;
+                            let c = theirs[q];
                             // Interior, same key, a normal that agrees (so
                             // never the other side of a one-quad wall), on
                             // the tangent plane.
@@ -313,17 +325,20 @@ pub fn denoise_slab(
                             {
                                 continue;
                             }
-                            sum += w * Vec3::from_array(rgb[q]);
-                            wsum += w;
+                            *sum += w * Vec3::from_array(rgb[base + q]);
+                            *wsum += w;
                         }
                     }
                 }
+            }
+            for (x, out) in out.iter_mut().enumerate() {
+                let (sum, wsum) = acc[x];
                 if wsum > 0.0 {
                     *out = (sum / wsum).to_array().map(crate::io::to_half_precision);
                     stats.filtered += 1;
                     stats.weight += wsum as f64;
                 } else {
-                    *out = rgb[s];
+                    *out = rgb[base_s + x];
                     stats.kept += 1;
                 }
             }

@@ -382,6 +382,9 @@ pub trait SlabSamples: Sync {
                 } else {
                     [0; 4]
                 };
+                // The block's normals, decoded once where they agree (the
+                // usual case inside a face).
+                let n0 = normal_local(ids[0]);
                 let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
                 for q in 0..4 {
                     let w = w_st * wq[q];
@@ -395,7 +398,14 @@ pub trait SlabSamples: Sync {
                     // line would have on the plane through P with that
                     // normal (exact at grazing angles); else the distance
                     // to P itself.
-                    let expected = match (p, normal_local(ids[q])) {
+                    let nl = if ids[q] == 0 {
+                        None
+                    } else if ids[q] == ids[0] {
+                        n0
+                    } else {
+                        normal_local(ids[q])
+                    };
+                    let expected = match (p, nl) {
                         (Some(p), Some(nl)) => {
                             let node = if q & 1 == 0 { k0 } else { (k0 + 1).min(g.n - 1) };
                             let nodel = if q & 2 == 0 { l0 } else { (l0 + 1).min(g.n - 1) };
