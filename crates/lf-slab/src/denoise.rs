@@ -1,4 +1,4 @@
-//! Denoising a light slab across its views (docs/METHOD.md §2.4).
+//! Denoising a light slab across its views (docs/METHOD.md §2).
 //!
 //! Every diffuse surface point is seen by many st images of a slab, each
 //! with its own independent path-traced estimate of the same radiance. The
@@ -162,8 +162,9 @@ fn normals_near(a: u32, b: u32) -> bool {
 /// indices), the line from (i′, j′) through X meets the uv plane at a
 /// continuous uv position; each of the four uv nodes around it whose own
 /// surface point X′ has the same key, lies within the depth tolerance τ of
-/// X's tangent plane and has a normal within [`DENOISE_NORMAL_COS`] of X's
-/// contributes with its bilinear weight. The result is the weighted mean
+/// X's tangent plane and has a normal within about 25° of X's (compared in
+/// the packed form of [`crate::pack_surface`]) contributes with its
+/// bilinear weight, if it is itself inside a surface. The result is the weighted mean
 /// (the sample itself contributes with weight 1). Samples with key 0 or
 /// infinite depth keep their radiance.
 pub fn denoise_slab(

@@ -6,6 +6,9 @@
 //! * [`SlabGeometry`], [`SlabId`] — the planes, grids and line ↔ (s,t,u,v) maps.
 //! * [`LightSlab`], [`LightField`] — sample data; a [`LightField`] is a
 //!   [`lf_core::RadianceField`] and a [`lf_core::RaySpace`].
+//! * [`denoise_slab`], [`Denoise`] — denoising a slab across its views
+//!   (on by default in [`SlabParams`]); [`pack_surface`] — the per-sample
+//!   surfaces that keep edges in depth-corrected views.
 //! * [`build_light_field`] — rendering the slabs; [`LightField::save`] and
 //!   [`LightField::load`] — the on-disk format (docs/FORMAT.md).
 //!

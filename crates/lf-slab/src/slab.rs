@@ -327,13 +327,24 @@ pub trait SlabSamples: Sync {
     /// the st weights of quadrilinear.
     ///
     /// Depth discontinuities: each of the 16 samples is also weighted by how
-    /// well its stored depth d agrees with its st point's distance e to P,
-    /// max(0, 1 − ((d − e)/τ)²) with τ = [`SlabGeometry::depth_tolerance`]
-    /// (both infinite counts as agreement). A sample that sees another
-    /// surface (an occluder in front of P, or the background past an
-    /// object's edge) drops out and the others are renormalised; where no
-    /// sample agrees, all 16 are used with their plain weights. So edges stay
-    /// sharp, with no mixing of foreground and background across them.
+    /// well its stored depth d agrees with the depth e at which its line
+    /// should see P, max(0, 1 − ((d − e)/τ)²) with τ =
+    /// [`SlabGeometry::depth_tolerance`] (both infinite counts as
+    /// agreement): e is where the sample's line meets the plane through P
+    /// with the sample's own stored normal (exact for planes, even at
+    /// grazing angles), or, without stored surfaces, the distance from its
+    /// st point to P. A sample that sees another surface (an occluder in
+    /// front of P, or the background past an object's edge) drops out and
+    /// the others are renormalised; where no sample agrees, all 16 are used
+    /// with their plain weights. So edges stay sharp, with no mixing of
+    /// foreground and background across them.
+    ///
+    /// Edges that depth cannot see: where the agreeing samples carry more
+    /// than one packed surface ([`pack_surface`]; an emitter set into its
+    /// ceiling, the two faces of a box's edge), the surface with the most
+    /// total weight wins and only the samples that agree with it
+    /// ([`surfaces_agree`]) are blended.
+    ///
     /// Returns radiance and the distance along the ray to P (infinite for
     /// none). Without stored depth this is quadrilinear.
     fn reconstruct_depth_corrected(&self, ray: &Ray, c: &GridCoords) -> (Rgb, f32) {
@@ -944,6 +955,30 @@ mod tests {
                 assert!((t - slab.depth[g.index(i, j, k, l)]).abs() < 1e-4, "{id:?}: depth {t}");
             }
         }
+    }
+
+    #[test]
+    fn packed_surfaces_keep_their_normal_and_key() {
+        // Octahedral coordinates of 8 bits each resolve a normal to within
+        // about one degree everywhere on the sphere.
+        let mut rng = Rng::new(7, 7, 7);
+        for _ in 0..10_000 {
+            let n = Vec3::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5, rng.next_f32() - 0.5);
+            if n.length() < 0.1 {
+                continue;
+            }
+            let n = n.normalize();
+            let id = pack_surface(0xdead_beef, n);
+            assert_ne!(id, 0);
+            let back = surface_normal(id).unwrap();
+            assert!(back.dot(n) > 0.9995, "{n} came back as {back}");
+            assert!(surfaces_agree(id, pack_surface(0xdead_beef, n)));
+            assert!(!surfaces_agree(id, pack_surface(0x1234_5678, n)), "another key");
+            assert!(!surfaces_agree(id, pack_surface(0xdead_beef, -n)), "the other side");
+        }
+        assert_eq!(pack_surface(0, Vec3::Z), 0, "key 0 is unknown");
+        assert!(surfaces_agree(0, pack_surface(5, Vec3::X)));
+        assert_eq!(surface_normal(0), None);
     }
 
     #[test]
