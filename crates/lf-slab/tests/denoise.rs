@@ -181,7 +181,7 @@ fn the_mean_is_kept_and_the_noise_falls() {
 fn an_albedo_edge_does_not_move() {
     // Along the view's rows the floor goes from bright to dark at x = 0;
     // the half-way crossing of the denoised view must lie where the
-    // converged raw view puts it, within half a uv cell.
+    // converged raw view puts it, within half a uv cell (here: much less).
     let scene = lit_floor(diffuse("white", 0.8), diffuse("black", 0.05));
     let truth = view(&build(&scene, 256, Denoise::None));
     let filtered = view(&build(&scene, 4, VIEWS));
@@ -194,9 +194,11 @@ fn an_albedo_edge_does_not_move() {
             .unwrap();
         x as f32 + (row[x] - half) / (row[x] - row[x + 1])
     };
-    // One uv cell of the 32 over the slab's uv rectangle, in view pixels:
-    // the floor spans about 2/3 of the rectangle's width and 50 pixels.
-    let half_cell_px = 0.5 * 50.0 / (32.0 * 2.0 / 3.0);
+    // A uv cell (3.1 / 32 scene units on the uv plane, 4/3 of that on the
+    // floor, which lies 0.5 beyond it seen from 1.5 before it) covers about
+    // 7 view pixels here (1.13 scene units over 64 pixels at the floor);
+    // the bound asked for is a sixth of that, well within half a cell.
+    let half_cell_px = 1.2;
     for y in [24, 32, 40] {
         let (a, b) = (crossing(&truth, y), crossing(&filtered, y));
         assert!(
