@@ -246,11 +246,24 @@ pub trait SlabSamples: Sync {
         false
     }
 
-    /// Packed surfaces of the same 2×2 block as [`SlabSamples::rgb_block`]
-    /// (0, unknown, where the slab has none).
+    /// Packed surface of sample (i, j, k, l) (0, unknown, where the slab
+    /// has none).
     #[inline(always)]
-    fn surface_block(&self, _i: u32, _j: u32, _k: u32, _l: u32) -> [u32; 4] {
-        [0; 4]
+    fn surface_at(&self, _i: u32, _j: u32, _k: u32, _l: u32) -> u32 {
+        0
+    }
+
+    /// Packed surfaces of the same 2×2 block as [`SlabSamples::rgb_block`].
+    #[inline(always)]
+    fn surface_block(&self, i: u32, j: u32, k: u32, l: u32) -> [u32; 4] {
+        let n = self.geometry().n - 1;
+        let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
+        [
+            self.surface_at(i, j, k, l),
+            self.surface_at(i, j, k1, l),
+            self.surface_at(i, j, k, l1),
+            self.surface_at(i, j, k1, l1),
+        ]
     }
 
     /// Whether the line with these coordinates lies inside both rectangles.
@@ -701,6 +714,10 @@ impl SlabSamples for LightSlab {
     #[inline(always)]
     fn has_surface(&self) -> bool {
         !self.surface.is_empty()
+    }
+    #[inline(always)]
+    fn surface_at(&self, i: u32, j: u32, k: u32, l: u32) -> u32 {
+        self.surface.get(self.geometry.index(i, j, k, l)).copied().unwrap_or(0)
     }
     #[inline(always)]
     fn surface_block(&self, i: u32, j: u32, k: u32, l: u32) -> [u32; 4] {

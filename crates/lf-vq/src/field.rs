@@ -82,13 +82,8 @@ impl SlabSamples for CompressedSlab {
         !self.surface.is_empty()
     }
     #[inline(always)]
-    fn surface_block(&self, i: u32, j: u32, k: u32, l: u32) -> [u32; 4] {
-        if self.surface.is_empty() {
-            return [0; 4];
-        }
-        let n = self.geometry.n - 1;
-        let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
-        [(k, l), (k1, l), (k, l1), (k1, l1)].map(|(k, l)| self.surface[self.geometry.index(i, j, k, l)])
+    fn surface_at(&self, i: u32, j: u32, k: u32, l: u32) -> u32 {
+        self.surface.get(self.geometry.index(i, j, k, l)).copied().unwrap_or(0)
     }
     #[inline(always)]
     fn depth_at(&self, i: u32, j: u32, k: u32, l: u32) -> f32 {
