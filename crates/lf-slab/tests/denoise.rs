@@ -12,7 +12,22 @@ const PLUS_Z: SlabId = SlabId {
     positive: true,
 };
 
-fn quad(tris: &mut Vec<[Vec3; 3]>, ids: &mut Vec<u32>, c: [Vec3; 4], id: u32) {
+/// An axis-aligned rectangle [x0, x1] × [y0, y1] at height z, of material
+/// `id`, facing +z (counter-clockwise seen from +z) or, with `down`, −z.
+fn rect(
+    tris: &mut Vec<[Vec3; 3]>,
+    ids: &mut Vec<u32>,
+    (x0, x1): (f32, f32),
+    (y0, y1): (f32, f32),
+    z: f32,
+    down: bool,
+    id: u32,
+) {
+    let p = |x: f32, y: f32| Vec3::new(x, y, z);
+    let mut c = [p(x0, y0), p(x1, y0), p(x1, y1), p(x0, y1)];
+    if down {
+        c.reverse();
+    }
     tris.push([c[0], c[1], c[2]]);
     tris.push([c[0], c[2], c[3]]);
     ids.extend([id, id]);
@@ -32,36 +47,10 @@ fn diffuse(name: &str, kd: f32) -> Material {
 /// `floor` gives the two halves' materials.
 fn lit_floor(left: Material, right: Material) -> Scene {
     let (mut tris, mut ids) = (Vec::new(), Vec::new());
-    let p = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
-    quad(
-        &mut tris,
-        &mut ids,
-        [
-            p(-1.0, -1.0, -0.5),
-            p(0.0, -1.0, -0.5),
-            p(0.0, 1.0, -0.5),
-            p(-1.0, 1.0, -0.5),
-        ],
-        0,
-    );
-    quad(
-        &mut tris,
-        &mut ids,
-        [
-            p(0.0, -1.0, -0.5),
-            p(1.0, -1.0, -0.5),
-            p(1.0, 1.0, -0.5),
-            p(0.0, 1.0, -0.5),
-        ],
-        1,
-    );
-    // The emitter faces −z (clockwise seen from +z), and so lights the floor.
-    quad(
-        &mut tris,
-        &mut ids,
-        [p(-0.1, 1.3, 0.5), p(-0.1, 1.5, 0.5), p(0.1, 1.5, 0.5), p(0.1, 1.3, 0.5)],
-        2,
-    );
+    rect(&mut tris, &mut ids, (-1.0, 0.0), (-1.0, 1.0), -0.5, false, 0);
+    rect(&mut tris, &mut ids, (0.0, 1.0), (-1.0, 1.0), -0.5, false, 1);
+    // The emitter faces −z, and so lights the floor.
+    rect(&mut tris, &mut ids, (-0.1, 0.1), (1.3, 1.5), 0.5, true, 2);
     let lamp = Material {
         name: "lamp".into(),
         kd: Vec3::ZERO,
@@ -125,13 +114,7 @@ fn a_uniform_emitter_is_unchanged() {
         ..Material::default()
     };
     let (mut tris, mut ids) = (Vec::new(), Vec::new());
-    let p = |x: f32, y: f32| Vec3::new(x, y, 0.0);
-    quad(
-        &mut tris,
-        &mut ids,
-        [p(-1.0, -1.0), p(1.0, -1.0), p(1.0, 1.0), p(-1.0, 1.0)],
-        0,
-    );
+    rect(&mut tris, &mut ids, (-1.0, 1.0), (-1.0, 1.0), 0.0, false, 0);
     let scene = Scene::from_triangles(tris, ids, vec![glow]).unwrap();
     let (raw, filtered) = (build(&scene, 2, Denoise::None), build(&scene, 2, VIEWS));
     let (a, b) = (&raw.slabs[0], &filtered.slabs[0]);
@@ -162,14 +145,20 @@ fn view_dependent_surfaces_keep_their_own_samples() {
 fn the_mean_is_kept_and_the_noise_falls() {
     let scene = lit_floor(diffuse("white", 0.8), diffuse("grey", 0.2));
     let truth = view(&build(&scene, 256, Denoise::None));
-    let raw = view(&build(&scene, 1, Denoise::None));
-    let filtered = view(&build(&scene, 1, VIEWS));
-    let (m_truth, m_raw, m_filtered) = (mean(&truth), mean(&raw), mean(&filtered));
+    // The mean: the filter is linear and keeps every sample's expectation,
+    // so raw and filtered views of the same samples differ only by the
+    // noise that samples borrowed from outside the view bring in; at 8
+    // paths per sample that is well under the 1 % asked for.
+    let (raw8, filtered8) = (view(&build(&scene, 8, Denoise::None)), view(&build(&scene, 8, VIEWS)));
+    let (m_truth, m_raw, m_filtered) = (mean(&truth), mean(&raw8), mean(&filtered8));
     assert!(
         (m_filtered / m_raw - 1.0).abs() < 0.01,
         "filtered mean {m_filtered} against raw {m_raw}"
     );
     assert!((m_filtered / m_truth - 1.0).abs() < 0.02, "{m_filtered} vs {m_truth}");
+    // The noise, at 1 path per sample.
+    let raw = view(&build(&scene, 1, Denoise::None));
+    let filtered = view(&build(&scene, 1, VIEWS));
     let (p_raw, p_filtered) = (raw.psnr(&truth), filtered.psnr(&truth));
     assert!(
         p_filtered > p_raw + 3.0,
@@ -233,30 +222,9 @@ fn the_denoise_mode_round_trips_through_the_manifest() {
 #[test]
 fn a_lamp_set_into_its_ceiling_keeps_its_edge() {
     let (mut tris, mut ids) = (Vec::new(), Vec::new());
-    let p = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
     // The ceiling, facing +z, at z = -0.5; the lamp on it, emitting to +z.
-    quad(
-        &mut tris,
-        &mut ids,
-        [
-            p(-1.0, -1.0, -0.5),
-            p(1.0, -1.0, -0.5),
-            p(1.0, 1.0, -0.5),
-            p(-1.0, 1.0, -0.5),
-        ],
-        0,
-    );
-    quad(
-        &mut tris,
-        &mut ids,
-        [
-            p(-0.3, -0.2, -0.4999),
-            p(0.3, -0.2, -0.4999),
-            p(0.3, 0.2, -0.4999),
-            p(-0.3, 0.2, -0.4999),
-        ],
-        1,
-    );
+    rect(&mut tris, &mut ids, (-1.0, 1.0), (-1.0, 1.0), -0.5, false, 0);
+    rect(&mut tris, &mut ids, (-0.3, 0.3), (-0.2, 0.2), -0.4999, false, 1);
     let lamp = Material {
         name: "lamp".into(),
         kd: Vec3::splat(0.5),
