@@ -4,7 +4,7 @@
 //! Cornell box) with `--denoise none` and the default `views:2`, and viewed
 //! from each scene's camera at 256×256 with every filter; each view is
 //! compared with a 4096-spp `lf render` of the same camera (cached in
-//! `target/bench-denoise/`). Never a test.
+//! `target/bench-reference/`). Never a test.
 //!
 //! `cargo run --release --example bench_denoise [-- --quick] [--write-docs]`
 //! (or `-- --from run.json` to write the docs from a saved run)
@@ -15,72 +15,24 @@
 //! DejaVu Sans font of Debian's `fonts-dejavu-core`) and the generated
 //! table of `docs/benchmarks.md`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
-use lightfield::core::{render_field, Camera, CameraSpec, Film, Filter, NoProgress, Rgb, ViewOptions};
+use lightfield::core::{render_field, Camera, Filter, NoProgress, ViewOptions};
 use lightfield::scene::Scene;
 use lightfield::slab::{build_light_field, Denoise, SlabParams};
-use lightfield::trace::{render, PathTracer, RenderParams, TraceParams};
 use serde_json::json;
 
 #[path = "support/docs.rs"]
 mod docs;
+#[path = "support/quality.rs"]
+mod quality;
+use quality::{mean, psnr_srgb, reference};
 
 const SIZE: u32 = 256;
 
 fn camera(file: &Path) -> Camera {
-    let spec = CameraSpec::from_file(file).unwrap();
-    let spec = spec.overridden_by(&CameraSpec {
-        width: Some(SIZE),
-        height: Some(SIZE),
-        ..CameraSpec::default()
-    });
-    Camera::new(&spec.resolve().unwrap())
-}
-
-/// The path-traced reference, rendered once and kept as raw f32 RGB.
-fn reference(root: &Path, scene: &Scene, name: &str, cam: &Camera, spp: u32) -> Film {
-    let dir = root.join("target/bench-denoise");
-    std::fs::create_dir_all(&dir).unwrap();
-    let file: PathBuf = dir.join(format!("ref-{name}-{}-{spp}.bin", cam.width));
-    let mut film = Film::new(cam.width, cam.height);
-    if let Ok(b) = std::fs::read(&file) {
-        if b.len() == film.rgb.len() * 12 {
-            for (p, c) in film.rgb.iter_mut().zip(b.chunks_exact(12)) {
-                let f = |i: usize| f32::from_le_bytes(c[4 * i..4 * i + 4].try_into().unwrap());
-                *p = Rgb::new(f(0), f(1), f(2));
-            }
-            return film;
-        }
-    }
-    eprintln!("rendering the {spp}-spp reference of {name}");
-    let tracer = PathTracer::new(scene, TraceParams::default());
-    let (f, _) = render(&tracer, cam, &RenderParams { spp, seed: 99 }, &NoProgress);
-    let bytes: Vec<u8> = f
-        .rgb
-        .iter()
-        .flat_map(|c| c.to_array())
-        .flat_map(f32::to_le_bytes)
-        .collect();
-    std::fs::write(&file, bytes).unwrap();
-    f
-}
-
-fn mean(f: &Film) -> f64 {
-    f.rgb.iter().map(|c| c.element_sum() as f64).sum::<f64>() / (3 * f.rgb.len()) as f64
-}
-
-/// PSNR of the 8-bit sRGB images (what a viewer shows).
-fn psnr_srgb(a: &Film, b: &Film) -> f64 {
-    let (x, y) = (a.to_srgb8(1.0), b.to_srgb8(1.0));
-    let mse = x
-        .iter()
-        .zip(&y)
-        .map(|(p, q)| (*p as f64 - *q as f64).powi(2))
-        .sum::<f64>()
-        / x.len() as f64;
-    10.0 * (255.0f64 * 255.0 / mse).log10()
+    quality::camera(file, SIZE)
 }
 
 fn main() {

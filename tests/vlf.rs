@@ -235,9 +235,30 @@ fn bad_input_gets_named_errors() {
         "-o",
         s(&dir.path().join("v.png")),
     ]);
-    assert!(e.contains("radiance section fails its checksum"), "{e}");
+    // The last section is the embedded scene's triangles.
+    assert!(e.contains("triangle section fails its checksum"), "{e}");
     // `info` checks what it reports: the damaged section is found there too.
-    assert!(fails(&["info", s(&bad)]).contains("radiance section fails its checksum"));
+    assert!(fails(&["info", s(&bad)]).contains("triangle section fails its checksum"));
+    // So is one in each of the other sections: the last byte of each
+    // (docs/FORMAT.md: magic, header length u64, CRC u32, the header, then
+    // the sections at their offsets from its end).
+    let header_len = u64::from_le_bytes(good[8..16].try_into().unwrap());
+    let header: serde_json::Value = serde_json::from_slice(&good[20..20 + header_len as usize]).unwrap();
+    let sections_at = 20 + header_len;
+    for name in ["counts", "t", "radiance", "surfaces"] {
+        let sec = &header["sections"][name];
+        let end = sections_at + sec["offset"].as_u64().unwrap() + sec["bytes"].as_u64().unwrap() - 1;
+        let mut flipped = good.clone();
+        flipped[end as usize] ^= 0x40;
+        std::fs::write(&bad, &flipped).unwrap();
+        let e = fails(&["info", s(&bad)]);
+        let what = match name {
+            "counts" => "ray counts",
+            "surfaces" => "surface section",
+            other => other,
+        };
+        assert!(e.contains(what) && e.contains("checksum"), "{name}: {e}");
+    }
     std::fs::write(&bad, b"hello").unwrap();
     assert!(fails(&["info", s(&bad)]).contains("magic bytes are missing"));
     assert!(fails(&["info", s(&obj)]).contains("not a virtual light field (.vlf)"));

@@ -336,8 +336,8 @@ pub(crate) fn error_text(e: &anyhow::Error) -> String {
 }
 
 /// The end of `walk --help`: examples and the controls of a field that
-/// offers the filters `supported` (nearest, linear, depth-corrected).
-pub(crate) fn walk_help(examples: &[&str], supported: [bool; 3]) -> String {
+/// offers the filters `supported` (nearest, linear, depth-corrected, exact).
+pub(crate) fn walk_help(examples: &[&str], supported: [bool; 4]) -> String {
     let mut s = String::from("Examples:\n");
     for e in examples {
         s.push_str(&format!("  {e}\n"));

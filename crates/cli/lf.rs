@@ -661,7 +661,7 @@ fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path) -> Result<()> {
     after_help = walk_help(&[
         "lf walk cornell.lf --camera data/cornell-box.camera.json --size 1280x720",
         "lf walk cornell.lf --script data/cornell-box.path.json --frames 48 --screenshot last.png --headless",
-    ], [true; 3])
+    ], [true, true, true, false])
 )]
 struct WalkCmd {
     /// Light field: a directory (from `lf build-slabs`) or a .lfz file (from `lf compress`).

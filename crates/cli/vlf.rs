@@ -24,7 +24,9 @@ use lf_vlf::{NormalizeMode, SolveParams, VirtualLightField};
 #[command(
     long_about = "Virtual light fields: global illumination computed in a discrete ray space, viewed from anywhere.\n\n\
 The scene is rendered into n×n parallel rays in each of D(m) = 1 + 3R(R+1)/2 directions (R = 2^(m-1)), \
-light is propagated along those rays until it settles, and any view — inside the scene too — is a lookup \
+light is propagated along those rays until it settles, and any view — inside the scene too — is formed from \
+the solved field: by default each pixel's ray is traced against the scene the file embeds and the hit is \
+shaded from the surface elements around it (--interp exact); --interp nearest and quadrilinear are lookups \
 per pixel whose cost does not depend on the scene.\n\n\
 Typical use on the bundled scenes:\n  \
 vlf solve data/sphereman.obj -o sphereman.vlf\n  \
@@ -106,9 +108,11 @@ struct SolveArgs {
     /// Also render this view straight away (.png or .exr; needs a camera).
     #[arg(long)]
     image: Option<PathBuf>,
-    /// Reconstruction for --image.
-    #[arg(long, value_enum, default_value_t = Interp::Quadrilinear)]
-    interp: Interp,
+    /// Reconstruction for --image [default: exact].
+    #[arg(long, value_enum)]
+    interp: Option<Interp>,
+    #[command(flatten)]
+    exact: ExactArgs,
     /// Exposure multiplier for PNG output (finite and > 0).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
@@ -116,19 +120,75 @@ struct SolveArgs {
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Interp {
-    /// The nearest discrete ray (blocky).
+    /// Trace each ray against the embedded scene; shade the exact hit from the surface elements around it (sharp edges, smooth shading).
+    Exact,
+    /// The nearest discrete ray (blocky; constant time whatever the scene).
     Nearest,
-    /// Interpolate across the 16 neighbouring rays: 2 rings × 2 azimuths of direction, 2×2 grid rays each.
+    /// Interpolate across the 16 neighbouring rays: 2 rings × 2 azimuths of direction, 2×2 grid rays each (soft; constant time).
     Quadrilinear,
 }
 
 impl Interp {
     fn filter(self) -> Filter {
         match self {
+            Interp::Exact => Filter::Exact,
             Interp::Nearest => Filter::Nearest,
             Interp::Quadrilinear => Filter::Linear,
         }
     }
+}
+
+/// How exact-visibility views shade.
+#[derive(Args, Clone, Copy)]
+struct ExactArgs {
+    /// For --interp exact: radius, in cells of the ray grid, of the filter over the surface elements that shade a hit (1: the four nearest rays; larger is smoother, softer at shadow edges).
+    #[arg(long, default_value_t = lf_vlf::DEFAULT_SMOOTH)]
+    smooth: u32,
+    /// For --interp exact: final-gather rays per diffuse hit over its hemisphere, each shaded at its own exact hit (0: none; slow, and noisy below a few hundred).
+    #[arg(long, default_value_t = 0)]
+    gather: u32,
+}
+
+/// The filter asked for, or exact where the field carries its scene and
+/// quadrilinear (with a note) where it does not; an explicit `exact` on a
+/// field without a scene, or --gather with another filter, is refused.
+fn choose_filter(
+    ctx: &Ctx,
+    vlf: &mut VirtualLightField,
+    interp: Option<Interp>,
+    exact: ExactArgs,
+    path: &Path,
+) -> Result<Filter> {
+    let has_scene = vlf.scene().is_some();
+    let filter = match interp {
+        Some(Interp::Exact) | None if has_scene => Filter::Exact,
+        Some(Interp::Exact) => bail!(
+            "{}: --interp exact needs the scene, which this file (format version {}) does not carry; solve the scene again to embed it, or use --interp quadrilinear or nearest",
+            path.display(),
+            vlf.info.version
+        ),
+        None => {
+            ctx.note(format!(
+                "{}: format version {} carries no scene, so exact visibility is not available; using quadrilinear lookups (solve again to embed the scene)",
+                path.display(),
+                vlf.info.version
+            ));
+            Filter::Linear
+        }
+        Some(i) => i.filter(),
+    };
+    if exact.gather > 0 && filter != Filter::Exact {
+        bail!("--gather applies to --interp exact only");
+    }
+    if exact.smooth != lf_vlf::DEFAULT_SMOOTH && filter != Filter::Exact {
+        bail!("--smooth applies to --interp exact only");
+    }
+    vlf.set_exact_options(lf_vlf::ExactOptions {
+        gather: exact.gather,
+        radius: exact.smooth,
+        ..vlf.exact_options()
+    })?;
+    Ok(filter)
 }
 
 #[derive(Args)]
@@ -147,9 +207,11 @@ struct ViewArgs {
     /// Output: an image (.exr linear RGB + Z, or .png 8-bit sRGB); with --path, a directory.
     #[arg(short, long)]
     output: PathBuf,
-    /// Reconstruction filter.
-    #[arg(long, value_enum, default_value_t = Interp::Quadrilinear)]
-    interp: Interp,
+    /// Reconstruction [default: exact where the file carries its scene, else quadrilinear].
+    #[arg(long, value_enum)]
+    interp: Option<Interp>,
+    #[command(flatten)]
+    exact: ExactArgs,
     /// Exposure multiplier for PNG output (finite and > 0).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
@@ -188,9 +250,11 @@ struct ExportArgs {
     /// Slabs to fill, comma-separated, of +x,-x,+y,-y,+z,-z (default: all six).
     #[arg(long, value_parser = parse_slab_list)]
     slabs: Option<SlabList>,
-    /// Reconstruction used for the lookups.
-    #[arg(long, value_enum, default_value_t = Interp::Quadrilinear)]
-    interp: Interp,
+    /// Reconstruction used for the lookups [default: exact where the file carries its scene, else quadrilinear].
+    #[arg(long, value_enum)]
+    interp: Option<Interp>,
+    #[command(flatten)]
+    exact: ExactArgs,
 }
 
 #[derive(Clone)]
@@ -290,7 +354,9 @@ fn solve(ctx: &Ctx, a: &SolveArgs) -> Result<()> {
         .with_context(|| format!("writing {}", a.output.display()))?;
     ctx.note(format!("-> {} ({})", a.output.display(), lf_core::human_bytes(bytes)));
     if let Some((camera, img)) = &camera {
-        render_one(ctx, &vlf, camera, a.interp, a.exposure, img)?;
+        let mut vlf = vlf;
+        let filter = choose_filter(ctx, &mut vlf, a.interp, a.exact, &a.output)?;
+        render_one(ctx, &vlf, camera, filter, a.exposure, img)?;
     }
     Ok(())
 }
@@ -299,7 +365,7 @@ fn render_one(
     ctx: &Ctx,
     vlf: &VirtualLightField,
     camera: &lf_core::Camera,
-    interp: Interp,
+    filter: Filter,
     exposure: f32,
     out: &lf_core::fsio::Output,
 ) -> Result<()> {
@@ -309,17 +375,23 @@ fn render_one(
         vlf,
         camera,
         &ViewOptions {
-            filter: interp.filter(),
+            filter,
             ..ViewOptions::default()
         },
     );
     let secs = start.elapsed().as_secs_f64();
     film.write(out, exposure)?;
+    let gather = vlf.exact_options().gather;
     ctx.note(format!(
-        "view {}x{} ({}) in {:.1} ms -> {}",
+        "view {}x{} ({}{}) in {:.1} ms -> {}",
         camera.width,
         camera.height,
-        interp.filter().name(),
+        filter.name(),
+        if filter == Filter::Exact && gather > 0 {
+            format!(", gather {gather}")
+        } else {
+            String::new()
+        },
         secs * 1e3,
         out.path().display()
     ));
@@ -334,12 +406,13 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
         if let Some((w, h)) = a.camera.size {
             path = path.with_size(w, h)?;
         }
-        let vlf = load_vlf(&a.vlf)?;
+        let mut vlf = load_vlf(&a.vlf)?;
+        let filter = choose_filter(ctx, &mut vlf, a.interp, a.exact, &a.vlf)?;
         let stats = lf_core::render_path(
             &vlf,
             &path,
             &ViewOptions {
-                filter: a.interp.filter(),
+                filter,
                 ..ViewOptions::default()
             },
             a.exposure,
@@ -361,8 +434,9 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     let out = image_output(ctx, &a.output, &inputs)?;
     lf_core::check_exposure(a.exposure)?;
     let camera = resolve_camera(&a.camera)?;
-    let vlf = load_vlf(&a.vlf)?;
-    render_one(ctx, &vlf, &camera, a.interp, a.exposure, &out)
+    let mut vlf = load_vlf(&a.vlf)?;
+    let filter = choose_filter(ctx, &mut vlf, a.interp, a.exact, &a.vlf)?;
+    render_one(ctx, &vlf, &camera, filter, a.exposure, &out)
 }
 
 #[derive(Args)]
@@ -370,28 +444,31 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     after_help = walk_help(&[
         "vlf walk sphereman.vlf --camera data/sphereman.camera.json --size 1280x720",
         "vlf walk sphereman.vlf --script data/sphereman.camera.json --frames 100 --headless",
-    ], [true, true, false])
+    ], [true, true, false, true])
 )]
 struct WalkCmd {
     /// Solved virtual light field (.vlf, from `vlf solve`).
     vlf: PathBuf,
     #[command(flatten)]
     walk: WalkArgs,
-    /// Reconstruction to start with (1 and 2 switch in the window).
-    #[arg(long, value_enum, default_value = "quadrilinear")]
-    interp: Interp,
+    /// Reconstruction to start with (1, 2 and 4 switch in the window) [default: exact where the file carries its scene, else quadrilinear].
+    #[arg(long, value_enum)]
+    interp: Option<Interp>,
+    #[command(flatten)]
+    exact: ExactArgs,
 }
 
 fn walk(ctx: &Ctx, a: &WalkCmd) -> Result<()> {
     let shot = check_walk_args(ctx, &a.walk, &a.vlf)?;
-    let vlf = load_vlf(&a.vlf)?;
+    let mut vlf = load_vlf(&a.vlf)?;
+    let filter = choose_filter(ctx, &mut vlf, a.interp, a.exact, &a.vlf)?;
     let label = a.vlf.display().to_string();
     let walk_field = lf_walk::WalkField {
         field: &vlf,
         label: &label,
         bounds: vlf.bounds(),
     };
-    common::walk(ctx, &a.walk, shot.as_ref(), &walk_field, a.interp.filter())
+    common::walk(ctx, &a.walk, shot.as_ref(), &walk_field, filter)
 }
 
 fn info(a: &InfoArgs) -> Result<()> {
@@ -425,6 +502,15 @@ fn info(a: &InfoArgs) -> Result<()> {
         "  memory: {} to view, about {} to solve",
         lf_core::human_bytes(field_bytes),
         lf_core::human_bytes(i.solve_memory_bytes)
+    );
+    outln!(
+        o,
+        "  views: {}",
+        if i.version >= 3 {
+            "exact visibility (the scene is embedded), nearest, quadrilinear"
+        } else {
+            "nearest, quadrilinear (no embedded scene: solve again for exact visibility)"
+        }
     );
     outln!(
         o,
@@ -492,9 +578,10 @@ fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
         lf_slab::SlabError::Param { name: "spp", message } => anyhow::anyhow!("--samples: {message}"),
         e => as_flag(e),
     })?;
-    let vlf = load_vlf(&a.vlf)?;
+    let mut vlf = load_vlf(&a.vlf)?;
+    let filter = choose_filter(ctx, &mut vlf, a.interp, a.exact, &a.vlf)?;
     let start = Instant::now();
-    let field = lf_slab::sample_light_field(&vlf, vlf.bounds(), a.interp.filter(), &params, &Bar::new(ctx.quiet))?;
+    let field = lf_slab::sample_light_field(&vlf, vlf.bounds(), filter, &params, &Bar::new(ctx.quiet))?;
     let secs = start.elapsed().as_secs_f64();
     field
         .save(&out, &format!("{} (from {})", vlf.info.scene, a.vlf.display()))

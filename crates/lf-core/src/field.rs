@@ -15,6 +15,10 @@ pub enum Filter {
     Linear,
     /// Depth-corrected interpolation (the lumigraph), where depth is stored.
     DepthCorrected,
+    /// Exact visibility: the ray is traced against the geometry the field
+    /// carries, and the radiance leaving the exact hit point is
+    /// reconstructed from the field's samples on that surface.
+    Exact,
 }
 
 impl Filter {
@@ -24,8 +28,12 @@ impl Filter {
             Filter::Nearest => "nearest",
             Filter::Linear => "quadrilinear",
             Filter::DepthCorrected => "depth",
+            Filter::Exact => "exact",
         }
     }
+
+    /// Every filter, in the order the walk viewer's number keys choose them.
+    pub const ALL: [Filter; 4] = [Filter::Nearest, Filter::Linear, Filter::DepthCorrected, Filter::Exact];
 }
 
 /// What a radiance field answers for one query ray.

@@ -51,6 +51,7 @@ mod field;
 mod film;
 pub mod fsio;
 pub mod memory;
+mod octahedral;
 mod path;
 mod ray;
 mod rng;
@@ -74,6 +75,7 @@ pub use film::{
     check_exposure, check_image_memory, image_memory_bytes, srgb8, srgb_encode, write_png_rgb8, Film, ImageFormat,
 };
 pub use memory::{available_memory, check_memory};
+pub use octahedral::{oct_decode, oct_encode};
 pub use path::{CameraPath, CameraPathSpec, Keyframe, KeyframeSpec, MAX_FPS, MAX_FRAMES};
 pub use ray::Ray;
 pub use rng::{concentric_disk, Rng, QMC_BLOCKS};

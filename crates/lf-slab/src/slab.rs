@@ -32,18 +32,7 @@ pub const SURFACE_NORMAL_STEPS: i32 = 7;
 /// The unit normal of a packed surface ([`pack_surface`]), `None` for 0.
 #[inline(always)]
 pub fn surface_normal(id: u32) -> Option<Vec3> {
-    if id == 0 {
-        return None;
-    }
-    let d = |v: u32| (v & 0xff) as f32 / 127.5 - 1.0;
-    let (x, y) = (d(id >> 8), d(id));
-    let z = 1.0 - x.abs() - y.abs();
-    let (x, y) = if z < 0.0 {
-        ((1.0 - y.abs()) * x.signum(), (1.0 - x.abs()) * y.signum())
-    } else {
-        (x, y)
-    };
-    Some(Vec3::new(x, y, z).normalize())
+    (id != 0).then(|| lf_core::oct_decode(id as u16))
 }
 
 /// A sample's surface as one word for reconstruction: 16 bits from its
@@ -54,14 +43,8 @@ pub fn pack_surface(key: u32, normal: Vec3) -> u32 {
     if key == 0 || !normal.is_finite() || normal == Vec3::ZERO {
         return 0;
     }
-    let n = normal / normal.abs().element_sum();
-    let (mut x, mut y) = (n.x, n.y);
-    if n.z < 0.0 {
-        (x, y) = ((1.0 - y.abs()) * x.signum(), (1.0 - x.abs()) * y.signum());
-    }
-    let q = |v: f32| (((v + 1.0) * 127.5).round() as u32).min(255);
     let k16 = ((key ^ (key >> 16)) & 0xffff).max(1);
-    (k16 << 16) | (q(x) << 8) | q(y)
+    (k16 << 16) | lf_core::oct_encode(normal) as u32
 }
 
 /// Whether two packed surfaces ([`pack_surface`]) may be blended: either is
@@ -870,6 +853,7 @@ impl RadianceField for LightField {
         match filter {
             Filter::Nearest | Filter::Linear => true,
             Filter::DepthCorrected => self.has_depth(),
+            Filter::Exact => false,
         }
     }
 

@@ -60,6 +60,29 @@ impl Directions {
         }
     }
 
+    /// The solid angle that one direction of ring `u` stands for, relative to
+    /// the mean over all directions (so that the D(m) weights sum to D(m)):
+    /// the ring's band of polar angle, φ_u ± π/(4R) (the pole a cap of
+    /// radius π/(4R); the equator the half band above it, its lines
+    /// appearing at θ and θ + π), shared by its 3u azimuths. Rings near the
+    /// pole stand for up to 1.5 times the solid angle of those near the
+    /// equator, so an unweighted mean over the directions is not an
+    /// integral over the hemisphere (docs/METHOD.md §3.3).
+    pub fn ring_weight(&self, u: u32) -> f32 {
+        let r = self.r as f64;
+        let half = std::f64::consts::PI / (4.0 * r);
+        let tau = std::f64::consts::TAU;
+        let omega = if u == 0 {
+            tau * (1.0 - half.cos())
+        } else if u == self.r {
+            tau * half.sin() / (3.0 * r)
+        } else {
+            let phi = u as f64 * 2.0 * half;
+            tau * ((phi - half).cos() - (phi + half).cos()) / (3.0 * u as f64)
+        };
+        (omega * self.dirs.len() as f64 / tau) as f32
+    }
+
     /// The parameter m.
     pub fn m(&self) -> u32 {
         self.m
@@ -182,6 +205,43 @@ pub fn ring_spacing(m: u32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The ring weights are the solid angles of a partition of the
+    /// hemisphere: they sum to D(m), and each ring's share is its band's
+    /// area over the hemisphere's 2π, measured here by Monte Carlo.
+    #[test]
+    fn ring_weights_partition_the_hemisphere() {
+        for m in 1..=7 {
+            let dirs = Directions::new(m);
+            let r = dirs.rings();
+            let sum: f64 = (0..=r)
+                .map(|u| dirs.ring_weight(u) as f64 * if u == 0 { 1.0 } else { 3.0 * u as f64 })
+                .sum();
+            assert!((sum / dirs.len() as f64 - 1.0).abs() < 1e-5, "m {m}: {sum}");
+        }
+        let dirs = Directions::new(4);
+        let r = dirs.rings();
+        let mut rng = lf_core::Rng::new(11, 0, 0);
+        let mut count = vec![0u32; r as usize + 1];
+        let samples = 400_000;
+        for _ in 0..samples {
+            let u = rng.next_2d();
+            // Uniform on the upper hemisphere: z uniform in [0, 1].
+            let z = u.x;
+            let phi = z.acos();
+            let ring = ((phi * r as f32 / FRAC_PI_2).round() as usize).min(r as usize);
+            count[ring] += 1;
+        }
+        for u in 0..=r {
+            let per = if u == 0 { 1.0 } else { 3.0 * u as f64 };
+            let want = dirs.ring_weight(u) as f64 * per / dirs.len() as f64;
+            let got = count[u as usize] as f64 / samples as f64;
+            assert!(
+                (got - want).abs() < 0.004 + 0.03 * want,
+                "ring {u}: {got} against {want}"
+            );
+        }
+    }
 
     #[test]
     fn counts_follow_the_formula() {

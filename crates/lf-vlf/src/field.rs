@@ -1,14 +1,24 @@
 //! A solved virtual light field: the T-intersections with their radiance,
 //! viewed through the shared radiance-field interface.
 
+use std::sync::Arc;
+
 use glam::Vec3;
 use half::f16;
 use lf_core::{FieldSample, Filter, RadianceField, Ray, RaySpace, Rgb};
 use lf_scene::{Bounds, Normalization, Scene};
 
+use crate::exact::ExactOptions;
 use crate::records::{ObjectInfo, VlfInfo};
 use crate::scan::{TStore, RIGHT, TRIANGLE};
 use crate::space::{VlfRay, VlfSpace};
+
+/// A T-intersection's surface as one word: `object` (modulo 2¹⁶) and the
+/// octahedral `normal`.
+#[inline]
+pub(crate) fn pack_surface(object: u32, normal: Vec3) -> u32 {
+    ((object & 0xffff) << 16) | lf_core::oct_encode(normal) as u32
+}
 
 pub(crate) fn object_infos(scene: &Scene, store: &TStore) -> Vec<ObjectInfo> {
     let objects = scene.triangle_objects();
@@ -33,9 +43,13 @@ pub(crate) fn object_infos(scene: &Scene, store: &TStore) -> Vec<ObjectInfo> {
 /// A solved virtual light field, ready to view from anywhere.
 ///
 /// Each T-intersection keeps its parameter t along its ray, the side its
-/// normal faces (the sign of the stored t: negative for "left") and its
-/// radiance leaving on that side (half floats). Cameras are given in scene
-/// units; the recorded normalisation maps them into the ray space.
+/// normal faces (the sign of the stored t: negative for "left"), its
+/// radiance leaving on that side (half floats) and the object it lies on.
+/// The field carries the scene it was solved from (its triangles, objects
+/// and materials), for exact-visibility views ([`Filter::Exact`]); a field
+/// read from a version-2 file has none and offers the constant-time
+/// lookups only. Cameras are given in scene units; the recorded
+/// normalisation maps them into the ray space.
 #[derive(Debug, Clone)]
 pub struct VirtualLightField {
     pub(crate) space: VlfSpace,
@@ -43,16 +57,30 @@ pub struct VirtualLightField {
     pub(crate) offsets: Vec<u32>,
     pub(crate) t: Vec<f32>,
     pub(crate) radiance: Vec<[f16; 3]>,
+    /// Per T-intersection: its surface, the object (the index into the
+    /// scene's objects, modulo 2¹⁶) in the high 16 bits and the triangle's
+    /// normal ([`lf_core::oct_encode`]) in the low 16; empty without a scene.
+    pub(crate) surface: Vec<u32>,
+    /// The scene, in scene units, with its BVH.
+    pub(crate) scene: Option<Arc<Scene>>,
+    pub(crate) exact: ExactOptions,
+    /// The diffuse radiance resampled onto the scene's triangles, built on
+    /// the first exact-visibility view.
+    pub(crate) cache: std::sync::OnceLock<crate::exact::SurfaceCache>,
     /// What the solve recorded.
     pub info: VlfInfo,
 }
 
 impl VirtualLightField {
+    /// The field of a solve of `solved` (whose triangle order the store's
+    /// ids follow); it keeps `scene`, a copy, for exact-visibility views.
     pub(crate) fn from_parts(
         space: VlfSpace,
         norm: Normalization,
         store: TStore,
         radiance: &[Rgb],
+        solved: &Scene,
+        scene: Arc<Scene>,
         info: VlfInfo,
     ) -> VirtualLightField {
         let t = store
@@ -61,14 +89,92 @@ impl VirtualLightField {
             .zip(&store.id)
             .map(|(&t, &id)| if id & RIGHT != 0 { t } else { -t })
             .collect();
+        let objects = solved.triangle_objects();
+        let tris = solved.triangles();
+        let surface = store
+            .id
+            .iter()
+            .map(|&id| {
+                let k = (id & TRIANGLE) as usize;
+                pack_surface(objects[k], tris[k].normal)
+            })
+            .collect();
         VirtualLightField {
             space,
             norm,
             offsets: store.offsets,
             t,
             radiance: radiance.iter().map(|c| c.to_array().map(f16::from_f32)).collect(),
+            surface,
+            scene: Some(scene),
+            exact: ExactOptions::default(),
+            cache: std::sync::OnceLock::new(),
             info,
         }
+    }
+
+    /// The scene the field was solved from, where the file carried it
+    /// (format version 3 on).
+    pub fn scene(&self) -> Option<&Scene> {
+        self.scene.as_deref()
+    }
+
+    /// Drops the embedded scene: the field then offers the constant-time
+    /// lookups only, and [`VirtualLightField::save`] writes it in format
+    /// version 2 (smaller, and readable by builds before version 3).
+    pub fn strip_scene(&mut self) {
+        self.scene = None;
+        self.surface = Vec::new();
+        self.cache = std::sync::OnceLock::new();
+        self.info.version = 2;
+    }
+
+    /// The settings of exact-visibility views.
+    pub fn exact_options(&self) -> ExactOptions {
+        self.exact
+    }
+
+    /// Sets how exact-visibility views shade (final gather, mirror depth);
+    /// values beyond [`crate::MAX_GATHER`] and [`crate::MAX_MIRROR_DEPTH`]
+    /// are refused.
+    pub fn set_exact_options(&mut self, options: ExactOptions) -> Result<(), crate::VlfError> {
+        if options.gather > crate::MAX_GATHER {
+            return Err(crate::VlfError::Param {
+                name: "gather",
+                message: format!("{} is outside 0..={}", options.gather, crate::MAX_GATHER),
+            });
+        }
+        if options.mirror_depth > crate::MAX_MIRROR_DEPTH {
+            return Err(crate::VlfError::Param {
+                name: "mirror-depth",
+                message: format!("{} is outside 0..={}", options.mirror_depth, crate::MAX_MIRROR_DEPTH),
+            });
+        }
+        if !(1..=crate::MAX_SMOOTH).contains(&options.radius) {
+            return Err(crate::VlfError::Param {
+                name: "smooth",
+                message: format!("{} is outside 1..={}", options.radius, crate::MAX_SMOOTH),
+            });
+        }
+        if options.radius != self.exact.radius {
+            self.cache = std::sync::OnceLock::new();
+        }
+        self.exact = options;
+        Ok(())
+    }
+
+    /// The surface cache of exact-visibility views, built on first use.
+    pub(crate) fn surface_cache(&self, scene: &Scene) -> &crate::exact::SurfaceCache {
+        self.cache
+            .get_or_init(|| crate::exact::SurfaceCache::build(self, scene))
+    }
+
+    /// Builds what exact-visibility views need beyond the field (the
+    /// radiance resampled onto the triangles: once per field, in parallel),
+    /// so that the first view is not slower than the others; returns its
+    /// bytes, 0 where the field carries no scene.
+    pub fn prepare_exact(&self) -> u64 {
+        self.scene.as_deref().map_or(0, |s| self.surface_cache(s).bytes())
     }
 
     /// The ray space.
@@ -94,9 +200,11 @@ impl VirtualLightField {
         self.t.len()
     }
 
-    /// Bytes the field takes in memory.
+    /// Bytes the field takes in memory (the scene's triangles counted at
+    /// 100 bytes each with their BVH).
     pub fn memory_bytes(&self) -> u64 {
-        (self.offsets.len() * 4 + self.t.len() * 4 + self.radiance.len() * 6) as u64
+        (self.offsets.len() * 4 + self.t.len() * 4 + self.radiance.len() * 6 + self.surface.len() * 4) as u64
+            + self.scene.as_ref().map_or(0, |s| s.triangles().len() as u64 * 100)
     }
 
     /// The T-intersections of one discrete ray: (t, normal faces right,
@@ -110,7 +218,7 @@ impl VirtualLightField {
     }
 
     #[inline]
-    fn rgb(&self, k: usize) -> Rgb {
+    pub(crate) fn rgb(&self, k: usize) -> Rgb {
         let c = self.radiance[k];
         Rgb::new(c[0].to_f32(), c[1].to_f32(), c[2].to_f32())
     }
@@ -205,9 +313,16 @@ impl RaySpace for VirtualLightField {
 
 impl RadianceField for VirtualLightField {
     /// Radiance arriving at `ray.origin` (scene units) from `ray.dir`:
-    /// `Filter::Nearest` reads the nearest discrete ray, any other filter
+    /// `Filter::Exact` traces the ray against the scene and shades the exact
+    /// hit from the field (where the field carries its scene);
+    /// `Filter::Nearest` reads the nearest discrete ray; any other filter
     /// interpolates across the neighbouring ones. Depth is in scene units.
     fn radiance(&self, ray: &Ray, filter: Filter) -> Option<FieldSample> {
+        if let (Filter::Exact, Some(scene)) = (filter, &self.scene) {
+            return self
+                .exact_radiance(scene, ray)
+                .map(|(radiance, depth)| FieldSample { radiance, depth });
+        }
         let o = self.norm.apply(ray.origin);
         let found = match filter {
             Filter::Nearest => self.nearest_radiance(o, ray.dir),
@@ -220,6 +335,10 @@ impl RadianceField for VirtualLightField {
     }
 
     fn supports(&self, filter: Filter) -> bool {
-        matches!(filter, Filter::Nearest | Filter::Linear)
+        match filter {
+            Filter::Nearest | Filter::Linear => true,
+            Filter::DepthCorrected => false,
+            Filter::Exact => self.scene.is_some(),
+        }
     }
 }

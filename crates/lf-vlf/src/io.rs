@@ -1,6 +1,7 @@
 //! The `.vlf` file: the project's container ([`lf_core::container`]) with a
-//! JSON header (the [`VlfInfo`] and its three sections: ray counts, t,
-//! radiance). docs/FORMAT.md describes it byte for byte.
+//! JSON header (the [`VlfInfo`], the embedded scene's objects and materials,
+//! and the sections: ray counts, t, radiance, per-T-intersection objects and
+//! the scene's triangles). docs/FORMAT.md describes it byte for byte.
 
 use std::path::Path;
 
@@ -13,6 +14,7 @@ use crate::field::VirtualLightField;
 use crate::records::{VlfInfo, VLF_FORMAT, VLF_MAGIC, VLF_VERSION};
 use crate::space::{VlfSpace, N_RANGE};
 use crate::{direction_count, VlfError, M_RANGE};
+use lf_scene::{Material, Scene};
 
 /// Values per conversion chunk when streaming sections.
 const CHUNK: usize = 1 << 16;
@@ -40,14 +42,52 @@ struct Sections {
     t: Section,
     /// Per T-intersection, RGB radiance (3 × f16 LE), raw.
     radiance: Section,
+    /// Per T-intersection, its surface (u32 LE: object modulo 2¹⁶ in the
+    /// high half, octahedral triangle normal in the low), zstd (version 3
+    /// on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    surfaces: Option<Section>,
+    /// Per scene triangle, its corners (9 × f32 LE, scene units), material
+    /// and object (u32 LE each): 44 bytes, zstd (version 3 on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    triangles: Option<Section>,
+}
+
+/// One material of the embedded scene, as the scene holds it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MaterialRecord {
+    name: String,
+    kd: [f32; 3],
+    ks: [f32; 3],
+    ke: [f32; 3],
+    two_sided: bool,
+}
+
+/// The embedded scene's header part (version 3 on): its triangle count,
+/// object names and materials; the triangles are a section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneRecord {
+    triangles: u64,
+    objects: Vec<String>,
+    materials: Vec<MaterialRecord>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Header {
     info: VlfInfo,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    scene: Option<SceneRecord>,
     sections: Sections,
 }
+
+/// Bytes per embedded triangle.
+const TRIANGLE_BYTES: usize = 44;
+
+/// The versions this build reads: 2 (no embedded scene) and 3.
+const READ_VERSIONS: std::ops::RangeInclusive<u64> = 2..=3;
 
 fn corrupt(path: &Path, message: impl Into<String>) -> VlfError {
     VlfError::Corrupt {
@@ -103,7 +143,7 @@ fn open_checked(path: &Path) -> Result<(Reader, Header), VlfError> {
         return Err(corrupt(path, "header does not say format \"vlf\""));
     }
     let version = value.pointer("/info/version").and_then(|v| v.as_u64());
-    if version != Some(VLF_VERSION as u64) {
+    if !version.is_some_and(|v| READ_VERSIONS.contains(&v)) {
         return Err(VlfError::Version {
             path: path.to_path_buf(),
             found: version.map_or("none".into(), |v| v.to_string()),
@@ -138,6 +178,22 @@ fn open_checked(path: &Path) -> Result<(Reader, Header), VlfError> {
             "section sizes do not match the ray and T-intersection counts",
         ));
     }
+    if info.version >= 3 {
+        let Some(scene) = &header.scene else {
+            return Err(corrupt(path, "a version-3 file must embed its scene"));
+        };
+        let (Some(surfaces), Some(triangles)) = (&s.surfaces, &s.triangles) else {
+            return Err(corrupt(path, "the surface or triangle section is missing"));
+        };
+        if surfaces.raw_bytes != tints * 4 || triangles.raw_bytes != scene.triangles * TRIANGLE_BYTES as u64 {
+            return Err(corrupt(
+                path,
+                "the surface or triangle section does not match its count",
+            ));
+        }
+    } else if header.scene.is_some() || s.surfaces.is_some() || s.triangles.is_some() {
+        return Err(corrupt(path, "a version-2 file cannot embed a scene"));
+    }
     Ok((r, header))
 }
 
@@ -163,12 +219,59 @@ impl VirtualLightField {
                 crc_of(&self.radiance, 6, enc_rgb),
                 |w| for_bytes(&self.radiance, 6, enc_rgb, |x| w.write_all(x)),
             ),
+            surfaces: None,
+            triangles: None,
         };
         drop(counts);
-        let header = Header {
-            info: self.info.clone(),
-            sections,
+        let mut sections = sections;
+        let mut info = self.info.clone();
+        let scene = match &self.scene {
+            Some(scene) => {
+                let surfaces: Vec<u8> = self.surface.iter().flat_map(|o| o.to_le_bytes()).collect();
+                sections.surfaces = Some(b.add(&surfaces, Codec::Zstd, 3)?);
+                drop(surfaces);
+                let mut tris = Vec::with_capacity(scene.triangles().len() * TRIANGLE_BYTES);
+                for ((c, t), &o) in scene
+                    .corners()
+                    .iter()
+                    .zip(scene.triangles())
+                    .zip(scene.triangle_objects())
+                {
+                    for v in c {
+                        for x in v.to_array() {
+                            tris.extend_from_slice(&x.to_le_bytes());
+                        }
+                    }
+                    tris.extend_from_slice(&t.material.to_le_bytes());
+                    tris.extend_from_slice(&o.to_le_bytes());
+                }
+                sections.triangles = Some(b.add(&tris, Codec::Zstd, 3)?);
+                Some(SceneRecord {
+                    triangles: scene.triangles().len() as u64,
+                    objects: scene.object_names().to_vec(),
+                    materials: scene
+                        .materials()
+                        .iter()
+                        .map(|m| MaterialRecord {
+                            name: m.name.clone(),
+                            kd: m.kd.to_array(),
+                            ks: m.ks.to_array(),
+                            ke: m.ke.to_array(),
+                            two_sided: m.two_sided,
+                        })
+                        .collect(),
+                })
+            }
+            None => {
+                // A field read from a version-2 file is written as one.
+                info.version = 2;
+                None
+            }
         };
+        if scene.is_some() {
+            info.version = VLF_VERSION;
+        }
+        let header = Header { info, scene, sections };
         Ok(b.write(out, &VLF, &header)?)
     }
 
@@ -187,6 +290,12 @@ impl VirtualLightField {
         r.verify(&s.counts, "ray counts")?;
         r.verify(&s.t, "t section")?;
         r.verify(&s.radiance, "radiance section")?;
+        if let Some(o) = &s.surfaces {
+            r.verify(o, "surface section")?;
+        }
+        if let Some(t) = &s.triangles {
+            r.verify(t, "triangle section")?;
+        }
         Ok(h.info)
     }
 
@@ -203,7 +312,11 @@ impl VirtualLightField {
         let info = &header.info;
         let (rays, tints) = (info.rays, info.t_intersections);
         let s = &header.sections;
-        let need = s.counts.bytes + s.t.bytes + s.radiance.bytes;
+        let need = s.counts.bytes
+            + s.t.bytes
+            + s.radiance.bytes
+            + s.surfaces.as_ref().map_or(0, |o| o.bytes)
+            + s.triangles.as_ref().map_or(0, |t| t.bytes);
         if r.data_len() < need {
             return Err(corrupt(
                 path,
@@ -257,6 +370,32 @@ impl VirtualLightField {
                 format!("the radiance section holds {c}: radiance is finite and ≥ 0"),
             ));
         }
+        let (surface, scene) = match (&header.scene, &s.surfaces, &s.triangles) {
+            (Some(rec), Some(os), Some(ts)) => {
+                let bytes = r.section(os, tints * 4, "surface section")?;
+                let surface: Vec<u32> = bytes
+                    .chunks_exact(4)
+                    .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
+                    .collect();
+                drop(bytes);
+                let scene = read_scene(
+                    path,
+                    rec,
+                    &r.section(ts, rec.triangles * TRIANGLE_BYTES as u64, "triangle section")?,
+                )?;
+                let count = scene.object_names().len();
+                if count <= 0xffff {
+                    if let Some(o) = surface.iter().map(|s| s >> 16).find(|&o| o as usize >= count) {
+                        return Err(corrupt(
+                            path,
+                            format!("a T-intersection names object {o}, but the scene has {count}"),
+                        ));
+                    }
+                }
+                (surface, Some(std::sync::Arc::new(scene)))
+            }
+            _ => (Vec::new(), None),
+        };
         Ok(VirtualLightField {
             space: VlfSpace::new(info.n, info.m),
             norm: lf_scene::Normalization {
@@ -266,7 +405,45 @@ impl VirtualLightField {
             offsets,
             t,
             radiance,
+            surface,
+            scene,
+            exact: crate::ExactOptions::default(),
+            cache: std::sync::OnceLock::new(),
             info: header.info,
         })
     }
+}
+
+/// The embedded scene from its header record and triangle section; every
+/// index and number is checked (by [`Scene::from_objects`] too).
+fn read_scene(path: &Path, rec: &SceneRecord, bytes: &[u8]) -> Result<Scene, VlfError> {
+    let word = |b: &[u8], at: usize| -> [u8; 4] { [b[at], b[at + 1], b[at + 2], b[at + 3]] };
+    let f = |b: &[u8], at: usize| f32::from_le_bytes(word(b, at));
+    let u = |b: &[u8], at: usize| u32::from_le_bytes(word(b, at));
+    let mut tris = Vec::with_capacity(rec.triangles as usize);
+    let mut mats = Vec::with_capacity(rec.triangles as usize);
+    let mut objs = Vec::with_capacity(rec.triangles as usize);
+    for t in bytes.chunks_exact(TRIANGLE_BYTES) {
+        let v = |k: usize| glam::Vec3::new(f(t, 12 * k), f(t, 12 * k + 4), f(t, 12 * k + 8));
+        tris.push([v(0), v(1), v(2)]);
+        mats.push(u(t, 36));
+        objs.push(u(t, 40));
+    }
+    let materials = rec
+        .materials
+        .iter()
+        .map(|m| Material {
+            name: m.name.clone(),
+            kd: glam::Vec3::from_array(m.kd),
+            ks: glam::Vec3::from_array(m.ks),
+            ke: glam::Vec3::from_array(m.ke),
+            two_sided: m.two_sided,
+        })
+        .collect();
+    let scene = Scene::from_objects(tris, mats, objs, rec.objects.clone(), materials)
+        .map_err(|e| corrupt(path, format!("the embedded scene: {e}")))?;
+    if scene.triangles().len() as u64 != rec.triangles {
+        return Err(corrupt(path, "the embedded scene has degenerate triangles"));
+    }
+    Ok(scene)
 }

@@ -12,7 +12,8 @@
 //! * [`solve`] — scan conversion, surface elements, emission and the
 //!   propagation cycles, with a convergence log ([`CycleLog`]).
 //! * [`VirtualLightField`] — the solved field: a
-//!   [`lf_core::RadianceField`] (nearest and interpolated lookups) that
+//!   [`lf_core::RadianceField`] (exact visibility against the scene it
+//!   keeps, [`ExactOptions`]; nearest and interpolated lookups) that
 //!   `lf_core::render_field`, camera paths and the slab export all use;
 //!   saved and loaded as `.vlf` files.
 //!
@@ -46,11 +47,15 @@
 //! let spec: CameraSpec = serde_json::from_str(
 //!     r#"{"eye": [0.2, 0.1, 0.3], "target": [1, 0, 0], "up": [0, 1, 0],
 //!         "vfov_deg": 60, "width": 8, "height": 8}"#).unwrap();
-//! let film = render_field(&vlf, &Camera::new(&spec.resolve().unwrap()),
-//!     &ViewOptions { filter: Filter::Nearest, ..Default::default() });
-//! for y in 0..8 {
-//!     for x in 0..8 {
-//!         assert!((film.pixel(x, y).x - 2.0).abs() < 0.03, "{}", film.pixel(x, y));
+//! // The constant-time lookup and the exact-visibility view (each ray traced
+//! // against the scene the field keeps) agree.
+//! for filter in [Filter::Nearest, Filter::Exact] {
+//!     let film = render_field(&vlf, &Camera::new(&spec.resolve().unwrap()),
+//!         &ViewOptions { filter, ..Default::default() });
+//!     for y in 0..8 {
+//!         for x in 0..8 {
+//!             assert!((film.pixel(x, y).x - 2.0).abs() < 0.03, "{}", film.pixel(x, y));
+//!         }
 //!     }
 //! }
 //! ```
@@ -58,6 +63,7 @@
 #![warn(missing_docs)]
 
 mod directions;
+mod exact;
 mod field;
 mod io;
 mod records;
@@ -68,6 +74,7 @@ mod space;
 use std::path::PathBuf;
 
 pub use directions::{direction_count, ring_spacing, Directions, M_RANGE};
+pub use exact::{ExactOptions, DEFAULT_SMOOTH, MAX_GATHER, MAX_MIRROR_DEPTH, MAX_SMOOTH, SAME_SURFACE_DEG};
 pub use field::VirtualLightField;
 pub use io::{VLF, VLF_OUTPUT};
 pub use records::{CycleLog, NormalizeMode, ObjectInfo, VlfInfo, VLF_FORMAT, VLF_MAGIC, VLF_VERSION};
@@ -94,6 +101,9 @@ pub enum VlfError {
     /// The request exceeds what the format or the machine can hold.
     #[error("too large: {0}")]
     TooLarge(String),
+    /// The scene (as given, or as a file carries it) is not usable.
+    #[error("the scene: {0}")]
+    Scene(String),
     /// Out of memory, or another core error.
     #[error(transparent)]
     Core(#[from] lf_core::CoreError),
@@ -122,7 +132,7 @@ pub enum VlfError {
         message: String,
     },
     /// A `.vlf` file of another format version.
-    #[error("{path}: format version {found}, but this build reads version {VLF_VERSION}")]
+    #[error("{path}: format version {found}, but this build reads versions 2 and {VLF_VERSION}")]
     Version {
         /// The file.
         path: PathBuf,

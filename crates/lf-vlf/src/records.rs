@@ -8,9 +8,9 @@ use serde::{Deserialize, Serialize};
 pub const VLF_MAGIC: &[u8; 8] = b"VLF\0RS\r\n";
 /// The header's `format`.
 pub const VLF_FORMAT: &str = "vlf";
-/// The version this build writes and reads (version 1 had no header
-/// checksum).
-pub const VLF_VERSION: u32 = 2;
+/// The version this build writes (version 3 embeds the scene; version 2,
+/// still read, did not; version 1 had no header checksum).
+pub const VLF_VERSION: u32 = 3;
 
 /// How the scene is placed into the unit ball.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -123,8 +123,10 @@ pub struct VlfInfo {
 
 impl VlfInfo {
     /// Bytes the solved field holds in memory to be viewed: one offset per
-    /// ray, and t (f32) plus RGB radiance (3 × f16) per T-intersection.
+    /// ray, and t (f32), RGB radiance (3 × f16) and, from version 3 on, the
+    /// surface (u32) per T-intersection.
     pub fn view_memory_bytes(&self) -> u64 {
-        (self.rays + 1) * 4 + self.t_intersections * 10
+        let per = if self.version >= 3 { 14 } else { 10 };
+        (self.rays + 1) * 4 + self.t_intersections * per
     }
 }

@@ -101,8 +101,11 @@ const NONE: u32 = u32::MAX;
 /// thread count.
 const CHUNK: usize = 1 << 16;
 
-/// Power bookkeeping, in luminance × (ray tube weight), which is the same
-/// for every ray and therefore left out.
+/// Power bookkeeping, in luminance × the ray's solid-angle weight (its
+/// ring's [`crate::Directions::ring_weight`]; the tube's cross-section, the
+/// same for every ray, is left out). A mirror passes radiance from one ray
+/// to another of a different weight, so with mirrors the books balance only
+/// to the discretisation's accuracy.
 #[derive(Debug, Clone, Default)]
 struct Ledger {
     emitted: f64,
@@ -152,8 +155,13 @@ pub(crate) struct Solver<'a> {
     unshot: Vec<AtomicRgb>,
     /// Per T-intersection: its surface element (compact index).
     element: Vec<u32>,
-    /// Per element: how many T-intersections it stands for.
-    members: Vec<u32>,
+    /// Per element: the solid-angle weight of the T-intersections it stands
+    /// for (the sum of their directions' [`crate::Directions::ring_weight`]).
+    members: Vec<f32>,
+    /// Per ring of directions: the first T-intersection of its rays (and
+    /// the total at the end), and the ring's weight.
+    ring_start: Vec<usize>,
+    ring_weight: Vec<f32>,
     /// Per element: the reflectance-weighted radiance gathered and the step
     /// that gathered it (older stamps read as zero: no clearing pass).
     acc: Vec<(Rgb, u32)>,
@@ -213,6 +221,8 @@ impl<'a> Solver<'a> {
             unshot: (0..total).map(|_| AtomicRgb::default()).collect(),
             element: Vec::new(),
             members: Vec::new(),
+            ring_start: Vec::new(),
+            ring_weight: Vec::new(),
             acc: Vec::new(),
             fallbacks: 0,
             mirror: Vec::new(),
@@ -222,8 +232,35 @@ impl<'a> Solver<'a> {
             ledger: Ledger::new(objects),
             step: 0,
         };
+        let dirs = space.directions();
+        let per = space.per_subfield();
+        solver.ring_start = (0..=dirs.rings())
+            .map(|u| store.offsets[crate::Directions::index(u, 0) * per] as usize)
+            .chain([total])
+            .collect();
+        solver.ring_weight = (0..=dirs.rings()).map(|u| dirs.ring_weight(u)).collect();
         solver.find_elements(progress);
         solver
+    }
+
+    /// The solid-angle weight of T-intersection `k`'s ray (its ring's).
+    #[inline]
+    fn weight(&self, k: usize) -> f32 {
+        let ring = self.ring_start.partition_point(|&s| s <= k) - 1;
+        self.ring_weight[ring.min(self.ring_weight.len() - 1)]
+    }
+
+    /// [`Solver::weight`] for T-intersections visited in increasing order:
+    /// `ring` is the cursor, advanced as `k` grows (constant time per step).
+    #[inline]
+    fn weight_from(&self, ring: &mut usize, k: usize) -> f32 {
+        if k < self.ring_start[*ring] {
+            *ring = self.ring_start.partition_point(|&s| s <= k) - 1;
+        }
+        while *ring + 1 < self.ring_weight.len() && self.ring_start[*ring + 1] <= k {
+            *ring += 1;
+        }
+        self.ring_weight[*ring]
     }
 
     #[inline]
@@ -296,8 +333,9 @@ impl<'a> Solver<'a> {
         // Number the elements compactly.
         let mut compact = vec![NONE; total];
         let mut element = Vec::with_capacity(total);
-        let mut members: Vec<u32> = Vec::new();
+        let mut members: Vec<f32> = Vec::new();
         let mut fallbacks = 0;
+        let mut ring = 0;
         for (k, &(target, _)) in found.iter().enumerate() {
             // An element not found stands for its own T-intersection alone.
             let target = if target == NONE {
@@ -309,9 +347,9 @@ impl<'a> Solver<'a> {
             let c = &mut compact[target];
             if *c == NONE {
                 *c = members.len() as u32;
-                members.push(0);
+                members.push(0.0);
             }
-            members[*c as usize] += 1;
+            members[*c as usize] += self.weight_from(&mut ring, k);
             element.push(*c);
         }
         self.fallbacks = fallbacks;
@@ -334,12 +372,13 @@ impl<'a> Solver<'a> {
         self.members.len()
     }
 
-    /// Passes radiance `l` leaving T-intersection `k` on its normal side to
-    /// the receiver: the next T-intersection that way, if it faces back.
+    /// Passes radiance `l` leaving T-intersection `k` (of solid-angle weight
+    /// `w`) on its normal side to the receiver: the next T-intersection that
+    /// way, if it faces back.
     #[inline]
-    fn send(&self, k: usize, l: Rgb, ledger: &mut Ledger) {
+    fn send(&self, k: usize, w: f32, l: Rgb, ledger: &mut Ledger) {
         let id = self.store.id[k];
-        let p = luminance(l) as f64;
+        let p = (luminance(l) * w) as f64;
         let q = if id & RIGHT != 0 {
             (id & LAST == 0).then(|| k + 1)
         } else {
@@ -358,15 +397,17 @@ impl<'a> Solver<'a> {
 
     fn chunked<F>(&self, items: &[u32], f: F) -> Ledger
     where
-        F: Fn(usize, &mut Ledger) + Sync,
+        F: Fn(usize, f32, &mut Ledger) + Sync,
     {
         let objects = self.ledger.unshot.len();
         let parts: Vec<Ledger> = items
             .par_chunks(CHUNK)
             .map(|chunk| {
                 let mut l = Ledger::new(objects);
+                let mut ring = 0;
                 for &k in chunk {
-                    f(k as usize, &mut l);
+                    let k = k as usize;
+                    f(k, self.weight_from(&mut ring, k), &mut l);
                 }
                 l
             })
@@ -382,12 +423,12 @@ impl<'a> Solver<'a> {
     /// its ray from its normal side.
     pub(crate) fn emit(&mut self) {
         let items = &self.object_items;
-        let l = self.chunked(items, |k, ledger| {
+        let l = self.chunked(items, |k, w, ledger| {
             let ke = self.tri(k).ke;
             if ke != Rgb::ZERO {
                 self.radiance[k].store(ke);
-                ledger.emitted += luminance(ke) as f64;
-                self.send(k, ke, ledger);
+                ledger.emitted += (luminance(ke) * w) as f64;
+                self.send(k, w, ke, ledger);
             }
         });
         self.ledger.merge(&l);
@@ -401,6 +442,7 @@ impl<'a> Solver<'a> {
         let mut ledger = Ledger::new(self.ledger.unshot.len());
         let mut mirrored: Vec<(u32, Rgb)> = Vec::new();
         // Gather, in order (the sums are deterministic).
+        let mut ring = 0;
         for &k in items {
             let k = k as usize;
             let u = self.unshot[k].take();
@@ -408,14 +450,15 @@ impl<'a> Solver<'a> {
                 continue;
             }
             let tri = &self.tris[(self.store.id[k] & TRIANGLE) as usize];
-            ledger.absorbed += luminance((Rgb::ONE - tri.kd - tri.ks).max(Rgb::ZERO) * u) as f64;
+            let w = self.weight_from(&mut ring, k);
+            ledger.absorbed += (luminance((Rgb::ONE - tri.kd - tri.ks).max(Rgb::ZERO) * u) * w) as f64;
             if tri.kd != Rgb::ZERO {
                 let a = &mut self.acc[self.element[k] as usize];
                 if a.1 != step {
                     *a = (Rgb::ZERO, step);
                 }
-                a.0 += tri.kd * u;
-                ledger.diffuse_gathered += luminance(tri.kd * u) as f64;
+                a.0 += w * tri.kd * u;
+                ledger.diffuse_gathered += (luminance(tri.kd * u) * w) as f64;
             }
             if tri.ks != Rgb::ZERO {
                 mirrored.push((k as u32, tri.ks * u));
@@ -425,24 +468,24 @@ impl<'a> Solver<'a> {
         // Shoot: every T-intersection of an element that gathered sends its
         // share out along its own ray.
         let this = &*self;
-        let shot = this.chunked(items, |k, ledger| {
+        let shot = this.chunked(items, |k, w, ledger| {
             let e = this.element[k] as usize;
             let (sum, stamp) = this.acc[e];
             if stamp == step {
-                let l = sum / this.members[e] as f32;
+                let l = sum / this.members[e];
                 this.radiance[k].add(l);
-                ledger.diffuse_sent += luminance(l) as f64;
-                this.send(k, l, ledger);
+                ledger.diffuse_sent += (luminance(l) * w) as f64;
+                this.send(k, w, l, ledger);
             }
         });
         ledger.merge(&shot);
         // Mirrors, in order: several incident rays may share one outgoing ray.
         for (k, l) in mirrored {
             match self.mirror[k as usize] {
-                NONE => ledger.absorbed += luminance(l) as f64,
+                NONE => ledger.absorbed += (luminance(l) * self.weight(k as usize)) as f64,
                 s => {
                     self.radiance[s as usize].add(l);
-                    self.send(s as usize, l, &mut ledger);
+                    self.send(s as usize, self.weight(s as usize), l, &mut ledger);
                 }
             }
         }
@@ -651,6 +694,22 @@ pub fn normalization_for(scene: &Scene, mode: NormalizeMode) -> Result<Normaliza
     }
 }
 
+/// A copy of `scene` for the solved field to keep: the same triangles (in
+/// the same order), objects and materials, with its own BVH.
+pub(crate) fn embed_scene(scene: &Scene) -> Result<std::sync::Arc<Scene>, VlfError> {
+    let tris = scene.corners().to_vec();
+    let materials = scene.triangles().iter().map(|t| t.material).collect();
+    let copy = Scene::from_objects(
+        tris,
+        materials,
+        scene.triangle_objects().to_vec(),
+        scene.object_names().to_vec(),
+        scene.materials().to_vec(),
+    )
+    .map_err(|e| VlfError::Scene(e.to_string()))?;
+    Ok(std::sync::Arc::new(copy))
+}
+
 /// Renders `scene` into a ray space of parameters `params.n`, `params.m`
 /// and propagates light to equilibrium. `on_cycle` sees each line of the
 /// convergence log as it is made. A scene without emitters ends at once
@@ -755,7 +814,10 @@ pub fn solve(
         solve_memory_bytes: solve_memory(store.len() as u64, space.ray_count()),
         warnings,
     };
-    Ok(VirtualLightField::from_parts(space, norm, store, &radiance, info))
+    let embedded = embed_scene(scene)?;
+    Ok(VirtualLightField::from_parts(
+        space, norm, store, &radiance, scene, embedded, info,
+    ))
 }
 
 #[cfg(test)]
@@ -852,7 +914,7 @@ mod tests {
         for k in solver.object_items[solver.object_start[0]..solver.object_start[1]].iter() {
             let k = *k as usize;
             let e = solver.element[k] as usize;
-            sent[e] += (solver.radiance_of(k).x - le) as f64;
+            sent[e] += ((solver.radiance_of(k).x - le) * solver.weight(k)) as f64;
         }
         for (e, &(acc, stamp)) in solver.acc.iter().enumerate() {
             if stamp == step {

@@ -210,7 +210,11 @@ impl RadianceField for CompressedLightField {
     }
 
     fn supports(&self, filter: Filter) -> bool {
-        filter != Filter::DepthCorrected || self.has_depth()
+        match filter {
+            Filter::Nearest | Filter::Linear => true,
+            Filter::DepthCorrected => self.has_depth(),
+            Filter::Exact => false,
+        }
     }
 
     fn radiance_through_aperture(&self, a: &Aperture, filter: Filter, _lens: &[Vec2], _bg: Rgb) -> Option<FieldSample> {

@@ -43,6 +43,8 @@ pub enum Key {
     Digit2,
     /// 3: depth-corrected reconstruction.
     Digit3,
+    /// 4: exact-visibility reconstruction.
+    Digit4,
     /// `[`: smaller aperture.
     BracketLeft,
     /// `]`: larger aperture.
@@ -101,7 +103,7 @@ pub const HELP: &[(&str, &str)] = &[
     ("E Q / PgUp PgDn", "move up, down"),
     ("Shift / Ctrl (held)", "move 4x faster / 4x slower"),
     ("scroll wheel", "zoom (field of view)"),
-    ("1 2 3", "nearest / quadrilinear / depth-corrected"),
+    ("1 2 3 4", "nearest / quadrilinear / depth-corrected / exact"),
     ("[ ]", "aperture smaller / larger (0 = pinhole)"),
     (", .", "focus nearer / farther"),
     ("F", "focus on the centre of the view"),
@@ -113,16 +115,16 @@ pub const HELP: &[(&str, &str)] = &[
 ];
 
 /// The controls for a field that offers the filters `supported` (nearest,
-/// linear, depth-corrected, as [`crate::WalkField::supported`] gives them):
-/// [`HELP`] with the filter keys it does not offer left out.
-pub fn help_for(supported: [bool; 3]) -> Vec<(String, String)> {
-    const NAMES: [&str; 3] = ["nearest", "quadrilinear", "depth-corrected"];
+/// linear, depth-corrected, exact, as [`crate::WalkField::supported`] gives
+/// them): [`HELP`] with the filter keys it does not offer left out.
+pub fn help_for(supported: [bool; 4]) -> Vec<(String, String)> {
+    const NAMES: [&str; 4] = ["nearest", "quadrilinear", "depth-corrected", "exact"];
     HELP.iter()
         .map(|&(k, what)| {
-            if k != "1 2 3" {
+            if k != "1 2 3 4" {
                 return (k.to_string(), what.to_string());
             }
-            let offered: Vec<usize> = (0..3).filter(|&i| supported[i]).collect();
+            let offered: Vec<usize> = (0..4).filter(|&i| supported[i]).collect();
             let keys: Vec<String> = offered.iter().map(|i| (i + 1).to_string()).collect();
             let names: Vec<&str> = offered.iter().map(|&i| NAMES[i]).collect();
             (keys.join(" "), names.join(" / "))
@@ -156,7 +158,7 @@ pub struct Controller {
     /// The smallest non-zero aperture the `]` key steps to.
     aperture_step: f32,
     filter: Filter,
-    supported: [bool; 3],
+    supported: [bool; 4],
     held: Held,
     settle: f32,
 }
@@ -191,6 +193,7 @@ fn filter_index(f: Filter) -> usize {
         Filter::Nearest => 0,
         Filter::Linear => 1,
         Filter::DepthCorrected => 2,
+        Filter::Exact => 3,
     }
 }
 
@@ -198,8 +201,9 @@ impl Controller {
     /// Controls starting at `camera`, for a scene whose bounding box has the
     /// diagonal `scene_size` (it sets the walking speed, a fifth of the
     /// diagonal per second, and the first aperture step), showing `filter`
-    /// among the `supported` filters (nearest, linear, depth-corrected).
-    pub fn new(camera: ResolvedCamera, scene_size: f32, filter: Filter, supported: [bool; 3]) -> Controller {
+    /// among the `supported` filters (nearest, linear, depth-corrected,
+    /// exact: [`Filter::ALL`]).
+    pub fn new(camera: ResolvedCamera, scene_size: f32, filter: Filter, supported: [bool; 4]) -> Controller {
         let size = if scene_size.is_finite() && scene_size > 0.0 {
             scene_size
         } else {
@@ -279,6 +283,7 @@ impl Controller {
             Key::Digit1 => return self.choose(Filter::Nearest),
             Key::Digit2 => return self.choose(Filter::Linear),
             Key::Digit3 => return self.choose(Filter::DepthCorrected),
+            Key::Digit4 => return self.choose(Filter::Exact),
             Key::BracketRight => {
                 let a = self.camera.aperture;
                 self.camera.aperture = if a < self.aperture_step {
@@ -314,6 +319,7 @@ impl Controller {
         if !self.supported[filter_index(filter)] {
             let why = match filter {
                 Filter::DepthCorrected => "this field stores no depth",
+                Filter::Exact => "this field carries no geometry",
                 _ => "this field does not offer it",
             };
             return Response::Refused(format!("{} reconstruction is not available: {why}", filter.name()));
@@ -478,7 +484,7 @@ mod tests {
     }
 
     fn ctl() -> Controller {
-        Controller::new(cam(), 10.0, Filter::Linear, [true, true, false])
+        Controller::new(cam(), 10.0, Filter::Linear, [true, true, false, false])
     }
 
     fn forward(c: &ResolvedCamera) -> Vec3 {
@@ -605,6 +611,10 @@ mod tests {
             Response::Refused(m) => assert!(m.contains("depth"), "{m}"),
             r => panic!("{r:?}"),
         }
+        match c.key(Key::Digit4, true) {
+            Response::Refused(m) => assert!(m.contains("exact") && m.contains("geometry"), "{m}"),
+            r => panic!("{r:?}"),
+        }
         assert_eq!(c.filter(), Filter::Nearest);
         c.key(Key::Digit2, true);
         assert_eq!(c.filter(), Filter::Linear);
@@ -675,6 +685,7 @@ mod tests {
             Digit1,
             Digit2,
             Digit3,
+            Digit4,
             BracketLeft,
             BracketRight,
             Comma,

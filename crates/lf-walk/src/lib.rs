@@ -93,9 +93,10 @@ impl WalkField<'_> {
         self.field.represents_viewpoint(eye)
     }
 
-    /// Which of nearest, linear and depth-corrected the field offers.
-    pub fn supported(&self) -> [bool; 3] {
-        [Filter::Nearest, Filter::Linear, Filter::DepthCorrected].map(|f| self.field.supports(f))
+    /// Which of nearest, linear, depth-corrected and exact
+    /// ([`Filter::ALL`]) the field offers.
+    pub fn supported(&self) -> [bool; 4] {
+        Filter::ALL.map(|f| self.field.supports(f))
     }
 
     /// The diagonal of the scene's box (1 where the box is empty).
@@ -487,7 +488,7 @@ mod tests {
             assert!(d.angle_between(-Vec3::Z) < half, "corner {p}");
         }
         c.to_spec().resolve().unwrap();
-        assert_eq!(f.supported(), [true, false, false]);
+        assert_eq!(f.supported(), [true, false, false, false]);
         let anywhere = WalkField {
             field: &GreyAnywhere,
             ..f

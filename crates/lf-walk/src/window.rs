@@ -76,6 +76,7 @@ pub fn map_key(code: KeyCode) -> Option<Key> {
         KeyCode::Digit1 | KeyCode::Numpad1 => Key::Digit1,
         KeyCode::Digit2 | KeyCode::Numpad2 => Key::Digit2,
         KeyCode::Digit3 | KeyCode::Numpad3 => Key::Digit3,
+        KeyCode::Digit4 | KeyCode::Numpad4 => Key::Digit4,
         KeyCode::BracketLeft => Key::BracketLeft,
         KeyCode::BracketRight => Key::BracketRight,
         KeyCode::Comma => Key::Comma,

@@ -1,0 +1,398 @@
+//! Exact-visibility views (docs/METHOD.md §3.4): each camera ray is traced
+//! against the scene the field was solved from, and the radiance leaving
+//! the exact hit point is reconstructed from the T-intersections of the
+//! same object around it. The discretisation of the ray space then no
+//! longer decides where edges lie, only how finely shading varies.
+
+use glam::{Vec2, Vec3};
+use half::f16;
+use lf_core::{disc_pattern, Ray, Rgb};
+use lf_scene::{Hit, Scene};
+
+use crate::field::VirtualLightField;
+
+/// Settings of the exact-visibility view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExactOptions {
+    /// Final-gather rays per diffuse hit (0: none). With K > 0 the radiance
+    /// leaving a diffuse hit is `Ke + Kd · (mean of the radiance arriving
+    /// along K cosine-distributed directions)`, each direction traced to its
+    /// own exact hit and shaded there from the field.
+    pub gather: u32,
+    /// Most mirror bounces traced exactly; a deeper reflection reads the
+    /// field's interpolated lookup along the reflected ray.
+    pub mirror_depth: u32,
+    /// Radius, in grid cells, of the tent filter over the rays around a hit
+    /// that shade it (1: bilinear over the four nearest rays).
+    pub radius: u32,
+}
+
+impl Default for ExactOptions {
+    fn default() -> Self {
+        ExactOptions {
+            gather: 0,
+            mirror_depth: 8,
+            radius: DEFAULT_SMOOTH,
+        }
+    }
+}
+
+/// Largest angle between the normal at a hit and the triangle normal of a
+/// T-intersection that may shade it: wider than the faceting of a smooth
+/// mesh at the resolutions used, narrower than the corner of a box.
+pub const SAME_SURFACE_DEG: f32 = 30.0;
+
+/// The default [`ExactOptions::radius`], chosen by measurement
+/// (docs/DECISIONS.md).
+pub const DEFAULT_SMOOTH: u32 = 4;
+
+/// Largest accepted [`ExactOptions::radius`].
+pub const MAX_SMOOTH: u32 = 16;
+
+/// Largest accepted [`ExactOptions::gather`].
+pub const MAX_GATHER: u32 = 4096;
+/// Largest accepted [`ExactOptions::mirror_depth`].
+pub const MAX_MIRROR_DEPTH: u32 = 64;
+
+/// A hash of a ray's bits, to rotate the gather pattern per pixel: the
+/// pattern is deterministic for a ray, and neighbouring pixels do not share
+/// its structure.
+fn ray_hash(ray: &Ray) -> u32 {
+    let mut h: u32 = 0x811c_9dc5;
+    for v in ray.origin.to_array().into_iter().chain(ray.dir.to_array()) {
+        h ^= v.to_bits();
+        h = h.wrapping_mul(0x0100_0193);
+        h ^= h >> 15;
+    }
+    h = h.wrapping_mul(0x2c1b_3c6d);
+    h ^ (h >> 12)
+}
+
+/// An orthonormal frame (t, b) around unit `n`.
+fn frame(n: Vec3) -> (Vec3, Vec3) {
+    // Duff et al. 2017, "Building an orthonormal basis, revisited".
+    let s = 1.0f32.copysign(n.z);
+    let a = -1.0 / (s + n.z);
+    let b = n.x * n.y * a;
+    (
+        Vec3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x),
+        Vec3::new(b, s + n.y * n.y * a, -n.y),
+    )
+}
+
+/// The outgoing radiance of the field's diffuse surfaces, resampled once
+/// onto a lattice over every triangle ([`VirtualLightField::surface_radiance`]
+/// with the tent filter at each lattice point), so that a view reads it
+/// with one barycentric interpolation per hit. Lattice spacing: one grid
+/// cell of the ray space.
+#[derive(Debug, Clone)]
+pub(crate) struct SurfaceCache {
+    /// Per triangle (in the scene's order): its first lattice point and its
+    /// subdivision N (points (i, j), i + j ≤ N, at barycentrics (i/N, j/N)).
+    start: Vec<u32>,
+    res: Vec<u32>,
+    /// Per lattice point: radiance; NaN where no T-intersection was near.
+    rgb: Vec<Rgb>,
+}
+
+/// Lattice points of a triangle subdivided N times.
+fn lattice_points(n: u32) -> u32 {
+    (n + 1) * (n + 2) / 2
+}
+
+/// The index of lattice point (i, j) within its triangle.
+#[inline]
+fn lattice_index(n: u32, i: u32, j: u32) -> u32 {
+    j * (n + 1) - j * j.saturating_sub(1) / 2 + i
+}
+
+/// Largest subdivision of one triangle in the surface cache.
+const MAX_LATTICE: u32 = 1024;
+
+impl SurfaceCache {
+    /// Bytes the cache of `vlf` would take.
+    pub(crate) fn bytes(&self) -> u64 {
+        (self.start.len() * 8 + self.rgb.len() * 12) as u64
+    }
+
+    /// Resamples the diffuse radiance of `vlf` onto the triangles of `scene`.
+    pub(crate) fn build(vlf: &VirtualLightField, scene: &Scene) -> SurfaceCache {
+        use rayon::prelude::*;
+        let h = 2.0 / vlf.space.n() as f32;
+        let mats = scene.materials();
+        let mut start = Vec::with_capacity(scene.triangles().len());
+        let mut res = Vec::with_capacity(scene.triangles().len());
+        let mut total = 0u32;
+        for (t, c) in scene.triangles().iter().zip(scene.corners()) {
+            let m = &mats[t.material as usize];
+            let n = if m.kd == Rgb::ZERO && m.ke == Rgb::ZERO {
+                0
+            } else {
+                let p = c.map(|v| vlf.norm.apply(v));
+                let longest = (p[1] - p[0])
+                    .length()
+                    .max((p[2] - p[1]).length())
+                    .max((p[0] - p[2]).length());
+                ((longest / h).ceil() as u32).clamp(1, MAX_LATTICE)
+            };
+            start.push(total);
+            res.push(n);
+            total += if n == 0 { 0 } else { lattice_points(n) };
+        }
+        let objects = scene.triangle_objects();
+        let tris = scene.triangles();
+        let corners = scene.corners();
+        let mut rgb = vec![Rgb::ZERO; total as usize];
+        // Triangles in parallel; each fills its own span.
+        let mut spans: Vec<(usize, &mut [Rgb])> = Vec::with_capacity(tris.len());
+        let mut rest: &mut [Rgb] = &mut rgb;
+        for (k, &n) in res.iter().enumerate() {
+            let len = if n == 0 { 0 } else { lattice_points(n) as usize };
+            let (a, b) = rest.split_at_mut(len);
+            spans.push((k, a));
+            rest = b;
+        }
+        spans.into_par_iter().for_each(|(k, out)| {
+            let n = res[k];
+            if n == 0 {
+                return;
+            }
+            let p = corners[k].map(|v| vlf.norm.apply(v));
+            let nrm = tris[k].normal;
+            for j in 0..=n {
+                for i in 0..=(n - j) {
+                    let (b1, b2) = (i as f32 / n as f32, j as f32 / n as f32);
+                    let x = p[0] + b1 * (p[1] - p[0]) + b2 * (p[2] - p[0]);
+                    out[lattice_index(n, i, j) as usize] =
+                        vlf.surface_radiance(x, nrm, true, objects[k], nrm).unwrap_or(Rgb::NAN);
+                }
+            }
+        });
+        SurfaceCache { start, res, rgb }
+    }
+
+    /// The cached radiance at barycentrics (b1, b2) of triangle `t`,
+    /// interpolated over the valid corners of its lattice cell; `None` where
+    /// the triangle has no lattice or none of the corners is valid.
+    #[inline]
+    pub(crate) fn lookup(&self, t: usize, b1: f32, b2: f32) -> Option<Rgb> {
+        let n = self.res[t];
+        if n == 0 {
+            return None;
+        }
+        let nf = n as f32;
+        let (a, b) = ((b1 * nf).clamp(0.0, nf), (b2 * nf).clamp(0.0, nf));
+        let (i, j) = ((a as u32).min(n - 1), (b as u32).min(n - 1));
+        let (fa, fb) = (a - i as f32, b - j as f32);
+        let corners = if fa + fb <= 1.0 || i + j + 2 > n {
+            [(i, j, 1.0 - fa - fb), (i + 1, j, fa), (i, j + 1, fb)]
+        } else {
+            [
+                (i + 1, j + 1, fa + fb - 1.0),
+                (i, j + 1, 1.0 - fa),
+                (i + 1, j, 1.0 - fb),
+            ]
+        };
+        let base = self.start[t] as usize;
+        let mut sum = Rgb::ZERO;
+        let mut wsum = 0.0;
+        for (ci, cj, w) in corners {
+            if ci + cj > n {
+                continue;
+            }
+            let c = self.rgb[base + lattice_index(n, ci, cj) as usize];
+            let w = w.max(0.0) + 1e-6;
+            if c.is_finite() {
+                sum += w * c;
+                wsum += w;
+            }
+        }
+        (wsum > 0.0).then(|| sum / wsum)
+    }
+}
+
+impl VirtualLightField {
+    /// The radiance leaving the surface point `x` (unit ball) of `object`,
+    /// whose normal is `normal`, along the T-intersections of the rays
+    /// around the line through `x` along `axis`: bilinearly over the (up to
+    /// four) discrete directions around `axis` and over the four grid rays
+    /// around the line in each subfield. Each ray contributes its
+    /// T-intersection nearest to `x` (within two cells) that lies on the
+    /// same object, on a triangle whose normal is within
+    /// [`SAME_SURFACE_DEG`] of `normal`, with its normal side the one asked
+    /// (along `axis`, `normal_along_axis`, or against it), and that light
+    /// has reached (radiance not exactly zero). `None` where no such
+    /// T-intersection exists nearby.
+    pub(crate) fn surface_radiance(
+        &self,
+        x: Vec3,
+        axis: Vec3,
+        normal_along_axis: bool,
+        object: u32,
+        normal: Vec3,
+    ) -> Option<Rgb> {
+        let object = object & 0xffff;
+        let cos_same = SAME_SURFACE_DEG.to_radians().cos();
+        let space = &self.space;
+        let n = space.n() as i64;
+        let reach = 2.0 / n as f32;
+        let mut sum = Rgb::ZERO;
+        let mut wsum = 0.0f32;
+        for (d, wd) in space.directions().neighbours(axis) {
+            if wd <= 0.0 {
+                continue;
+            }
+            let Some((g, t_eye, right)) = space.in_subfield(d, x, axis) else {
+                continue;
+            };
+            // The side of the wanted T-intersections, as the sign of t.
+            let positive = right == normal_along_axis;
+            let r = self.exact.radius.max(1) as i64;
+            let rf = r as f32;
+            let (x0, y0) = (g.x.floor() as i64, g.y.floor() as i64);
+            for (i, j) in (y0 - r + 1..=y0 + r).flat_map(|j| (x0 - r + 1..=x0 + r).map(move |i| (i, j))) {
+                let w =
+                    (1.0 - (i as f32 - g.x).abs() / rf).max(0.0) * (1.0 - (j as f32 - g.y).abs() / rf).max(0.0) * wd;
+                if w <= 0.0 || i < 0 || j < 0 || i >= n || j >= n {
+                    continue;
+                }
+                let id = (d * n as usize + j as usize) * n as usize + i as usize;
+                let (a, b) = (self.offsets[id] as usize, self.offsets[id + 1] as usize);
+                let mut best: Option<(usize, f32)> = None;
+                for k in a..b {
+                    let t = self.t[k];
+                    let surface = self.surface[k];
+                    // Radiance exactly zero: light never reached it (the
+                    // floor under a box, the inside of a closed object);
+                    // blended in, it would darken the visible surface
+                    // around the contact.
+                    if t.is_sign_positive() != positive
+                        || surface >> 16 != object
+                        || self.radiance[k] == [f16::ZERO; 3]
+                        || lf_core::oct_decode(surface as u16).dot(normal) < cos_same
+                    {
+                        continue;
+                    }
+                    let dist = (t.abs() - t_eye).abs();
+                    if dist <= reach && best.is_none_or(|(_, d)| dist < d) {
+                        best = Some((k, dist));
+                    }
+                }
+                if let Some((k, _)) = best {
+                    sum += w * self.rgb(k);
+                    wsum += w;
+                }
+            }
+        }
+        (wsum > 0.0).then(|| sum / wsum)
+    }
+
+    /// The radiance of an exact-visibility view along `ray` (scene units),
+    /// with the distance to the hit; `None` where the ray leaves the scene.
+    pub(crate) fn exact_radiance(&self, scene: &Scene, ray: &Ray) -> Option<(Rgb, f32)> {
+        let hit = scene.intersect(ray, f32::INFINITY)?;
+        Some((self.shade(scene, ray, &hit, 0, self.exact.gather), hit.t))
+    }
+
+    /// The radiance leaving `hit` back along `ray`.
+    fn shade(&self, scene: &Scene, ray: &Ray, hit: &Hit, bounce: u32, gather: u32) -> Rgb {
+        let m = scene.material_of(hit);
+        let nrm = hit.normal;
+        if ray.dir.dot(nrm) >= 0.0 {
+            // The field keeps radiance on the normal side only: the back of
+            // a surface absorbs what reaches it and sends nothing.
+            return Rgb::ZERO;
+        }
+        let object = scene.triangle_objects()[hit.triangle as usize];
+        let x = self.norm.apply(hit.point);
+        let eps = scene.epsilon();
+        let diffuse = m.kd != Rgb::ZERO;
+        let mirror = m.ks != Rgb::ZERO;
+        if gather > 0 && diffuse && !mirror {
+            return m.ke + m.kd * self.gather(scene, ray, hit, bounce, gather);
+        }
+        // The radiance of the elements around the point, on the rays along
+        // the normal (the rays that define the elements, docs/METHOD.md
+        // §3.3), resampled onto the triangle once.
+        let cached = |this: &Self| {
+            let t = hit.triangle as usize;
+            let [v0, v1, v2] = scene.corners()[t];
+            let (e1, e2, d) = (v1 - v0, v2 - v0, hit.point - v0);
+            let (d11, d12, d22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+            let (d1, d2) = (d.dot(e1), d.dot(e2));
+            let det = d11 * d22 - d12 * d12;
+            let (b1, b2) = ((d22 * d1 - d12 * d2) / det, (d11 * d2 - d12 * d1) / det);
+            this.surface_cache(scene)
+                .lookup(t, b1, b2)
+                .or_else(|| this.surface_radiance(x, nrm, true, object, nrm))
+        };
+        if !mirror {
+            return cached(self)
+                .or_else(|| self.surface_radiance(x, ray.dir, false, object, nrm))
+                .unwrap_or(m.ke);
+        }
+        // A mirror part: the reflection traced exactly.
+        let r = ray.dir - 2.0 * ray.dir.dot(nrm) * nrm;
+        let reflected = if bounce < self.exact.mirror_depth {
+            let next = Ray::new(hit.point + eps * nrm, r);
+            match scene.intersect(&next, f32::INFINITY) {
+                Some(h) => self.shade(scene, &next, &h, bounce + 1, gather),
+                None => Rgb::ZERO,
+            }
+        } else {
+            self.interpolated_radiance(x, r).map_or(Rgb::ZERO, |(l, _)| l)
+        };
+        // A diffuse part beside it: the elements hold Kd·E/π plus Ks times
+        // the radiance arriving along their own (near-normal) rays; taking
+        // that radiance to be the mean incident radiance E/π, the diffuse
+        // part is Kd/(Kd + Ks) of what they hold beyond the emission (an
+        // approximation, exact where incident light is uniform).
+        let diffuse_part = if diffuse {
+            cached(self).map_or(Rgb::ZERO, |c| {
+                ((c - m.ke).max(Rgb::ZERO) * m.kd / (m.kd + m.ks).max(Rgb::splat(1e-6))).max(Rgb::ZERO)
+            })
+        } else {
+            Rgb::ZERO
+        };
+        m.ke + m.ks * reflected + diffuse_part
+    }
+    /// The mean radiance arriving at `hit` along `k` cosine-distributed
+    /// directions (Malley's method over an equal-area disc pattern, rotated
+    /// per ray), each traced to its exact hit and shaded there without a
+    /// further gather.
+    fn gather(&self, scene: &Scene, ray: &Ray, hit: &Hit, bounce: u32, k: u32) -> Rgb {
+        let nrm = hit.normal;
+        let (t, b) = frame(nrm);
+        let angle = ray_hash(ray) as f32 * (std::f32::consts::TAU / 4_294_967_296.0);
+        let (s, c) = angle.sin_cos();
+        let origin = hit.point + scene.epsilon() * nrm;
+        let mut sum = Rgb::ZERO;
+        for p in disc_pattern(k as usize) {
+            let p = Vec2::new(c * p.x - s * p.y, s * p.x + c * p.y);
+            let z = (1.0 - p.length_squared()).max(0.0).sqrt();
+            let w = (p.x * t + p.y * b + z * nrm).normalize();
+            let g = Ray::new(origin, w);
+            if let Some(h) = scene.intersect(&g, f32::INFINITY) {
+                sum += self.shade(scene, &g, &h, bounce, 0);
+            }
+        }
+        sum / k.min(lf_core::MAX_DISC_POINTS as u32) as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_are_orthonormal() {
+        for n in [Vec3::Z, -Vec3::Z, Vec3::X, Vec3::new(0.3, -0.5, 0.81).normalize()] {
+            let (t, b) = frame(n);
+            for (u, v) in [(t, b), (t, n), (b, n)] {
+                assert!(u.dot(v).abs() < 1e-5);
+            }
+            assert!((t.length() - 1.0).abs() < 1e-5 && (b.length() - 1.0).abs() < 1e-5);
+            assert!((t.cross(b) - n).length() < 1e-5);
+        }
+    }
+}
