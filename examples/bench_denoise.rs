@@ -167,15 +167,9 @@ fn table(out: &serde_json::Value) -> String {
 /// scene, grid and denoise mode.
 fn plot(out: &serde_json::Value, file: &Path) {
     use plotters::prelude::*;
-    let font = ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"]
-        .iter()
-        .find_map(|p| std::fs::read(p).ok());
-    let Some(font) = font else {
-        eprintln!("no DejaVuSans.ttf (Debian: apt-get install fonts-dejavu-core): the plot is not drawn");
+    if !docs::plot_font() {
         return;
-    };
-    plotters::style::register_font("sans-serif", FontStyle::Normal, Box::leak(font.into_boxed_slice()))
-        .unwrap_or_else(|_| panic!("DejaVuSans.ttf is not a font"));
+    }
     let runs = out["runs"].as_array().unwrap();
     let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     for r in runs {

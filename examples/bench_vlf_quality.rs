@@ -9,8 +9,13 @@
 //! 512×512 view time of each mode. Never a test.
 //!
 //! `cargo run --release --example bench_vlf_quality [-- --quick] [--write-docs]
-//! [--grid 96:5,128:6] [--scenes cornell-box,sphereman] [--smooth R]`
+//! [--grid 96:5,128:6] [--scenes cornell-box,sphereman] [--smooth R]
+//! [--floor]`
 //! (or `-- --from run.json` to write the docs from a saved run)
+//!
+//! `--floor` renders a second reference of each camera with another seed
+//! and reports its PSNR and SSIM against the first: the most any view can
+//! score against a reference of that noise.
 //!
 //! Prints one JSON object. `--write-docs` also writes
 //! `docs/vlf-quality.json`, the plot `docs/vlf-quality.png` (PSNR against n
@@ -33,12 +38,14 @@ use quality::{mean, psnr_srgb, reference};
 
 const SIZE: u32 = 256;
 
-/// The view modes compared: (name, filter, final-gather rays).
-const MODES: [(&str, Filter, u32); 4] = [
-    ("nearest", Filter::Nearest, 0),
-    ("quadrilinear", Filter::Linear, 0),
-    ("exact", Filter::Exact, 0),
-    ("exact+gather16", Filter::Exact, 16),
+/// The view modes compared: (name, filter, final-gather rays, S of S×S
+/// rays per pixel).
+const MODES: [(&str, Filter, u32, u32); 5] = [
+    ("nearest", Filter::Nearest, 0, 1),
+    ("quadrilinear", Filter::Linear, 0, 1),
+    ("exact", Filter::Exact, 0, 1),
+    ("exact 4x4", Filter::Exact, 0, 4),
+    ("exact+gather16", Filter::Exact, 16, 1),
 ];
 
 fn cameras(root: &Path, scene: &str) -> Vec<(&'static str, Camera)> {
@@ -73,24 +80,25 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-fn view(vlf: &VirtualLightField, cam: &Camera, filter: Filter) -> Film {
+fn view(vlf: &VirtualLightField, cam: &Camera, filter: Filter, pixel_samples: u32) -> Film {
     render_field(
         vlf,
         cam,
         &ViewOptions {
             filter,
+            pixel_samples,
             ..Default::default()
         },
     )
 }
 
-fn view_ms(vlf: &VirtualLightField, cam: &Camera, filter: Filter) -> f64 {
-    view(vlf, cam, filter);
+fn view_ms(vlf: &VirtualLightField, cam: &Camera, filter: Filter, pixel_samples: u32) -> f64 {
+    view(vlf, cam, filter, pixel_samples);
     median(
         (0..5)
             .map(|_| {
                 let t = Instant::now();
-                view(vlf, cam, filter);
+                view(vlf, cam, filter, pixel_samples);
                 t.elapsed().as_secs_f64() * 1e3
             })
             .collect(),
@@ -123,6 +131,7 @@ fn main() {
         .collect();
     let smooth: u32 = arg("--smooth").map_or(lightfield::vlf::DEFAULT_SMOOTH, |s| s.parse().unwrap());
     let mut runs = Vec::new();
+    let mut floors = Vec::new();
     for name in &scenes {
         let scene = Scene::load(&root.join(format!("data/{name}.obj"))).unwrap();
         let ref_spp = if quick { 128 } else { 2048 };
@@ -131,6 +140,24 @@ fn main() {
             .iter()
             .map(|(c, cam)| reference(root, &scene, &format!("{name}-{c}"), cam, ref_spp))
             .collect();
+        if args.iter().any(|a| a == "--floor") {
+            for ((cname, cam), truth) in cams.iter().zip(&truths) {
+                let tracer = lightfield::trace::PathTracer::new(&scene, lightfield::trace::TraceParams::default());
+                let (again, _) = lightfield::trace::render(
+                    &tracer,
+                    cam,
+                    &lightfield::trace::RenderParams { spp: ref_spp, seed: 7 },
+                    &NoProgress,
+                );
+                let row = json!({
+                    "scene": name, "camera": cname, "reference_floor": true,
+                    "psnr_db": psnr_srgb(&again, truth), "ssim": again.ssim(truth),
+                    "mean_ratio": mean(&again) / mean(truth),
+                });
+                eprintln!("{row}");
+                floors.push(row);
+            }
+        }
         let grid = match (arg("--grid"), quick) {
             (Some(g), _) => parse_grid(&g),
             (None, true) => vec![(48, 4), (64, 5)],
@@ -173,15 +200,15 @@ fn main() {
                 height: 512,
                 ..cams[0].1
             };
-            for (mode, filter, gather) in MODES {
+            for (mode, filter, gather, pixel_samples) in MODES {
                 vlf.set_exact_options(ExactOptions {
                     gather,
                     ..vlf.exact_options()
                 })
                 .unwrap();
-                let ms512 = view_ms(&vlf, &big, filter);
+                let ms512 = view_ms(&vlf, &big, filter, pixel_samples);
                 for ((cname, cam), truth) in cams.iter().zip(&truths) {
-                    let film = view(&vlf, cam, filter);
+                    let film = view(&vlf, cam, filter, pixel_samples);
                     let row = json!({
                         "scene": name, "camera": cname, "n": n, "m": m, "mode": mode,
                         "psnr_db": psnr_srgb(&film, truth), "ssim": film.ssim(truth),
@@ -200,6 +227,7 @@ fn main() {
     let out = json!({
         "machine": format!("{} threads", rayon::current_num_threads()),
         "size": SIZE, "reference_spp": if quick { 128 } else { 2048 }, "rows": runs,
+        "reference_floor": floors,
     });
     println!("{}", serde_json::to_string_pretty(&out).unwrap());
     if args.iter().any(|a| a == "--write-docs") {
@@ -256,6 +284,23 @@ fn table(out: &serde_json::Value) -> String {
             r["view_512_ms"].as_f64().unwrap(),
         ));
     }
+    if let Some(floors) = out["reference_floor"].as_array().filter(|f| !f.is_empty()) {
+        s.push_str(
+            "\nA second reference (another seed, the same paths per pixel) against the first: \
+             the most a view can score against a reference of this noise.\n\n\
+             | scene | camera | PSNR dB | SSIM | mean / reference |\n|---|---|---|---|---|\n",
+        );
+        for f in floors {
+            s.push_str(&format!(
+                "| {} | {} | {:.1} | {:.3} | {:.3} |\n",
+                f["scene"].as_str().unwrap(),
+                f["camera"].as_str().unwrap(),
+                f["psnr_db"].as_f64().unwrap(),
+                f["ssim"].as_f64().unwrap(),
+                f["mean_ratio"].as_f64().unwrap()
+            ));
+        }
+    }
     s
 }
 
@@ -263,6 +308,9 @@ fn table(out: &serde_json::Value) -> String {
 /// m = 6, one panel per scene.
 fn plot(out: &serde_json::Value, file: &Path) {
     use plotters::prelude::*;
+    if !docs::plot_font() {
+        return;
+    }
     let rs = rows(out);
     let scenes: Vec<String> = {
         let mut v: Vec<String> = rs.iter().map(|r| r["scene"].as_str().unwrap().to_string()).collect();
@@ -284,7 +332,7 @@ fn plot(out: &serde_json::Value, file: &Path) {
         for (panel, scene) in panels.iter().zip(&scenes) {
             let series: Vec<(&str, Vec<(f64, f64)>)> = MODES
                 .iter()
-                .map(|(mode, _, _)| {
+                .map(|(mode, ..)| {
                     let mut ns: Vec<u64> = rs
                         .iter()
                         .filter(|r| r["scene"] == scene.as_str() && r["m"] == 6 && r["mode"] == *mode)
@@ -321,7 +369,7 @@ fn plot(out: &serde_json::Value, file: &Path) {
             let mut chart = ChartBuilder::on(panel)
                 .caption(
                     format!("{scene}, m = 6: mean PSNR over its cameras"),
-                    ("DejaVu Sans", 17),
+                    ("sans-serif", 17),
                 )
                 .margin(12)
                 .x_label_area_size(36)
@@ -332,7 +380,7 @@ fn plot(out: &serde_json::Value, file: &Path) {
                 .configure_mesh()
                 .x_desc("n (rays per side of a subfield)")
                 .y_desc("PSNR, dB (sRGB)")
-                .label_style(("DejaVu Sans", 13))
+                .label_style(("sans-serif", 13))
                 .draw()
                 .unwrap();
             for ((mode, pts), colour) in series.iter().zip(colours) {
@@ -349,7 +397,7 @@ fn plot(out: &serde_json::Value, file: &Path) {
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
-                .label_font(("DejaVu Sans", 13))
+                .label_font(("sans-serif", 13))
                 .position(SeriesLabelPosition::LowerRight)
                 .draw()
                 .unwrap();

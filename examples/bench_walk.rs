@@ -44,7 +44,7 @@ fn time(field: &dyn RadianceField, path: &CameraPath, filter: Filter, reduction:
 
 fn measure(name: &str, field: &dyn RadianceField, path: &CameraPath, frames: usize) -> Vec<Value> {
     let mut rows = Vec::new();
-    for filter in [Filter::Nearest, Filter::Linear, Filter::DepthCorrected] {
+    for filter in Filter::ALL {
         if !field.supports(filter) {
             continue;
         }
@@ -83,6 +83,8 @@ fn main() {
     let mut rows = measure("cornell light field", &lf, &cornell, frames);
     drop(lf);
     let vlf = VirtualLightField::load(Path::new(vlf_path)).expect("the virtual light field loads");
+    // Exact-visibility frames read the surface cache; build it before timing.
+    vlf.prepare_exact();
     // Half a turn around the room's centre at head height, looking outwards.
     let keyframes = (0..=4)
         .map(|k| {

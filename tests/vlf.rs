@@ -125,6 +125,30 @@ fn solve_info_view_and_export() {
         "-o",
         s(&dir.path().join("n.png")),
     ]);
+    // Supersampling: S×S rays per pixel, checked.
+    ok(&[
+        "view",
+        s(&out),
+        "--camera",
+        s(&cam),
+        "--size",
+        "16x16",
+        "--supersample",
+        "3",
+        "-o",
+        s(&dir.path().join("ss.png")),
+    ]);
+    let e = fails(&[
+        "view",
+        s(&out),
+        "--camera",
+        s(&cam),
+        "--supersample",
+        "0",
+        "-o",
+        s(&dir.path().join("ss0.png")),
+    ]);
+    assert!(e.contains("--supersample") && e.contains("outside"), "{e}");
     // A camera path renders frames.
     let frames = dir.path().join("frames");
     ok(&[
@@ -359,6 +383,21 @@ fn a_mirror_shows_the_emitter_where_geometry_says() {
         Vec3::new(0.0, 0.0, -0.35),
     ] {
         assert!(look(image + off) < 0.05, "{off}: {}", look(image + off));
+    }
+    // Exact visibility traces the reflection: Ks·Le exactly (to half-float
+    // precision) right up to the mirrored emitter's edge, 0 just beyond it.
+    let exact = |target: Vec3| {
+        let ray = lightfield::core::Ray::new(eye, target - eye);
+        lightfield::core::RadianceField::radiance(&vlf, &ray, Filter::Exact).map_or(0.0, |s| s.radiance.x)
+    };
+    for d in [0.0, 0.5 * e, 0.95 * e] {
+        for dir in [Vec3::X, -Vec3::X, Vec3::Z, -Vec3::Z] {
+            let v = exact(image + d * dir);
+            assert!((v - 3.6).abs() < 0.01, "{d} {dir}: {v}");
+        }
+    }
+    for dir in [Vec3::X, -Vec3::X, Vec3::Z, -Vec3::Z] {
+        assert_eq!(exact(image + 1.05 * e * dir), 0.0, "{dir}");
     }
 }
 

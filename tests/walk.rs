@@ -249,6 +249,8 @@ fn vlf_replays_are_vlf_view_bit_for_bit_from_outside_and_inside() {
                 "40x32",
                 "--interp",
                 interp,
+                "--supersample",
+                "1",
                 "-o",
                 s(&want),
                 "-q",

@@ -363,7 +363,7 @@ pub(crate) struct WalkArgs {
     /// Frames to replay, each at full resolution [default: the path's frames; a longer replay wraps around].
     #[arg(long, requires = "script", value_parser = clap::value_parser!(u64).range(1..=lf_core::MAX_FRAMES as u64))]
     pub(crate) frames: Option<u64>,
-    /// Save the last replayed frame as a PNG (bit for bit what `view` writes for its camera).
+    /// Save the last replayed frame as a PNG (bit for bit what `view` writes for its camera at one ray per pixel: `vlf view --supersample 1`).
     #[arg(long, requires = "script")]
     pub(crate) screenshot: Option<PathBuf>,
     /// Replay without opening a window (no display needed).
@@ -476,4 +476,15 @@ pub(crate) fn walk(
             .unwrap_or_default()
     ));
     Ok(())
+}
+
+/// `--supersample S`, checked: 1 to [`lf_core::MAX_PIXEL_SAMPLES`].
+pub(crate) fn check_supersample(s: u32) -> Result<u32> {
+    if !(1..=lf_core::MAX_PIXEL_SAMPLES).contains(&s) {
+        anyhow::bail!(
+            "--supersample: {s} is outside 1..={} (S×S rays per pixel)",
+            lf_core::MAX_PIXEL_SAMPLES
+        );
+    }
+    Ok(s)
 }

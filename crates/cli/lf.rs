@@ -236,6 +236,9 @@ struct ViewArgs {
     /// Exposure multiplier for PNG output (finite and > 0).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
+    /// Rays per pixel: S×S sub-pixel positions averaged (a box filter, as `lf render` uses), which removes the staircase along edges at S² times the cost.
+    #[arg(long, default_value_t = 1)]
+    supersample: u32,
 }
 
 #[derive(Args)]
@@ -568,6 +571,7 @@ fn decompress(ctx: &Ctx, a: &DecompressArgs) -> Result<()> {
 }
 
 fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
+    check_supersample(a.supersample)?;
     if let Some(path_file) = &a.path {
         return view_path(ctx, a, path_file);
     }
@@ -586,6 +590,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
         &camera,
         &ViewOptions {
             filter,
+            pixel_samples: a.supersample,
             ..ViewOptions::default()
         },
     );
@@ -638,6 +643,7 @@ fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path) -> Result<()> {
         &path,
         &ViewOptions {
             filter,
+            pixel_samples: a.supersample,
             ..ViewOptions::default()
         },
         a.exposure,

@@ -105,7 +105,7 @@ struct SolveArgs {
     normalize: Normalize,
     #[command(flatten)]
     camera: CameraArgs,
-    /// Also render this view straight away (.png or .exr; needs a camera).
+    /// Also render this view straight away (.png or .exr; needs a camera), as `vlf view` renders an image (4×4 rays per pixel).
     #[arg(long)]
     image: Option<PathBuf>,
     /// Reconstruction for --image [default: exact].
@@ -188,6 +188,16 @@ fn choose_filter(
         radius: exact.smooth,
         ..vlf.exact_options()
     })?;
+    if filter == Filter::Exact {
+        let start = Instant::now();
+        let bytes = vlf.prepare_exact();
+        ctx.note(format!(
+            "surface cache for exact visibility (smooth {}): {} in {:.2} s",
+            exact.smooth,
+            lf_core::human_bytes(bytes),
+            start.elapsed().as_secs_f64()
+        ));
+    }
     Ok(filter)
 }
 
@@ -215,6 +225,9 @@ struct ViewArgs {
     /// Exposure multiplier for PNG output (finite and > 0).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
+    /// Rays per pixel: S×S sub-pixel positions averaged (a box filter, as `lf render` uses), which removes the staircase along edges at S² times the cost [default: 4 for an image, 1 for a camera path].
+    #[arg(long)]
+    supersample: Option<u32>,
 }
 
 #[derive(Args)]
@@ -356,7 +369,7 @@ fn solve(ctx: &Ctx, a: &SolveArgs) -> Result<()> {
     if let Some((camera, img)) = &camera {
         let mut vlf = vlf;
         let filter = choose_filter(ctx, &mut vlf, a.interp, a.exact, &a.output)?;
-        render_one(ctx, &vlf, camera, filter, a.exposure, img)?;
+        render_one(ctx, &vlf, camera, filter, IMAGE_SUPERSAMPLE, a.exposure, img)?;
     }
     Ok(())
 }
@@ -366,6 +379,7 @@ fn render_one(
     vlf: &VirtualLightField,
     camera: &lf_core::Camera,
     filter: Filter,
+    supersample: u32,
     exposure: f32,
     out: &lf_core::fsio::Output,
 ) -> Result<()> {
@@ -376,6 +390,7 @@ fn render_one(
         camera,
         &ViewOptions {
             filter,
+            pixel_samples: supersample,
             ..ViewOptions::default()
         },
     );
@@ -383,12 +398,17 @@ fn render_one(
     film.write(out, exposure)?;
     let gather = vlf.exact_options().gather;
     ctx.note(format!(
-        "view {}x{} ({}{}) in {:.1} ms -> {}",
+        "view {}x{} ({}{}{}) in {:.1} ms -> {}",
         camera.width,
         camera.height,
         filter.name(),
         if filter == Filter::Exact && gather > 0 {
             format!(", gather {gather}")
+        } else {
+            String::new()
+        },
+        if supersample > 1 {
+            format!(", {supersample}x{supersample} rays per pixel")
         } else {
             String::new()
         },
@@ -398,7 +418,15 @@ fn render_one(
     Ok(())
 }
 
+/// The default `--supersample` of a still image: with exact visibility the
+/// error left is mostly the staircase along edges (docs/DECISIONS.md).
+const IMAGE_SUPERSAMPLE: u32 = 4;
+
 fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
+    let supersample = check_supersample(
+        a.supersample
+            .unwrap_or(if a.path.is_some() { 1 } else { IMAGE_SUPERSAMPLE }),
+    )?;
     if let Some(path_file) = &a.path {
         let out = ctx.output(&a.output, lf_core::fsio::FRAMES, &[&a.vlf, path_file])?;
         lf_core::check_exposure(a.exposure)?;
@@ -413,6 +441,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
             &path,
             &ViewOptions {
                 filter,
+                pixel_samples: supersample,
                 ..ViewOptions::default()
             },
             a.exposure,
@@ -436,7 +465,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     let camera = resolve_camera(&a.camera)?;
     let mut vlf = load_vlf(&a.vlf)?;
     let filter = choose_filter(ctx, &mut vlf, a.interp, a.exact, &a.vlf)?;
-    render_one(ctx, &vlf, &camera, filter, a.exposure, &out)
+    render_one(ctx, &vlf, &camera, filter, supersample, a.exposure, &out)
 }
 
 #[derive(Args)]

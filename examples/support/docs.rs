@@ -26,3 +26,24 @@ pub fn write_section(path: &Path, name: &str, body: &str) {
     let text = std::fs::read_to_string(path).unwrap();
     std::fs::write(path, replace_section(&text, name, body)).unwrap();
 }
+
+/// Registers DejaVu Sans (Debian's `fonts-dejavu-core`) as the plots'
+/// "sans-serif"; false, with a message, where it is not installed (the plot
+/// is then not drawn).
+#[allow(dead_code)]
+pub fn plot_font() -> bool {
+    let font = ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"]
+        .iter()
+        .find_map(|p| std::fs::read(p).ok());
+    let Some(font) = font else {
+        eprintln!("no DejaVuSans.ttf (Debian: apt-get install fonts-dejavu-core): the plot is not drawn");
+        return false;
+    };
+    plotters::style::register_font(
+        "sans-serif",
+        plotters::style::FontStyle::Normal,
+        Box::leak(font.into_boxed_slice()),
+    )
+    .unwrap_or_else(|_| panic!("DejaVuSans.ttf is not a font"));
+    true
+}

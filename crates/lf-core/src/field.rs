@@ -192,7 +192,15 @@ pub struct ViewOptions {
     pub lens_samples: u32,
     /// Radiance given to rays that the field does not represent.
     pub background: Rgb,
+    /// Pixel supersampling: S gives S×S sub-pixel positions (cell centres
+    /// of an S×S grid over the pixel) averaged with equal weights, the box
+    /// filter of `lf render`; 1 is one position, the pixel centre. Clamped
+    /// to 1..=[`MAX_PIXEL_SAMPLES`].
+    pub pixel_samples: u32,
 }
+
+/// Largest [`ViewOptions::pixel_samples`] (256 positions per pixel).
+pub const MAX_PIXEL_SAMPLES: u32 = 16;
 
 impl Default for ViewOptions {
     fn default() -> Self {
@@ -200,6 +208,7 @@ impl Default for ViewOptions {
             filter: Filter::Linear,
             lens_samples: 16,
             background: Rgb::ZERO,
+            pixel_samples: 1,
         }
     }
 }
@@ -234,10 +243,39 @@ impl PixelSampler {
     /// through the pixel centre; a thin lens asks the field for the radiance
     /// through the aperture ([`RadianceField::radiance_through_aperture`]).
     /// Rays the field does not represent get the background and infinite
-    /// depth.
+    /// depth. With [`ViewOptions::pixel_samples`] S > 1 this is the mean
+    /// over the S×S sub-pixel positions, and the depth the mean of the
+    /// finite ones (infinite where none is).
     #[inline]
     pub fn sample<F: RadianceField + ?Sized>(&self, field: &F, x: u32, y: u32) -> (Rgb, f32) {
-        let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
+        let s = self.opts.pixel_samples.clamp(1, MAX_PIXEL_SAMPLES);
+        if s == 1 {
+            return self.sample_at(field, x as f32 + 0.5, y as f32 + 0.5);
+        }
+        let (mut sum, mut depth, mut hits) = (Rgb::ZERO, 0.0f32, 0u32);
+        for j in 0..s {
+            for i in 0..s {
+                let (px, py) = (
+                    x as f32 + (i as f32 + 0.5) / s as f32,
+                    y as f32 + (j as f32 + 0.5) / s as f32,
+                );
+                let (l, d) = self.sample_at(field, px, py);
+                sum += l;
+                if d.is_finite() {
+                    depth += d;
+                    hits += 1;
+                }
+            }
+        }
+        (
+            sum / (s * s) as f32,
+            if hits > 0 { depth / hits as f32 } else { f32::INFINITY },
+        )
+    }
+
+    /// Radiance and depth at the continuous pixel position (px, py).
+    #[inline]
+    fn sample_at<F: RadianceField + ?Sized>(&self, field: &F, px: f32, py: f32) -> (Rgb, f32) {
         let camera = &self.camera;
         let sample = if camera.is_thin_lens() {
             field.radiance_through_aperture(
@@ -284,6 +322,60 @@ pub fn render_field<F: RadianceField + ?Sized>(field: &F, camera: &Camera, opts:
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ResolvedCamera;
+
+    /// Radiance 1 at depth 2 where a ray runs towards +x, nothing
+    /// elsewhere: an edge along the image's vertical centre line.
+    struct HalfPlane;
+    impl RadianceField for HalfPlane {
+        fn radiance(&self, ray: &Ray, _: Filter) -> Option<FieldSample> {
+            (ray.dir.x > 0.0).then_some(FieldSample {
+                radiance: Rgb::ONE,
+                depth: 2.0,
+            })
+        }
+        fn supports(&self, _: Filter) -> bool {
+            true
+        }
+    }
+
+    /// Supersampling is a box filter over the pixel: the pixel the edge
+    /// halves shows 1/2 at S = 2 and S = 4 (against 0 or 1 with one ray),
+    /// its neighbours stay 0 and 1; depth is the mean of the positions that
+    /// hit, infinite where none does.
+    #[test]
+    fn supersampling_averages_over_the_pixel() {
+        let cam = Camera::new(&ResolvedCamera {
+            eye: Vec3::ZERO,
+            target: -Vec3::Z,
+            up: Vec3::Y,
+            vfov_deg: 40.0,
+            width: 3,
+            height: 1,
+            aperture: 0.0,
+            focus_distance: 1.0,
+        });
+        for s in [2, 4] {
+            let film = render_field(
+                &HalfPlane,
+                &cam,
+                &ViewOptions {
+                    pixel_samples: s,
+                    ..Default::default()
+                },
+            );
+            assert_eq!(film.pixel(0, 0), Rgb::ZERO);
+            assert!(
+                (film.pixel(1, 0) - Rgb::splat(0.5)).abs().max_element() < 1e-6,
+                "{}",
+                film.pixel(1, 0)
+            );
+            assert_eq!(film.pixel(2, 0), Rgb::ONE);
+            let depth = film.depth.unwrap();
+            assert_eq!(depth[0], f32::INFINITY);
+            assert_eq!((depth[1], depth[2]), (2.0, 2.0));
+        }
+    }
 
     #[test]
     fn disc_pattern_covers_the_disc_evenly() {

@@ -115,14 +115,14 @@ impl SurfaceCache {
         (self.start.len() * 8 + self.rgb.len() * 12) as u64
     }
 
-    /// Resamples the diffuse radiance of `vlf` onto the triangles of `scene`.
-    pub(crate) fn build(vlf: &VirtualLightField, scene: &Scene) -> SurfaceCache {
-        use rayon::prelude::*;
-        let h = 2.0 / vlf.space.n() as f32;
+    /// Each triangle's first lattice point and subdivision at spacing `h`
+    /// (unit ball), and the total point count; triangles that neither
+    /// reflect diffusely nor emit (pure mirrors, black) get none.
+    fn layout(vlf: &VirtualLightField, scene: &Scene, h: f32) -> (Vec<u32>, Vec<u32>, u64) {
         let mats = scene.materials();
         let mut start = Vec::with_capacity(scene.triangles().len());
         let mut res = Vec::with_capacity(scene.triangles().len());
-        let mut total = 0u32;
+        let mut total = 0u64;
         for (t, c) in scene.triangles().iter().zip(scene.corners()) {
             let m = &mats[t.material as usize];
             let n = if m.kd == Rgb::ZERO && m.ke == Rgb::ZERO {
@@ -135,14 +135,36 @@ impl SurfaceCache {
                     .max((p[0] - p[2]).length());
                 ((longest / h).ceil() as u32).clamp(1, MAX_LATTICE)
             };
-            start.push(total);
+            start.push(total.min(u32::MAX as u64) as u32);
             res.push(n);
-            total += if n == 0 { 0 } else { lattice_points(n) };
+            total += if n == 0 { 0 } else { lattice_points(n) as u64 };
         }
+        (start, res, total)
+    }
+
+    /// Resamples the diffuse radiance of `vlf` onto the triangles of `scene`.
+    pub(crate) fn build(vlf: &VirtualLightField, scene: &Scene) -> SurfaceCache {
+        use rayon::prelude::*;
+        // One lattice point per grid cell; coarser where that would take
+        // more than one point per eight T-intersections (long slivers at a
+        // fine grid), so that the cache stays small beside the field.
+        let budget = (vlf.t.len() as u64 / 8).max(1 << 20);
+        let mut h = 2.0 / vlf.space.n() as f32;
+        let (start, res) = loop {
+            let (start, res, total) = Self::layout(vlf, scene, h);
+            if total <= budget || h > 4.0 {
+                break (start, res);
+            }
+            h *= 1.5;
+        };
+        let total = res
+            .iter()
+            .map(|&n| if n == 0 { 0 } else { lattice_points(n) as usize })
+            .sum::<usize>();
         let objects = scene.triangle_objects();
         let tris = scene.triangles();
         let corners = scene.corners();
-        let mut rgb = vec![Rgb::ZERO; total as usize];
+        let mut rgb = vec![Rgb::ZERO; total];
         // Triangles in parallel; each fills its own span.
         let mut spans: Vec<(usize, &mut [Rgb])> = Vec::with_capacity(tris.len());
         let mut rest: &mut [Rgb] = &mut rgb;
@@ -383,6 +405,52 @@ impl VirtualLightField {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The lattice numbering covers 0..points once, and a lookup at a
+    /// lattice point returns that point's value; between points it is the
+    /// barycentric (linear) interpolation, so a linear function is exact.
+    #[test]
+    fn lattice_lookups_interpolate_linearly() {
+        for n in [1u32, 2, 3, 7] {
+            let mut seen = vec![false; lattice_points(n) as usize];
+            for j in 0..=n {
+                for i in 0..=(n - j) {
+                    let k = lattice_index(n, i, j) as usize;
+                    assert!(!seen[k], "n {n}: ({i}, {j}) twice");
+                    seen[k] = true;
+                }
+            }
+            assert!(seen.iter().all(|&s| s), "n {n}");
+            let f = |b1: f32, b2: f32| Rgb::new(1.0 + 2.0 * b1 - b2, 0.5 + b2, 3.0 - b1);
+            let mut rgb = vec![Rgb::ZERO; lattice_points(n) as usize];
+            for j in 0..=n {
+                for i in 0..=(n - j) {
+                    rgb[lattice_index(n, i, j) as usize] = f(i as f32 / n as f32, j as f32 / n as f32);
+                }
+            }
+            let cache = SurfaceCache {
+                start: vec![0],
+                res: vec![n],
+                rgb,
+            };
+            for (b1, b2) in [
+                (0.0, 0.0),
+                (1.0, 0.0),
+                (0.0, 1.0),
+                (0.3, 0.2),
+                (0.61, 0.38),
+                (0.1, 0.85),
+                (0.5, 0.5),
+                (0.2, 0.25),
+            ] {
+                let got = cache.lookup(0, b1, b2).unwrap();
+                assert!(
+                    (got - f(b1, b2)).abs().max_element() < 1e-4,
+                    "n {n} at ({b1}, {b2}): {got}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn frames_are_orthonormal() {

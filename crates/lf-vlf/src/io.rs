@@ -185,7 +185,9 @@ fn open_checked(path: &Path) -> Result<(Reader, Header), VlfError> {
         let (Some(surfaces), Some(triangles)) = (&s.surfaces, &s.triangles) else {
             return Err(corrupt(path, "the surface or triangle section is missing"));
         };
-        if surfaces.raw_bytes != tints * 4 || triangles.raw_bytes != scene.triangles * TRIANGLE_BYTES as u64 {
+        if surfaces.raw_bytes != tints * 4
+            || Some(triangles.raw_bytes) != scene.triangles.checked_mul(TRIANGLE_BYTES as u64)
+        {
             return Err(corrupt(
                 path,
                 "the surface or triangle section does not match its count",

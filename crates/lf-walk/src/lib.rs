@@ -13,8 +13,9 @@
 //!   frame, in the window or without one, and can save the last frame;
 //! - [`render_frame`] is the renderer both use. At full resolution its
 //!   pixels are exactly the PNG that [`lf_core::render_field`] gives for
-//!   the same camera, so what the viewer shows, its screenshots and
-//!   `lf view`/`vlf view` agree bit for bit.
+//!   the same camera at one ray per pixel, so what the viewer shows, its
+//!   screenshots and `lf view`/`vlf view --supersample 1` agree bit for
+//!   bit.
 //!
 //! Any [`RadianceField`] can be walked: a [`WalkField`] adds what the viewer
 //! needs to know about it (a name, the scene's box, where views are valid).
