@@ -49,14 +49,16 @@ impl Default for SolveParams {
 /// Largest accepted cycle limit.
 pub const MAX_CYCLES: u32 = 100_000;
 
-/// Bytes per T-intersection at the solve's peak, while the surface elements
-/// are found: t and id (8), the object list (4), radiance and unshot
-/// radiance (24), the element and mirror targets found (8), their compact
-/// numbering (4) and the element index (4). Afterwards the targets and the
-/// numbering give way to the mirror target (4, scenes with mirrors only).
-/// The sphereman solve's peak resident memory agrees (2.18 GiB for 41.6 M
-/// T-intersections and 40.6 M rays: 52.4 bytes each).
-pub const SOLVE_BYTES_PER_TINT: u64 = 52;
+/// Bytes per T-intersection at the solve's peak, during propagation: t and
+/// id (8), the object list (4), radiance and unshot radiance (24), the
+/// element index (4) and, in scenes with mirrors, the mirror target (4).
+/// While the elements are found, radiance and unshot radiance do not exist
+/// yet, so the search's temporaries (the targets found, 8, and their
+/// compact numbering, 4) stay below that. The sphereman solve's peak
+/// resident memory agrees (1.87 GiB for 41.6 M T-intersections and 40.6 M
+/// rays: 44.4 bytes each beyond the ray offsets; 52 before the radiance
+/// arrays were allocated after the search).
+pub const SOLVE_BYTES_PER_TINT: u64 = 44;
 
 /// Margin left inside the unit ball by [`NormalizeMode::Fit`].
 pub const FIT_MARGIN: f32 = 1e-3;
@@ -217,8 +219,8 @@ impl<'a> Solver<'a> {
             space,
             store,
             tris,
-            radiance: (0..total).map(|_| AtomicRgb::default()).collect(),
-            unshot: (0..total).map(|_| AtomicRgb::default()).collect(),
+            radiance: Vec::new(),
+            unshot: Vec::new(),
             element: Vec::new(),
             members: Vec::new(),
             ring_start: Vec::new(),
@@ -240,6 +242,10 @@ impl<'a> Solver<'a> {
             .collect();
         solver.ring_weight = (0..=dirs.rings()).map(|u| dirs.ring_weight(u)).collect();
         solver.find_elements(progress);
+        // Only now, with the element search's temporaries gone: the two
+        // never coexist, which keeps the solve's peak at propagation.
+        solver.radiance = (0..total).map(|_| AtomicRgb::default()).collect();
+        solver.unshot = (0..total).map(|_| AtomicRgb::default()).collect();
         solver
     }
 
