@@ -110,7 +110,7 @@ fn lattice_index(n: u32, i: u32, j: u32) -> u32 {
 const MAX_LATTICE: u32 = 1024;
 
 impl SurfaceCache {
-    /// Bytes the cache of `vlf` would take.
+    /// Bytes the cache takes.
     pub(crate) fn bytes(&self) -> u64 {
         (self.start.len() * 8 + self.rgb.len() * 12) as u64
     }
@@ -237,8 +237,9 @@ impl VirtualLightField {
     /// The radiance leaving the surface point `x` (unit ball) of `object`,
     /// whose normal is `normal`, along the T-intersections of the rays
     /// around the line through `x` along `axis`: bilinearly over the (up to
-    /// four) discrete directions around `axis` and over the four grid rays
-    /// around the line in each subfield. Each ray contributes its
+    /// four) discrete directions around `axis` and, in each subfield, with a
+    /// tent of radius [`ExactOptions::radius`] grid cells around the line
+    /// (the four nearest rays at radius 1). Each ray contributes its
     /// T-intersection nearest to `x` (within two cells) that lies on the
     /// same object, on a triangle whose normal is within
     /// [`SAME_SURFACE_DEG`] of `normal`, with its normal side the one asked

@@ -44,7 +44,8 @@ pub(crate) fn object_infos(scene: &Scene, store: &TStore) -> Vec<ObjectInfo> {
 ///
 /// Each T-intersection keeps its parameter t along its ray, the side its
 /// normal faces (the sign of the stored t: negative for "left"), its
-/// radiance leaving on that side (half floats) and the object it lies on.
+/// radiance leaving on that side (half floats) and its surface (object and
+/// triangle normal).
 /// The field carries the scene it was solved from (its triangles, objects
 /// and materials), for exact-visibility views ([`Filter::Exact`]); a field
 /// read from a version-2 file has none and offers the constant-time
@@ -134,9 +135,10 @@ impl VirtualLightField {
         self.exact
     }
 
-    /// Sets how exact-visibility views shade (final gather, mirror depth);
+    /// Sets how exact-visibility views shade (smoothing radius, final
+    /// gather, mirror depth); a radius outside 1..=[`crate::MAX_SMOOTH`] and
     /// values beyond [`crate::MAX_GATHER`] and [`crate::MAX_MIRROR_DEPTH`]
-    /// are refused.
+    /// are refused. A new radius rebuilds the surface cache on next use.
     pub fn set_exact_options(&mut self, options: ExactOptions) -> Result<(), crate::VlfError> {
         if options.gather > crate::MAX_GATHER {
             return Err(crate::VlfError::Param {
