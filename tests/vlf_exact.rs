@@ -46,6 +46,17 @@ fn quad(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> [[Vec3; 3]; 2] {
     [[a, b, c], [a, c, d]]
 }
 
+/// The floor square [−1, 1]² at y = 0, facing up.
+fn floor() -> Vec<[Vec3; 3]> {
+    quad(
+        Vec3::new(-1.0, 0.0, 1.0),
+        Vec3::new(1.0, 0.0, 1.0),
+        Vec3::new(1.0, 0.0, -1.0),
+        Vec3::new(-1.0, 0.0, -1.0),
+    )
+    .to_vec()
+}
+
 /// An axis-aligned box's six faces, normals outward (`inward`: inward).
 fn cube(lo: Vec3, hi: Vec3, inward: bool) -> Vec<[Vec3; 3]> {
     let p = |x: usize, y: usize, z: usize| Vec3::new([lo.x, hi.x][x], [lo.y, hi.y][y], [lo.z, hi.z][z]);
@@ -132,13 +143,7 @@ fn polygon_irradiance(p: Vec3, verts: &[Vec3], le: f64) -> f64 {
 #[test]
 fn a_floor_under_an_emitter_follows_the_analytic_profile_without_steps() {
     let (rho, le, h, s) = (0.5f32, 4.0f32, 0.5f32, 0.25f32);
-    let mut tris: Vec<[Vec3; 3]> = quad(
-        Vec3::new(-1.0, 0.0, 1.0),
-        Vec3::new(1.0, 0.0, 1.0),
-        Vec3::new(1.0, 0.0, -1.0),
-        Vec3::new(-1.0, 0.0, -1.0),
-    )
-    .to_vec();
+    let mut tris = floor();
     // The emitter faces down: clockwise seen from above.
     let lamp = [
         Vec3::new(-s, h, -s),
@@ -212,13 +217,7 @@ fn a_floor_under_an_emitter_follows_the_analytic_profile_without_steps() {
 /// wide here.
 #[test]
 fn silhouettes_lie_where_the_path_tracer_puts_them() {
-    let mut tris: Vec<[Vec3; 3]> = quad(
-        Vec3::new(-1.0, 0.0, 1.0),
-        Vec3::new(1.0, 0.0, 1.0),
-        Vec3::new(1.0, 0.0, -1.0),
-        Vec3::new(-1.0, 0.0, -1.0),
-    )
-    .to_vec();
+    let mut tris = floor();
     let box_tris = cube(Vec3::new(-0.27, 0.0, -0.3), Vec3::new(0.23, 0.5, 0.2), false);
     let nb = box_tris.len();
     tris.extend(box_tris);

@@ -77,7 +77,7 @@ pub use film::{
 pub use memory::{available_memory, check_memory};
 pub use octahedral::{oct_decode, oct_encode};
 pub use path::{CameraPath, CameraPathSpec, Keyframe, KeyframeSpec, MAX_FPS, MAX_FRAMES};
-pub use ray::Ray;
+pub use ray::{orthonormal_basis, Ray};
 pub use rng::{concentric_disk, Rng, QMC_BLOCKS};
 pub use sequence::{
     focus_sweep, frame_file, render_focal_stack, render_path, SequenceStats, StackEntry, StackOutput, MAX_STACK,

@@ -27,3 +27,43 @@ impl Ray {
         self.origin + t * self.dir
     }
 }
+
+/// Two unit vectors (t, b) that complete unit `n` to a right-handed
+/// orthonormal basis (t × b = n), without branches or a singular direction
+/// (Duff et al. 2017, "Building an orthonormal basis, revisited").
+#[inline]
+pub fn orthonormal_basis(n: Vec3) -> (Vec3, Vec3) {
+    let s = 1.0f32.copysign(n.z);
+    let a = -1.0 / (s + n.z);
+    let b = n.x * n.y * a;
+    (
+        Vec3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x),
+        Vec3::new(b, s + n.y * n.y * a, -n.y),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bases_are_orthonormal_and_right_handed() {
+        for n in [
+            Vec3::Z,
+            -Vec3::Z,
+            Vec3::X,
+            -Vec3::Y,
+            Vec3::new(0.3, -0.5, 0.81).normalize(),
+        ] {
+            let (t, b) = orthonormal_basis(n);
+            for (u, v) in [(t, b), (t, n), (b, n)] {
+                assert!(u.dot(v).abs() < 1e-5, "{n}");
+            }
+            assert!(
+                (t.length() - 1.0).abs() < 1e-5 && (b.length() - 1.0).abs() < 1e-5,
+                "{n}"
+            );
+            assert!((t.cross(b) - n).length() < 1e-5, "{n}");
+        }
+    }
+}

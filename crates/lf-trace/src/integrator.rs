@@ -50,24 +50,12 @@ fn power_heuristic(a: f32, b: f32) -> f32 {
     }
 }
 
-/// An orthonormal basis around unit `n` (Duff et al. 2017).
-#[inline]
-fn basis(n: Vec3) -> (Vec3, Vec3) {
-    let s = 1.0f32.copysign(n.z);
-    let a = -1.0 / (s + n.z);
-    let b = n.x * n.y * a;
-    (
-        Vec3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x),
-        Vec3::new(b, s + n.y * n.y * a, -n.y),
-    )
-}
-
 /// Cosine-weighted direction around unit `n`.
 #[inline]
 fn cosine_hemisphere(n: Vec3, u: Vec2) -> Vec3 {
     let d = lf_core::concentric_disk(u);
     let z = (1.0 - d.length_squared()).max(0.0).sqrt();
-    let (t, b) = basis(n);
+    let (t, b) = lf_core::orthonormal_basis(n);
     (d.x * t + d.y * b + z * n).normalize()
 }
 

@@ -68,18 +68,6 @@ fn ray_hash(ray: &Ray) -> u32 {
     h ^ (h >> 12)
 }
 
-/// An orthonormal frame (t, b) around unit `n`.
-fn frame(n: Vec3) -> (Vec3, Vec3) {
-    // Duff et al. 2017, "Building an orthonormal basis, revisited".
-    let s = 1.0f32.copysign(n.z);
-    let a = -1.0 / (s + n.z);
-    let b = n.x * n.y * a;
-    (
-        Vec3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x),
-        Vec3::new(b, s + n.y * n.y * a, -n.y),
-    )
-}
-
 /// The outgoing radiance of the field's diffuse surfaces, resampled once
 /// onto a lattice over every triangle ([`VirtualLightField::surface_radiance`]
 /// with the tent filter at each lattice point), so that a view reads it
@@ -385,7 +373,7 @@ impl VirtualLightField {
     /// further gather.
     fn gather(&self, scene: &Scene, ray: &Ray, hit: &Hit, bounce: u32, k: u32) -> Rgb {
         let nrm = hit.normal;
-        let (t, b) = frame(nrm);
+        let (t, b) = lf_core::orthonormal_basis(nrm);
         let angle = ray_hash(ray) as f32 * (std::f32::consts::TAU / 4_294_967_296.0);
         let (s, c) = angle.sin_cos();
         let origin = hit.point + scene.epsilon() * nrm;
@@ -450,18 +438,6 @@ mod tests {
                     "n {n} at ({b1}, {b2}): {got}"
                 );
             }
-        }
-    }
-
-    #[test]
-    fn frames_are_orthonormal() {
-        for n in [Vec3::Z, -Vec3::Z, Vec3::X, Vec3::new(0.3, -0.5, 0.81).normalize()] {
-            let (t, b) = frame(n);
-            for (u, v) in [(t, b), (t, n), (b, n)] {
-                assert!(u.dot(v).abs() < 1e-5);
-            }
-            assert!((t.length() - 1.0).abs() < 1e-5 && (b.length() - 1.0).abs() < 1e-5);
-            assert!((t.cross(b) - n).length() < 1e-5);
         }
     }
 }
