@@ -192,7 +192,11 @@ fn builds_are_bit_identical_with_one_and_two_threads() {
             "{name:?} differs"
         );
     }
-    assert_eq!(std::fs::read_dir(&a).unwrap().count(), 7, "manifest + 6 slabs");
+    assert_eq!(
+        std::fs::read_dir(&a).unwrap().count(),
+        8,
+        "manifest + 6 slabs + the geometry proxy"
+    );
 }
 
 #[test]
@@ -372,7 +376,7 @@ fn damaged_light_fields_are_errors_not_panics() {
     let v = copy("version.lf");
     let text = std::fs::read_to_string(v.join("manifest.json"))
         .unwrap()
-        .replace("\"version\": 3", "\"version\": 99");
+        .replace("\"version\": 4", "\"version\": 99");
     std::fs::write(v.join("manifest.json"), text).unwrap();
     let e = fails(&["info", s(&v)]);
     assert!(e.contains("version 99"), "{e}");
@@ -666,7 +670,9 @@ fn depth_correction_needs_depth_and_is_otherwise_the_default() {
     run_ok(view(&lfp, &["--interp", "depth"], &b));
     assert_eq!(pixels(&a), pixels(&b), "depth correction is the default");
 
+    // Neither a proxy nor stored depth: no depth correction.
     let mut field = lightfield::slab::LightField::load(&lfp).unwrap();
+    field.set_proxy(None);
     for slab in &mut field.slabs {
         slab.depth.clear();
     }
@@ -679,7 +685,10 @@ fn depth_correction_needs_depth_and_is_otherwise_the_default() {
         .unwrap();
     let args = view(&flat, &["--interp", "depth"], &a);
     let err = fails(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    assert!(err.contains("no depth") && err.contains("quadrilinear"), "{err}");
+    assert!(
+        err.contains("neither a geometry proxy nor") && err.contains("quadrilinear"),
+        "{err}"
+    );
     let out = ok(&["view", s(&flat), "--camera", s(&cam), "--size", "24x24", "-o", s(&a)]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("quadrilinear"));
     run_ok(view(&flat, &["--interp", "quadrilinear"], &b));
@@ -769,4 +778,161 @@ fn output_into_a_closed_pipe_ends_quietly() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("panicked"), "{err}");
     assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}: {err}", out.status);
+}
+
+#[test]
+fn build_slabs_keeps_a_geometry_proxy_and_compress_keeps_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scene = data("cornell-box.obj");
+    let base = ["--st", "6", "--uv", "24", "--spp", "1", "--slabs", "+z", "-q"];
+    let info =
+        |p: &Path| -> serde_json::Value { serde_json::from_slice(&ok(&["info", s(p), "--json"]).stdout).unwrap() };
+    let build = |name: &str, extra: &[&str]| {
+        let p = d.join(name);
+        let mut a = vec!["build-slabs", s(&scene), "-o", s(&p)];
+        a.extend(base);
+        a.extend(extra);
+        ok(&a);
+        p
+    };
+    // The default: the exact proxy, no per-sample depth.
+    let exact = build("exact.lf", &[]);
+    let j = info(&exact);
+    assert_eq!(
+        (j["proxy"].as_str(), j["proxy_triangles"].as_u64()),
+        (Some("exact"), Some(32)),
+        "{j}"
+    );
+    assert_eq!(j["stores_depth"], false);
+    let human = String::from_utf8_lossy(&ok(&["info", s(&exact)]).stdout).to_string();
+    assert!(human.contains("geometry proxy (exact, 32 triangles)"), "{human}");
+    // --keep-depth stores both; --proxy none stores depth only.
+    let both = build("both.lf", &["--keep-depth"]);
+    let j = info(&both);
+    assert_eq!(
+        (j["proxy"].as_str(), j["stores_depth"].as_bool()),
+        (Some("exact"), Some(true)),
+        "{j}"
+    );
+    let none = build("none.lf", &["--proxy", "none"]);
+    let j = info(&none);
+    assert!(j["proxy"].is_null() && j["stores_depth"] == true, "{j}");
+    assert!(j["total_file_bytes"].as_u64() > info(&exact)["total_file_bytes"].as_u64());
+    // A simplified proxy keeps at most the scene's triangles.
+    let simple = build("simple.lf", &["--proxy", "simplified:16"]);
+    let j = info(&simple);
+    assert_eq!(j["proxy"], "simplified:16");
+    assert!(j["proxy_triangles"].as_u64().unwrap() <= 32);
+    // Bad values name the flag and what is accepted.
+    let e = fails(&[
+        "build-slabs",
+        s(&scene),
+        "-o",
+        s(&d.join("x.lf")),
+        "--proxy",
+        "wireframe",
+    ]);
+    assert!(e.contains("--proxy") && e.contains("simplified:N"), "{e}");
+    let e = fails(&[
+        "build-slabs",
+        s(&scene),
+        "-o",
+        s(&d.join("x.lf")),
+        "--proxy",
+        "simplified:2",
+    ]);
+    assert!(e.contains("at least 4"), "{e}");
+    // Depth-corrected views of each are the same picture: the proxy's
+    // derived depth is the stored depth.
+    let cam = data("cornell-box.camera.json");
+    let mut views = Vec::new();
+    for (p, name) in [(&exact, "a.exr"), (&both, "b.exr"), (&none, "c.exr")] {
+        let v = d.join(name);
+        ok(&[
+            "view",
+            s(p),
+            "--camera",
+            s(&cam),
+            "--size",
+            "32x32",
+            "--interp",
+            "depth",
+            "-o",
+            s(&v),
+            "-q",
+        ]);
+        views.push(read_film(&v));
+    }
+    assert_eq!(
+        views[0].rgb, views[1].rgb,
+        "stored depth beside the proxy changes nothing"
+    );
+    // Against the stored-depth search, the same picture as a display shows
+    // it (clamped to 1, so that the lamp's few pixels do not decide it).
+    let shown = |a: &Film, b: &Film| {
+        a.rgb
+            .iter()
+            .zip(&b.rgb)
+            .map(|(x, y)| (x.min(glam::Vec3::ONE) - y.min(glam::Vec3::ONE)).abs().element_sum() / 3.0)
+            .sum::<f32>()
+            / a.rgb.len() as f32
+    };
+    let d0 = shown(&views[0], &views[2]);
+    // Both against the path tracer: the proxy's view is at least as close
+    // to it as the stored-depth view (and both are far closer than a view
+    // with a geometric error, such as the mirror image).
+    let truth = d.join("truth.exr");
+    ok(&[
+        "render",
+        s(&scene),
+        "--camera",
+        s(&cam),
+        "--size",
+        "32x32",
+        "--spp",
+        "256",
+        "-o",
+        s(&truth),
+        "-q",
+    ]);
+    let truth = read_film(&truth);
+    let (ep, es) = (shown(&views[0], &truth), shown(&views[2], &truth));
+    let mut mirrored = views[2].clone();
+    for row in mirrored.rgb.chunks_mut(32) {
+        row.reverse();
+    }
+    let em = shown(&mirrored, &truth);
+    assert!(
+        ep <= 1.05 * es && es < 0.7 * em,
+        "mean error against the path tracer: proxy {ep}, stored depth {es}, mirrored {em} (the two views differ by {d0})"
+    );
+    // compress keeps the proxy and no per-sample depth.
+    let lfz = d.join("exact.lfz");
+    ok(&["compress", s(&exact), "-o", s(&lfz), "--codebook", "64", "-q"]);
+    let j = info(&lfz);
+    assert_eq!(
+        (j["proxy"].as_str(), j["stores_depth"].as_bool()),
+        (Some("exact"), Some(false)),
+        "{j}"
+    );
+    let lfz_none = d.join("none.lfz");
+    ok(&["compress", s(&none), "-o", s(&lfz_none), "--codebook", "64", "-q"]);
+    assert!(info(&lfz_none)["file_bytes"].as_u64() > j["file_bytes"].as_u64());
+    let v = d.join("z.exr");
+    ok(&[
+        "view",
+        s(&lfz),
+        "--camera",
+        s(&cam),
+        "--size",
+        "32x32",
+        "--interp",
+        "depth",
+        "-o",
+        s(&v),
+        "-q",
+    ]);
+    let dz = shown(&read_film(&v), &views[0]);
+    assert!(dz < 0.06, "the compressed view differs by {dz} on average");
 }

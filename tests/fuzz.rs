@@ -538,3 +538,67 @@ fn vlf_files() {
             .map_err(|e| e.to_string())
     });
 }
+
+#[test]
+fn geometry_proxies() {
+    let dir = tempfile::tempdir().unwrap();
+    let lfp = tiny_light_field(dir.path());
+    let mut field = LightField::load(&lfp).unwrap();
+    // The tiny scene again, as the field's proxy.
+    let q = |z: f32, h: f32| {
+        let (a, b, c, d) = (
+            glam::Vec3::new(-h, -h, z),
+            glam::Vec3::new(h, -h, z),
+            glam::Vec3::new(h, h, z),
+            glam::Vec3::new(-h, h, z),
+        );
+        vec![[a, b, c], [a, c, d]]
+    };
+    let mut tris = q(0.0, 1.0);
+    tris.extend(q(0.4, 0.3));
+    let light = Material {
+        ke: glam::Vec3::new(2.0, 1.0, 0.5),
+        ..Material::default()
+    };
+    let scene = Scene::from_triangles(tris, vec![0, 0, 1, 1], vec![Material::default(), light]).unwrap();
+    field
+        .keep_proxy_of(&scene, lightfield::slab::ProxyChoice::Exact, false)
+        .unwrap();
+    let p = dir.path().join("p.lf");
+    field
+        .save(
+            &lightfield::core::fsio::Output::new(&p, lightfield::slab::LIGHT_FIELD).unwrap(),
+            "tiny",
+        )
+        .unwrap();
+    let proxy = p.join(lightfield::slab::PROXY_FILE);
+    let mpath = p.join("manifest.json");
+    let man: lightfield::slab::Manifest = serde_json::from_slice(&std::fs::read(&mpath).unwrap()).unwrap();
+    let seed = std::fs::read(&proxy).unwrap();
+    // The manifest is made to agree with the mutated proxy file, so that
+    // the container and the proxy's own checks see every mutation.
+    fuzz_container("proxy", &seed, |b| {
+        std::fs::write(&proxy, b).unwrap();
+        let mut m = man.clone();
+        let e = m.proxy.as_mut().unwrap();
+        e.bytes = b.len() as u64;
+        e.crc32 = crc32fast::hash(b);
+        m.crc32 = Some(m.checksum());
+        std::fs::write(&mpath, serde_json::to_vec(&m).unwrap()).unwrap();
+        LightField::load(&p).map(|_| ()).map_err(|e| e.to_string())
+    });
+    // And inside a compressed light field.
+    let params = lightfield::vq::VqParams {
+        codebook: 4,
+        train: 64,
+        ..lightfield::vq::VqParams::default()
+    };
+    let c = lightfield::vq::compress(&field, &params, "tiny", &NoProgress).unwrap();
+    let z = dir.path().join("p.lfz");
+    fuzz_container("lfz+proxy", &c.encoded.bytes, |b| {
+        std::fs::write(&z, b).unwrap();
+        lightfield::vq::CompressedLightField::load(&z)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    });
+}

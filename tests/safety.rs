@@ -479,11 +479,11 @@ fn devices_and_fifos_are_not_read() {
     .unwrap();
     let o = ok(render_tiny(&d.join("z.obj"), &d.join("z.png")));
     assert!(String::from_utf8_lossy(&o.stderr).contains("character device"));
-    // Slab and manifest replaced by links to /dev/zero.
-    for name in ["slab+z.exr", "manifest.json"] {
+    // Slab, manifest and geometry proxy replaced by links to /dev/zero.
+    for name in ["slab+z.exr", "manifest.json", "proxy.bin"] {
         let copy = d.join(format!("copy-{name}.lf"));
         std::fs::create_dir(&copy).unwrap();
-        for f in ["slab+z.exr", "manifest.json"] {
+        for f in ["slab+z.exr", "manifest.json", "proxy.bin"] {
             std::fs::copy(lfp.join(f), copy.join(f)).unwrap();
         }
         std::fs::remove_file(copy.join(name)).unwrap();
@@ -720,7 +720,8 @@ fn impossible_values_in_files_are_refused() {
     let d = dir.path();
     let scene = cornell(d);
     let lfp = d.join("a.lf");
-    ok(build(&scene, &lfp, &[]));
+    // With stored depth beside the proxy, so that the depth can be damaged.
+    ok(build(&scene, &lfp, &["--keep-depth"]));
     let good = lightfield::slab::LightField::load(&lfp).unwrap();
     for (what, change) in [
         (

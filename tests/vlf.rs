@@ -178,6 +178,11 @@ fn solve_info_view_and_export() {
         "--slabs",
         "+z",
     ]);
+    // With the solved scene as its geometry proxy.
+    let o = run(env!("CARGO_BIN_EXE_lf"), &["info", s(&lfp), "--json"]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["proxy"], "exact", "{j}");
+    assert_eq!(j["stores_depth"], false, "{j}");
     let view = dir.path().join("slab.exr");
     let o = run(
         env!("CARGO_BIN_EXE_lf"),

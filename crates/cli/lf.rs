@@ -100,7 +100,9 @@ struct CompressArgs {
     /// Stop when codewords move less than this (RMS per coordinate).
     #[arg(long, default_value_t = 1e-4)]
     tolerance: f32,
-    /// Drop the depth: a file several times smaller, but views without depth correction.
+    /// Drop what depth correction needs (the geometry proxy, or the
+    /// per-sample depth where there is none): a smaller file, but views
+    /// without depth correction.
     #[arg(long)]
     no_depth: bool,
 }
@@ -176,6 +178,18 @@ struct BuildArgs {
     /// value. `none` keeps every sample's own path-traced mean.
     #[arg(long, default_value = "views", value_parser = lf_slab::Denoise::parse)]
     denoise: lf_slab::Denoise,
+    /// Geometry proxy kept in the light field (the Lumigraph's): `exact`
+    /// stores the scene's triangles and materials, and depth-corrected views
+    /// find each ray's surface point by one ray cast against them, with
+    /// occlusion and mirror images derived from them, so no per-sample depth
+    /// is stored; `simplified:N` stores the scene simplified to about N
+    /// triangles (for big scenes; views are then as exact as the proxy);
+    /// `none` stores per-sample depth instead (a file several times larger).
+    #[arg(long, default_value = "exact", value_parser = lf_slab::ProxyChoice::parse)]
+    proxy: lf_slab::ProxyChoice,
+    /// Also store the per-sample depth and surfaces when there is a proxy.
+    #[arg(long)]
+    keep_depth: bool,
     #[command(flatten)]
     trace: TraceArgs,
 }
@@ -196,7 +210,8 @@ enum Interp {
     /// Quadrilinear over the 16 neighbouring samples in (s, t, u, v).
     Quadrilinear,
     /// Depth-corrected (the lumigraph): each st sample looks up the uv of its
-    /// own line through the surface point, found from the stored depth.
+    /// own line through the surface point, found by one ray cast against the
+    /// geometry proxy (or, without one, from the stored depth).
     Depth,
 }
 
@@ -362,8 +377,21 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
         lf_core::human_bytes(params.memory_bytes())
     ));
     let start = Instant::now();
-    let (field, stats) = lf_slab::build_light_field(&scene, &params, &Bar::new(ctx.quiet))?;
+    let (mut field, stats) = lf_slab::build_light_field(&scene, &params, &Bar::new(ctx.quiet))?;
     let secs = start.elapsed().as_secs_f64();
+    let triangles = field.keep_proxy_of(&scene, a.proxy, a.keep_depth)?;
+    match a.proxy {
+        lf_slab::ProxyChoice::None => ctx.note("no geometry proxy: per-sample depth stored"),
+        choice => ctx.note(format!(
+            "geometry proxy {choice}: {triangles} triangles (the scene has {}){}",
+            scene.triangles().len(),
+            if a.keep_depth {
+                ", per-sample depth also stored"
+            } else {
+                ""
+            }
+        )),
+    }
     field
         .save(&out, &a.scene.display().to_string())
         .with_context(|| format!("writing {}", a.output.display()))?;
@@ -405,7 +433,11 @@ fn info_lfz(a: &InfoArgs) -> Result<()> {
     outln!(o, "slabs         {}", i.slabs.join(" "));
     outln!(o, "tile          {}", i.tile);
     outln!(o, "codebook      {} codewords", i.codebook_size);
-    outln!(o, "depth         {}", if i.depth { "12-bit codes" } else { "none" });
+    outln!(
+        o,
+        "depth         {}",
+        depth_line(i.proxy.as_deref(), i.proxy_triangles, i.stores_depth, "12-bit codes")
+    );
     outln!(o, "on disk       {}", hb(i.file_bytes));
     outln!(o, "in memory     {}", hb(i.memory_bytes));
     outln!(
@@ -451,6 +483,11 @@ fn info(a: &InfoArgs) -> Result<()> {
         i.max_depth
     );
     outln!(o, "denoise       {}", i.denoise);
+    outln!(
+        o,
+        "depth         {}",
+        depth_line(i.proxy.as_deref(), i.proxy_triangles, i.stores_depth, "per sample (Z)")
+    );
     outln!(o, "slabs         {}", i.slabs.join(" "));
     outln!(o, "samples       {}", i.samples);
     for (s, b) in i.slabs.iter().zip(&i.slab_file_bytes) {
@@ -468,6 +505,17 @@ fn info(a: &InfoArgs) -> Result<()> {
     o.finish()
 }
 
+/// What `lf info` says about a light field's depth: its proxy and whether
+/// per-sample depth is stored (`stored`: how).
+fn depth_line(proxy: Option<&str>, triangles: u64, stores: bool, stored: &str) -> String {
+    match (proxy, stores) {
+        (Some(k), false) => format!("geometry proxy ({k}, {triangles} triangles)"),
+        (Some(k), true) => format!("geometry proxy ({k}, {triangles} triangles) and {stored}"),
+        (None, true) => stored.to_string(),
+        (None, false) => "none (depth-corrected views unavailable)".to_string(),
+    }
+}
+
 /// A light field in either form: a raw directory or a compressed `.lfz`.
 fn load_light_field(path: &Path) -> Result<AnyLightField> {
     Ok(AnyLightField::open(path)?)
@@ -477,14 +525,14 @@ fn load_light_field(path: &Path) -> Result<AnyLightField> {
 fn choose_filter(ctx: &Ctx, field: &AnyLightField, asked: Option<Interp>, path: &Path) -> Result<Filter> {
     match asked {
         Some(Interp::Depth) if !field.has_depth() => bail!(
-            "{} carries no depth (Z) channel, so --interp depth is not available; use --interp quadrilinear or nearest",
+            "{} carries neither a geometry proxy nor per-sample depth, so --interp depth is not available; use --interp quadrilinear or nearest",
             path.display()
         ),
         Some(i) => Ok(i.filter()),
         None if field.has_depth() => Ok(Filter::DepthCorrected),
         None => {
             ctx.note(format!(
-                "{} carries no depth: using quadrilinear reconstruction",
+                "{} carries neither a geometry proxy nor depth: using quadrilinear reconstruction",
                 path.display()
             ));
             Ok(Filter::Linear)

@@ -610,8 +610,16 @@ fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
     let mut vlf = load_vlf(&a.vlf)?;
     let filter = choose_filter(ctx, &mut vlf, a.interp, a.exact, &a.vlf)?;
     let start = Instant::now();
-    let field = lf_slab::sample_light_field(&vlf, vlf.bounds(), filter, &params, &Bar::new(ctx.quiet))?;
+    let mut field = lf_slab::sample_light_field(&vlf, vlf.bounds(), filter, &params, &Bar::new(ctx.quiet))?;
     let secs = start.elapsed().as_secs_f64();
+    // The embedded scene is the exact geometry proxy of the light field
+    // (it is in the field's own units, as the slabs are).
+    if let Some(scene) = vlf.scene() {
+        let triangles = field.keep_proxy_of(scene, lf_slab::ProxyChoice::Exact, false)?;
+        ctx.note(format!(
+            "geometry proxy: the solved scene's {triangles} triangles (exact depth for depth-corrected views)"
+        ));
+    }
     field
         .save(&out, &format!("{} (from {})", vlf.info.scene, a.vlf.display()))
         .with_context(|| format!("writing {}", a.output.display()))?;

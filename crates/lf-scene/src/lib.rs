@@ -31,9 +31,11 @@
 
 #![warn(missing_docs)]
 
+pub mod embed;
 mod load;
 mod material;
 mod scene;
+mod simplify;
 
 pub use load::{LoadReport, SceneError};
 pub use load::{MAX_MTL_BYTES, MAX_OBJ_BYTES};

@@ -351,6 +351,7 @@ pub fn fill_light_field(
             rgb,
             depth,
             surface,
+            proxied: None,
         });
     }
     progress.finish();
@@ -359,6 +360,7 @@ pub fn fill_light_field(
             params: params.clone(),
             bounds,
             slabs,
+            proxy: None,
         },
         total,
     ))

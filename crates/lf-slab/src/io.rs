@@ -7,15 +7,26 @@ use lf_scene::Bounds;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{SlabGeometry, SlabId};
-use crate::{Denoise, LightField, LightSlab, SlabError, SlabParams, SlabSamples};
+use crate::proxy::{Proxy, ProxyRecord};
+use crate::{Denoise, LightField, LightSlab, SlabError, SlabParams};
 use lf_trace::TraceParams;
 
 /// The `format` field of every manifest.
 pub const FORMAT_NAME: &str = "lf-slabs";
-/// The version this code writes: version 2 with the optional `denoise`
-/// field and the optional `S` (packed surface) channel of the slab images.
-/// Versions 2 (without those) and 1 (also without `crc32`) are still read.
-pub const FORMAT_VERSION: u32 = 3;
+/// The version this code writes: version 3 with the optional geometry
+/// proxy (`proxy`, the file [`PROXY_FILE`]). Version 3 (without it), 2
+/// (also without the optional `denoise` field and `S` channel) and 1 (also
+/// without `crc32`) are still read.
+pub const FORMAT_VERSION: u32 = 4;
+/// Name of the geometry proxy's file inside a light-field directory.
+pub const PROXY_FILE: &str = "proxy.bin";
+/// The container format of [`PROXY_FILE`].
+pub const PROXY_FORMAT: lf_core::container::Format = lf_core::container::Format {
+    magic: b"LFPROXY1",
+    what: "light-field geometry proxy (proxy.bin)",
+};
+/// Largest accepted proxy file, bytes.
+const MAX_PROXY_FILE: u64 = 1 << 32;
 /// Name of the manifest inside a light-field directory.
 pub const MANIFEST: &str = "manifest.json";
 const MAX_MANIFEST_BYTES: u64 = 1 << 20;
@@ -61,6 +72,29 @@ pub struct SlabEntry {
     pub uv_half: [f32; 2],
 }
 
+/// The geometry proxy's entry in the manifest (version 4 on).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProxyEntry {
+    /// Always [`PROXY_FILE`].
+    pub file: String,
+    /// File size in bytes.
+    pub bytes: u64,
+    /// CRC-32 (IEEE) of the file.
+    pub crc32: u32,
+    /// `exact` or `simplified:N`.
+    pub kind: String,
+    /// Triangles in the proxy.
+    pub triangles: u64,
+}
+
+/// The header of [`PROXY_FILE`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ProxyHeader {
+    proxy: ProxyRecord,
+}
+
 /// The manifest of a light-field directory: every parameter of the build,
 /// and every slab's geometry and file checksum. See docs/FORMAT.md.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -96,6 +130,9 @@ pub struct Manifest {
     /// command-line form, `views:R`); absent for none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub denoise: Option<String>,
+    /// The geometry proxy (version 4 on); absent for none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub proxy: Option<ProxyEntry>,
     /// CRC-32 (IEEE) of the manifest's compact JSON with this field set to
     /// 0 (version 2 on; absent in version 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -132,6 +169,12 @@ pub struct LightFieldInfo {
     pub max_depth: u32,
     /// How the samples were denoised (`none`, `views:R`).
     pub denoise: String,
+    /// The geometry proxy (`exact` or `simplified:N`), if any.
+    pub proxy: Option<String>,
+    /// Triangles in the geometry proxy (0 for none).
+    pub proxy_triangles: u64,
+    /// Whether the slabs store per-sample depth (`Z`).
+    pub stores_depth: bool,
     /// Slabs present.
     pub slabs: Vec<String>,
     /// Samples (discrete rays) in total.
@@ -189,7 +232,7 @@ impl LightField {
                 let mut r = vec![f16::ZERO; side * side];
                 let mut gch = vec![f16::ZERO; side * side];
                 let mut b = vec![f16::ZERO; side * side];
-                let mut z = vec![0.0f32; if slab.has_depth() { side * side } else { 0 }];
+                let mut z = vec![0.0f32; if slab.depth.is_empty() { 0 } else { side * side }];
                 let mut surf = vec![0u32; if slab.surface.is_empty() { 0 } else { side * side }];
                 for j in 0..m {
                     for i in 0..m {
@@ -249,6 +292,32 @@ impl LightField {
                     uv_half: g.uv_half.to_array(),
                 });
             }
+            let proxy = match &self.proxy {
+                None => None,
+                Some(p) => {
+                    let file = dir.join(PROXY_FILE);
+                    let mut b = lf_core::container::SectionsBuilder::new();
+                    let header = ProxyHeader {
+                        proxy: p.record(&mut b)?,
+                    };
+                    b.write(
+                        &lf_core::fsio::Output::new(&file, lf_core::fsio::PART)?,
+                        &PROXY_FORMAT,
+                        &header,
+                    )?;
+                    let bytes = std::fs::read(&file).map_err(|e| lf_core::CoreError::Write {
+                        path: file.clone(),
+                        message: e.to_string(),
+                    })?;
+                    Some(ProxyEntry {
+                        file: PROXY_FILE.into(),
+                        bytes: bytes.len() as u64,
+                        crc32: crc32fast::hash(&bytes),
+                        kind: p.kind().to_string(),
+                        triangles: p.scene().triangles().len() as u64,
+                    })
+                }
+            };
             let mut manifest = Manifest {
                 format: FORMAT_NAME.into(),
                 version: FORMAT_VERSION,
@@ -264,6 +333,7 @@ impl LightField {
                 box_max: self.bounds.max.to_array(),
                 slabs: entries,
                 denoise: (self.params.denoise != Denoise::None).then(|| self.params.denoise.to_string()),
+                proxy,
                 crc32: None,
             };
             manifest.crc32 = Some(manifest.checksum());
@@ -310,14 +380,14 @@ impl LightField {
         match (manifest.version, manifest.crc32) {
             (1, None) => {}
             (1, Some(_)) => return Err(corrupt(&mpath, "field `crc32`: not part of format version 1")),
-            (2 | FORMAT_VERSION, None) => return Err(corrupt(&mpath, "field `crc32` is missing")),
-            (2 | FORMAT_VERSION, Some(c)) if c != manifest.checksum() => {
+            (2..=FORMAT_VERSION, None) => return Err(corrupt(&mpath, "field `crc32` is missing")),
+            (2..=FORMAT_VERSION, Some(c)) if c != manifest.checksum() => {
                 return Err(corrupt(
                     &mpath,
                     "the manifest fails its checksum (field `crc32`): it was altered or damaged",
                 ))
             }
-            (2 | FORMAT_VERSION, Some(_)) => {}
+            (2..=FORMAT_VERSION, Some(_)) => {}
             (v, _) => {
                 return Err(corrupt(
                     &mpath,
@@ -330,6 +400,26 @@ impl LightField {
                 &mpath,
                 format!("field `denoise`: not part of format version {}", manifest.version),
             ));
+        }
+        if let Some(p) = &manifest.proxy {
+            if manifest.version < 4 {
+                return Err(corrupt(
+                    &mpath,
+                    format!("field `proxy`: not part of format version {}", manifest.version),
+                ));
+            }
+            if p.file != PROXY_FILE {
+                return Err(corrupt(
+                    &mpath,
+                    format!("field `proxy.file` is `{}`, expected `{PROXY_FILE}`", p.file),
+                ));
+            }
+            if p.bytes > MAX_PROXY_FILE {
+                return Err(corrupt(
+                    &mpath,
+                    format!("field `proxy.bytes` ({}) is larger than any valid proxy", p.bytes),
+                ));
+            }
         }
         let field = |e: SlabError| match e {
             SlabError::Param { name, message } => corrupt(&mpath, format!("field `{name}`: {message}")),
@@ -410,12 +500,23 @@ impl LightField {
         let params = manifest.params().map_err(|e| corrupt(path, e))?;
         lf_core::check_memory(params.memory_bytes(), "loading this light field")?;
         let bounds = manifest.bounds();
+        let proxy = match &manifest.proxy {
+            Some(entry) => Some(std::sync::Arc::new(read_proxy(path, entry, &bounds)?)),
+            None => None,
+        };
         let mut slabs = Vec::new();
         for (entry, &id) in manifest.slabs.iter().zip(&params.slabs) {
             let g = SlabGeometry::new(id, bounds, manifest.st, manifest.uv);
             slabs.push(read_slab(&path.join(&entry.file), entry, g)?);
         }
-        Ok(LightField { params, bounds, slabs })
+        let mut field = LightField {
+            params,
+            bounds,
+            slabs,
+            proxy: None,
+        };
+        field.set_proxy(proxy);
+        Ok(field)
     }
 
     /// A summary for `lf info`, from the directory at `path`. What it reports
@@ -426,8 +527,19 @@ impl LightField {
         let m = Self::read_manifest(path)?;
         let params = m.params().map_err(|e| corrupt(path, e))?;
         for e in &m.slabs {
-            check_file(&path.join(&e.file), e)?;
+            check_file(&path.join(&e.file), e.bytes, e.crc32)?;
         }
+        let proxy_bytes = match &m.proxy {
+            Some(p) => {
+                check_file(&path.join(&p.file), p.bytes, p.crc32)?;
+                p.bytes
+            }
+            None => 0,
+        };
+        let stores_depth = match m.slabs.first() {
+            Some(e) => slab_has_channel(&path.join(&e.file), "Z")?,
+            None => false,
+        };
         let samples = params.samples_per_slab() * params.slabs.len() as u64;
         let manifest_bytes = std::fs::metadata(path.join(MANIFEST)).map(|x| x.len()).unwrap_or(0);
         let slab_file_bytes: Vec<u64> = m.slabs.iter().map(|e| e.bytes).collect();
@@ -440,9 +552,12 @@ impl LightField {
             seed: m.seed,
             max_depth: m.max_depth,
             denoise: params.denoise.to_string(),
+            proxy: m.proxy.as_ref().map(|p| p.kind.clone()),
+            proxy_triangles: m.proxy.as_ref().map_or(0, |p| p.triangles),
+            stores_depth,
             slabs: m.slabs.iter().map(|e| e.id.clone()).collect(),
             samples,
-            total_file_bytes: slab_file_bytes.iter().sum::<u64>() + manifest_bytes,
+            total_file_bytes: slab_file_bytes.iter().sum::<u64>() + manifest_bytes + proxy_bytes,
             slab_file_bytes,
             memory_bytes: params.memory_bytes(),
             raw_rgb24_bytes: samples * 3,
@@ -455,16 +570,44 @@ impl LightField {
 /// Largest accepted slab file, bytes (st 256 × uv 4096 is far below).
 const MAX_SLAB_FILE: u64 = 1 << 44;
 
-/// Checks a slab file's size and checksum against its manifest entry,
-/// reading at most one byte more than the manifest declares (a file swapped
-/// for `/dev/zero` or a growing file does not stream forever).
-fn check_file(file: &Path, entry: &SlabEntry) -> Result<(), SlabError> {
+/// Reads and checks the geometry proxy of the light field at `dir`: the
+/// file's size and checksum against the manifest, the container, the
+/// triangles (finite, valid indices) and its place inside the box.
+fn read_proxy(dir: &Path, entry: &ProxyEntry, bounds: &Bounds) -> Result<Proxy, SlabError> {
+    let file = dir.join(&entry.file);
+    check_file(&file, entry.bytes, entry.crc32)?;
+    let mut r = lf_core::container::Reader::open(&file, &PROXY_FORMAT)?;
+    let header: ProxyHeader = r.parse()?;
+    let proxy = Proxy::read(&header.proxy, &mut r, bounds)?;
+    if proxy.kind().to_string() != entry.kind || proxy.scene().triangles().len() as u64 != entry.triangles {
+        return Err(corrupt(
+            &file,
+            "the proxy's kind or triangle count differs from the manifest's `proxy` field",
+        ));
+    }
+    Ok(proxy)
+}
+
+/// Whether a slab image has the channel `name` (reads its header only).
+fn slab_has_channel(file: &Path, name: &str) -> Result<bool, SlabError> {
+    let meta = exr::meta::MetaData::read_from_file(file, false)
+        .map_err(|e| corrupt(file, format!("not a readable EXR image ({e})")))?;
+    Ok(meta
+        .headers
+        .first()
+        .is_some_and(|h| h.channels.list.iter().any(|c| c.name.to_string() == name)))
+}
+
+/// Checks a file's size and checksum against its manifest entry, reading
+/// at most one byte more than the manifest declares (a file swapped for
+/// `/dev/zero` or a growing file does not stream forever).
+fn check_file(file: &Path, bytes: u64, crc32: u32) -> Result<(), SlabError> {
     use std::io::Read;
-    let f = lf_core::fsio::open_input(file, "slab file")?;
+    let f = lf_core::fsio::open_input(file, "light-field file")?;
     let mut hasher = crc32fast::Hasher::new();
     let mut len = 0u64;
     let mut buf = vec![0u8; 1 << 20];
-    let mut r = f.take(entry.bytes + 1);
+    let mut r = f.take(bytes + 1);
     loop {
         let k = r
             .read(&mut buf)
@@ -475,18 +618,18 @@ fn check_file(file: &Path, entry: &SlabEntry) -> Result<(), SlabError> {
         hasher.update(&buf[..k]);
         len += k as u64;
     }
-    if len != entry.bytes {
-        let size = if len > entry.bytes {
+    if len != bytes {
+        let size = if len > bytes {
             "more".to_string()
         } else {
             len.to_string()
         };
         return Err(corrupt(
             file,
-            format!("truncated or altered: {size} bytes, the manifest says {}", entry.bytes),
+            format!("truncated or altered: {size} bytes, the manifest says {bytes}"),
         ));
     }
-    if hasher.finalize() != entry.crc32 {
+    if hasher.finalize() != crc32 {
         return Err(corrupt(file, "checksum mismatch: the file is corrupted"));
     }
     Ok(())
@@ -518,7 +661,7 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
 
     let (m, n) = (g.m as usize, g.n as usize);
     let side = m * n;
-    check_file(file, entry)?;
+    check_file(file, entry.bytes, entry.crc32)?;
     let meta = exr::meta::MetaData::read_from_file(file, false)
         .map_err(|e| corrupt(file, format!("not a readable EXR image ({e})")))?;
     let header = meta
@@ -595,6 +738,7 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
         rgb,
         depth,
         surface,
+        proxied: None,
     })
 }
 
@@ -726,7 +870,22 @@ mod tests {
             m.crc32 = Some(m.checksum());
             std::fs::write(path.join(MANIFEST), serde_json::to_string_pretty(&m).unwrap()).unwrap();
         };
-        assert_eq!(LightField::read_manifest(&path).unwrap().version, 3);
+        assert_eq!(LightField::read_manifest(&path).unwrap().version, FORMAT_VERSION);
+        assert_eq!(LightField::load(&path).unwrap().params.denoise, Denoise::default());
+        // A proxy is not part of version 3.
+        rewrite(&|m| {
+            m.version = 3;
+            m.proxy = Some(ProxyEntry {
+                file: PROXY_FILE.into(),
+                bytes: 10,
+                crc32: 0,
+                kind: "exact".into(),
+                triangles: 1,
+            });
+        });
+        let e = LightField::load(&path).unwrap_err().to_string();
+        assert!(e.contains("`proxy`") && e.contains("version 3"), "{e}");
+        rewrite(&|m| m.proxy = None);
         assert_eq!(LightField::load(&path).unwrap().params.denoise, Denoise::default());
         rewrite(&|m| m.version = 2);
         let e = LightField::load(&path).unwrap_err().to_string();

@@ -40,6 +40,7 @@ mod build;
 mod denoise;
 mod geometry;
 mod io;
+mod proxy;
 mod slab;
 
 pub use build::{
@@ -55,8 +56,11 @@ pub use geometry::{
     padded_box, GridCoords, SlabGeometry, SlabId, BLEND_SLOPE, BOX_PADDING, DEPTH_TOLERANCE, ST_DISTANCE,
 };
 pub use io::{
-    slab_file, to_half_precision, LightFieldInfo, Manifest, SlabEntry, FORMAT_NAME, FORMAT_VERSION, LIGHT_FIELD,
-    MANIFEST,
+    slab_file, to_half_precision, LightFieldInfo, Manifest, ProxyEntry, SlabEntry, FORMAT_NAME, FORMAT_VERSION,
+    LIGHT_FIELD, MANIFEST, PROXY_FILE, PROXY_FORMAT,
+};
+pub use proxy::{
+    Proxy, ProxyChoice, ProxyRecord, ProxySurfaces, SeenSurface, EDGE_WEIGHT, MAX_PROXY_TRIANGLES, MIN_SIMPLIFIED,
 };
 pub use slab::{
     blend_aperture, blend_radiance, pack_surface, surfaces_agree, LightField, LightSlab, SlabRay, SlabSamples,

@@ -1,16 +1,19 @@
 use std::cell::RefCell;
+use std::sync::Arc;
 
 use glam::{Vec2, Vec3};
 use lf_core::{disc_pattern, Aperture, FieldSample, Filter, RadianceField, Ray, RaySpace, Rgb, MAX_DISC_POINTS};
 
 use crate::geometry::{GridCoords, SlabGeometry, SlabId};
+use crate::proxy::{Proxy, ProxySurfaces, EDGE_WEIGHT};
 use crate::SlabParams;
 
 /// One light slab in memory: its geometry and, for every sample (s_i, t_j,
 /// u_k, v_l), the radiance along that line (mean of the paths from the st
 /// node over the sample's uv cell) and the depth of the first surface along
 /// the node's line, measured from the st plane (infinite where nothing is
-/// hit). An empty `depth` means the slab carries none.
+/// hit). An empty `depth` means the slab stores none; with a geometry
+/// proxy (`proxied`), depth and surfaces not stored are derived from it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LightSlab {
     /// Placement and resolution.
@@ -22,6 +25,9 @@ pub struct LightSlab {
     /// The surface each sample's line sees ([`pack_surface`]), same order;
     /// empty where the light field has none.
     pub surface: Vec<u32>,
+    /// Depth and surfaces derived from the light field's geometry proxy
+    /// (set by [`LightField::set_proxy`]), used where none are stored.
+    pub proxied: Option<Arc<ProxySurfaces>>,
 }
 
 /// Largest difference, per octahedral coordinate (of 255 steps over
@@ -229,6 +235,14 @@ pub trait SlabSamples: Sync {
         false
     }
 
+    /// The depth and surfaces derived from the light field's geometry
+    /// proxy, where it has one. With them, depth correction finds each
+    /// viewing ray's surface point by one cast against the proxy
+    /// ([`blend_radiance`]).
+    fn proxied(&self) -> Option<&ProxySurfaces> {
+        None
+    }
+
     /// Packed surface of sample (i, j, k, l) (0, unknown, where the slab
     /// has none).
     #[inline(always)]
@@ -307,8 +321,12 @@ pub trait SlabSamples: Sync {
     /// nearest estimate that its own sample confirms (its line through the
     /// point meets a surface there), since the viewing ray stops at the
     /// first real surface. Where none is confirmed, the nearest finite
-    /// estimate; where every sample sees nothing, infinity.
+    /// estimate; where every sample sees nothing, infinity. With a geometry
+    /// proxy, the proxy's surface along the ray ([`Proxy::surface`]).
     fn surface_on_ray(&self, ray: &Ray, c: &GridCoords) -> Option<f32> {
+        if let Some(p) = self.proxied() {
+            return proxy_point(p.proxy(), ray).map(|(t, _)| t);
+        }
         if !self.has_depth() {
             return None;
         }
@@ -344,13 +362,31 @@ pub trait SlabSamples: Sync {
     /// Returns radiance and the distance along the ray to P (infinite for
     /// none). Without stored depth this is quadrilinear.
     fn reconstruct_depth_corrected(&self, ray: &Ray, c: &GridCoords) -> (Rgb, f32) {
+        let surface = match self.proxied() {
+            Some(p) => proxy_point(p.proxy(), ray),
+            None => self.surface_on_ray(ray, c).map(|t| (t, 0)),
+        };
+        self.reconstruct_depth_corrected_at(ray, c, surface)
+    }
+
+    /// [`SlabSamples::reconstruct_depth_corrected`] with the ray's surface
+    /// point already found, so that slabs that blend the same ray share one
+    /// search or proxy cast: `surface` is the distance along the ray (as
+    /// [`SlabSamples::surface_on_ray`] gives it) and the packed surface
+    /// ([`pack_surface`]) the ray sees there, 0 where unknown. A known
+    /// surface (the proxy's) decides which samples are blended at edges
+    /// that depth cannot see, instead of the vote among the samples.
+    fn reconstruct_depth_corrected_at(&self, ray: &Ray, c: &GridCoords, surface: Option<(f32, u32)>) -> (Rgb, f32) {
+        let (surface, seen) = match surface {
+            Some((t, id)) => (Some(t), id),
+            None => (None, 0),
+        };
         if !self.has_depth() {
             let (l, d) = self.reconstruct(c, Filter::Linear);
             return (l, c.t_st + d);
         }
         let g = self.geometry();
         let loc = Local::new(g, ray);
-        let surface = surface_local(self, &loc, c);
         let p = surface.map(|t| loc.o + loc.dir * t);
         let (i0, fs) = lerp_index(c.s, g.m);
         let (j0, ft) = lerp_index(c.t, g.m);
@@ -364,6 +400,9 @@ pub trait SlabSamples: Sync {
         let mut count = 0;
         let mut mixed = false;
         let surfaces = self.has_surface();
+        // With a proxy, its surfaces and edges (the stored surfaces, where
+        // kept, are the same words).
+        let proxied = self.proxied();
         let normal_local = |id: u32| surface_normal(id).map(|n| Vec3::new(n.dot(g.e1), n.dot(g.e2), n.dot(g.normal)));
         for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
             for (di, wi) in [(0, 1.0 - fs), (1, fs)] {
@@ -384,10 +423,13 @@ pub trait SlabSamples: Sync {
                 let (l0, fv) = lerp_index(uv.y, g.n);
                 let rgb = self.rgb_block(i, j, k0, l0);
                 let depth = self.depth_block(i, j, k0, l0);
-                let ids = if surfaces {
-                    self.surface_block(i, j, k0, l0)
-                } else {
-                    [0; 4]
+                let (ids, edges) = match proxied {
+                    Some(p) => {
+                        let b = p.block(i, j, k0, l0);
+                        (b.map(|x| x.surface), b.map(|x| x.edge))
+                    }
+                    None if surfaces => (self.surface_block(i, j, k0, l0), [false; 4]),
+                    None => ([0; 4], [false; 4]),
                 };
                 // The block's normals, decoded once where they agree (the
                 // usual case inside a face).
@@ -436,7 +478,7 @@ pub trait SlabSamples: Sync {
                         0.0
                     };
                     if sees_p > 0.0 {
-                        cw[count] = w * sees_p;
+                        cw[count] = w * sees_p * if edges[q] { EDGE_WEIGHT } else { 1.0 };
                         crgb[count] = radiance;
                         cid[count] = ids[q];
                         mixed |= cid[count] != cid[0];
@@ -450,7 +492,9 @@ pub trait SlabSamples: Sync {
         // in its ceiling, the two faces of a box's edge, an albedo edge),
         // the surface with the most weight is the one the ray sees, and only
         // its samples are blended: so such edges neither bleed nor blur.
-        let winner = if mixed {
+        let winner = if seen != 0 && (0..count).any(|a| surfaces_agree(seen, cid[a])) {
+            seen
+        } else if mixed {
             let mut best = (0.0f32, 0u32);
             for a in 0..count {
                 if cid[a] == 0 {
@@ -587,6 +631,15 @@ fn sample_uv<S: SlabSamples + ?Sized>(s: &S, i: u32, j: u32, uv: Vec2, nearest: 
     }
 }
 
+/// The distance along `ray` to the surface the proxy shows there (through
+/// mirrors, to the virtual image) and that surface packed
+/// ([`pack_surface`]); `None` where it shows none.
+#[inline]
+fn proxy_point(proxy: &Proxy, ray: &Ray) -> Option<(f32, u32)> {
+    let s = proxy.surface(ray);
+    (s.depth.is_finite() && s.depth > 0.0).then(|| (s.depth, pack_surface(s.key, s.normal)))
+}
+
 /// The surface estimates of the (up to) four st samples around the
 /// viewing ray, computed in lockstep so that their dependent chains of
 /// loads, square roots and divisions overlap. Each sample starts from
@@ -689,25 +742,38 @@ impl SlabSamples for LightSlab {
     }
     #[inline(always)]
     fn depth_block(&self, i: u32, j: u32, k: u32, l: u32) -> [f32; 4] {
-        if self.depth.is_empty() {
-            return [f32::INFINITY; 4];
+        if !self.depth.is_empty() {
+            return self.block(i, j, k, l).map(|x| self.depth[x]);
         }
-        self.block(i, j, k, l).map(|x| self.depth[x])
+        match &self.proxied {
+            Some(p) => p.block(i, j, k, l).map(|s| s.depth),
+            None => [f32::INFINITY; 4],
+        }
     }
     #[inline(always)]
     fn has_surface(&self) -> bool {
-        !self.surface.is_empty()
+        !self.surface.is_empty() || self.proxied.is_some()
+    }
+    #[inline(always)]
+    fn proxied(&self) -> Option<&ProxySurfaces> {
+        self.proxied.as_deref()
     }
     #[inline(always)]
     fn surface_at(&self, i: u32, j: u32, k: u32, l: u32) -> u32 {
-        self.surface.get(self.geometry.index(i, j, k, l)).copied().unwrap_or(0)
+        if let Some(&x) = self.surface.get(self.geometry.index(i, j, k, l)) {
+            return x;
+        }
+        self.proxied.as_ref().map_or(0, |p| p.at(i, j, k, l).surface)
     }
     #[inline(always)]
     fn surface_block(&self, i: u32, j: u32, k: u32, l: u32) -> [u32; 4] {
-        if self.surface.is_empty() {
-            return [0; 4];
+        if !self.surface.is_empty() {
+            return self.block(i, j, k, l).map(|x| self.surface[x]);
         }
-        self.block(i, j, k, l).map(|x| self.surface[x])
+        match &self.proxied {
+            Some(p) => p.block(i, j, k, l).map(|s| s.surface),
+            None => [0; 4],
+        }
     }
     #[inline(always)]
     fn geometry(&self) -> &SlabGeometry {
@@ -715,7 +781,7 @@ impl SlabSamples for LightSlab {
     }
     #[inline(always)]
     fn has_depth(&self) -> bool {
-        !self.depth.is_empty()
+        !self.depth.is_empty() || self.proxied.is_some()
     }
     #[inline(always)]
     fn rgb_at(&self, i: u32, j: u32, k: u32, l: u32) -> Rgb {
@@ -723,10 +789,10 @@ impl SlabSamples for LightSlab {
     }
     #[inline(always)]
     fn depth_at(&self, i: u32, j: u32, k: u32, l: u32) -> f32 {
-        self.depth
-            .get(self.geometry.index(i, j, k, l))
-            .copied()
-            .unwrap_or(f32::INFINITY)
+        if let Some(&d) = self.depth.get(self.geometry.index(i, j, k, l)) {
+            return d;
+        }
+        self.proxied.as_ref().map_or(f32::INFINITY, |p| p.at(i, j, k, l).depth)
     }
 }
 
@@ -741,6 +807,9 @@ pub struct LightField {
     pub bounds: lf_scene::Bounds,
     /// The slabs present, in [`SlabId::ALL`] order.
     pub slabs: Vec<LightSlab>,
+    /// The geometry proxy, where it has one (set with
+    /// [`LightField::set_proxy`], which also gives it to every slab).
+    pub proxy: Option<Arc<Proxy>>,
 }
 
 /// Index of one discrete ray of a light field.
@@ -764,10 +833,37 @@ impl LightField {
         self.slabs.iter().find(|s| s.geometry.id == id)
     }
 
-    /// Whether every slab carries per-sample depth, so that depth-corrected
-    /// reconstruction is available.
+    /// Whether every slab carries per-sample depth (stored, or derived from
+    /// the proxy), so that depth-corrected reconstruction is available.
     pub fn has_depth(&self) -> bool {
         !self.slabs.is_empty() && self.slabs.iter().all(LightSlab::has_depth)
+    }
+
+    /// Whether every slab stores per-sample depth.
+    pub fn stores_depth(&self) -> bool {
+        !self.slabs.is_empty() && self.slabs.iter().all(|s| !s.depth.is_empty())
+    }
+
+    /// Gives the light field a geometry proxy (or takes it away): depth
+    /// correction then casts each viewing ray against it, and every slab
+    /// derives from it the depth and surfaces it does not store.
+    pub fn set_proxy(&mut self, proxy: Option<Arc<Proxy>>) {
+        for slab in &mut self.slabs {
+            slab.proxied = proxy
+                .as_ref()
+                .map(|p| Arc::new(ProxySurfaces::new(p.clone(), slab.geometry)));
+        }
+        self.proxy = proxy;
+    }
+
+    /// Drops the stored per-sample depth and surfaces (with a proxy they
+    /// are derived from it; without, depth correction is no longer
+    /// available).
+    pub fn drop_stored_depth(&mut self) {
+        for slab in &mut self.slabs {
+            slab.depth = Vec::new();
+            slab.surface = Vec::new();
+        }
     }
 
     /// Bytes of sample data held in memory.
@@ -784,10 +880,15 @@ impl LightField {
 /// blended by the slabs' direction weights. The depth returned is that of the
 /// slab with the largest weight. Shared by every light field whatever holds
 /// its samples.
+///
+/// Depth correction with a geometry proxy casts the ray against the proxy
+/// once, for every slab that blends it.
 pub fn blend_radiance<S: SlabSamples>(slabs: &[S], ray: &Ray, filter: Filter) -> Option<FieldSample> {
     let mut sum = Rgb::ZERO;
     let mut wsum = 0.0;
     let mut best = (0.0f32, f32::INFINITY);
+    let proxy = slabs.first().and_then(|s| s.proxied()).map(|p| p.proxy());
+    let mut proxy_surface: Option<Option<(f32, u32)>> = None;
     for slab in slabs {
         let g = slab.geometry();
         let w = g.weight(ray.dir);
@@ -799,7 +900,11 @@ pub fn blend_radiance<S: SlabSamples>(slabs: &[S], ray: &Ray, filter: Filter) ->
             continue;
         }
         let (l, depth) = if filter == Filter::DepthCorrected {
-            slab.reconstruct_depth_corrected(ray, &c)
+            let surface = match proxy {
+                Some(p) => *proxy_surface.get_or_insert_with(|| proxy_point(p, ray)),
+                None => slab.surface_on_ray(ray, &c).map(|t| (t, 0)),
+            };
+            slab.reconstruct_depth_corrected_at(ray, &c, surface)
         } else {
             let (l, d) = slab.reconstruct(&c, filter);
             (l, c.t_st + d)
@@ -926,6 +1031,7 @@ mod tests {
             rgb,
             depth,
             surface: Vec::new(),
+            proxied: None,
         }
     }
 
@@ -1017,6 +1123,7 @@ mod tests {
                 max: Vec3::splat(1.0),
             },
             slabs: vec![slab],
+            proxy: None,
         };
         let r = SlabRay {
             slab: 0,

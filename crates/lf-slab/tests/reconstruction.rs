@@ -334,3 +334,189 @@ fn depth_is_unfolded_through_mirrors() {
     let up = Ray::new(Vec3::new(0.0, 0.0, 0.5), Vec3::Z);
     assert!((lf_slab::unfolded_depth(&scene, up) - 0.5).abs() < 1e-5);
 }
+
+/// A uv cell of `g` seen from its st plane: its footprint on the plane at
+/// height z (scene units).
+fn footprint(g: &SlabGeometry, z: f32) -> f32 {
+    let h = z - g.center.z;
+    2.0 * g.uv_half.x / g.n as f32 * (g.st_distance - h) / g.st_distance
+}
+
+/// The light field with only the exact proxy for depth (no stored depth).
+fn proxied(scene: &Scene, lf: &LightField) -> LightField {
+    let mut p = lf.clone();
+    p.keep_proxy_of(scene, lf_slab::ProxyChoice::Exact, false).unwrap();
+    assert!(p.slabs.iter().all(|s| s.depth.is_empty() && s.surface.is_empty()));
+    assert!(p.has_depth() && p.supports(Filter::DepthCorrected));
+    p
+}
+
+/// How far (in scene units, in the plane) the point where `ray` meets the
+/// plane z lies from the nearest line of a checker of side `square`
+/// starting at (x0, y0), and the checker's colour there.
+fn checker_at(ray: &Ray, z: f32, x0: f32, y0: f32, square: f32) -> (f32, f32) {
+    let p = ray.at((z - ray.origin.z) / ray.dir.z);
+    let (u, v) = ((p.x - x0) / square, (p.y - y0) / square);
+    let edge = (u - u.round()).abs().min((v - v.round()).abs()) * square;
+    let colour = if (u.floor() as i32 + v.floor() as i32).rem_euclid(2) == 0 {
+        BRIGHT
+    } else {
+        DARK
+    };
+    (edge, colour)
+}
+
+#[test]
+fn with_the_proxy_a_plane_off_the_uv_plane_is_reprojected_exactly_at_st_4() {
+    // A checker at z = 0.4, far from the uv plane (z = −0.6 − padding):
+    // with only 4 × 4 st images, any error in the surface point shows as a
+    // doubled (ghosted) checker. With the proxy the point is exact, so away
+    // from the squares' borders (where the samples themselves are means
+    // over their uv cells) every pixel is its square's colour.
+    let (z, square) = (0.4, 0.2);
+    let (mut tris, mut ids) = (Vec::new(), Vec::new());
+    checker(z, (-0.8, 0.8), (-0.8, 0.8), square, &mut tris, &mut ids);
+    let scene = scene(tris, ids);
+    let lf = build(&scene, 4, 64);
+    let px = proxied(&scene, &lf);
+    let cam = camera([0.13, 0.07, 2.5], 22.0, 64, None, None);
+    let cell = footprint(&slab_geometry(4, 64), z);
+    let film = view(&px, &cam, Filter::DepthCorrected);
+    let (mut worst, mut inside) = (0.0f32, 0);
+    for y in 0..64 {
+        for x in 0..64 {
+            let ray = cam.ray(x as f32 + 0.5, y as f32 + 0.5, Vec2::ZERO);
+            let (edge, expect) = checker_at(&ray, z, -0.8, -0.8, square);
+            if edge > 1.5 * cell {
+                worst = worst.max((film.pixel(x, y).x - expect).abs());
+                inside += 1;
+            }
+        }
+    }
+    assert!(inside > 400, "{inside} pixels away from the borders");
+    assert!(
+        worst < 2e-3,
+        "a pixel away from the borders is off by {worst}: ghosting"
+    );
+    // The stored-depth search cannot do as well at st 4.
+    let stored = checker_mse(&view(&lf, &cam, Filter::DepthCorrected), &cam, z, -0.8, -0.8, square);
+    let proxy = checker_mse(&film, &cam, z, -0.8, -0.8, square);
+    assert!(
+        proxy <= stored,
+        "proxy MSE {proxy:.5} against the stored depth's {stored:.5}"
+    );
+}
+
+#[test]
+fn proxy_and_stored_depth_agree_where_both_are_exact() {
+    // A flat checker at st 8 / uv 64: the stored-depth search converges on
+    // the plane, so inside the squares both views are the square's colour;
+    // they may differ only near the borders.
+    let (z, square) = (0.25, 0.2);
+    let (mut tris, mut ids) = (Vec::new(), Vec::new());
+    checker(z, (-0.8, 0.8), (-0.8, 0.8), square, &mut tris, &mut ids);
+    let scene = scene(tris, ids);
+    let lf = build(&scene, 8, 64);
+    let px = proxied(&scene, &lf);
+    let cam = camera([-0.1, 0.12, 2.4], 22.0, 64, None, None);
+    let (a, b) = (
+        view(&lf, &cam, Filter::DepthCorrected),
+        view(&px, &cam, Filter::DepthCorrected),
+    );
+    let mut worst = 0.0f32;
+    for y in 0..64 {
+        for x in 0..64 {
+            let ray = cam.ray(x as f32 + 0.5, y as f32 + 0.5, Vec2::ZERO);
+            if checker_at(&ray, z, -0.8, -0.8, square).0 > 1.5 * footprint(&slab_geometry(8, 64), z) {
+                worst = worst.max((a.pixel(x, y) - b.pixel(x, y)).abs().max_element());
+            }
+        }
+    }
+    assert!(
+        worst < 1e-3,
+        "proxy and stored-depth views differ by {worst} inside the squares"
+    );
+    // And their depth (distance to the surface point) agrees everywhere the
+    // plane is seen, to the stored search's tolerance.
+    let (da, db) = (a.depth.as_ref().unwrap(), b.depth.as_ref().unwrap());
+    let tau = slab_geometry(8, 64).depth_tolerance();
+    for (x, y) in da.iter().zip(db) {
+        if x.is_finite() && y.is_finite() {
+            assert!((x - y).abs() <= tau, "depth {x} against {y}");
+        }
+    }
+}
+
+#[test]
+fn with_the_proxy_samples_blocked_on_their_own_lines_leave_no_ghost() {
+    // A uniformly bright plane at z = −0.4 behind a dark occluding square at
+    // z = +0.45: the st samples whose lines to a point of the far plane
+    // pass through the occluder see the dark square, and must be dropped,
+    // or the square's ghost shows on the far plane beside it.
+    let (mut tris, mut ids) = (Vec::new(), Vec::new());
+    checker(-0.4, (-0.9, 0.9), (-0.9, 0.9), 1.8, &mut tris, &mut ids); // one square: id 1
+    checker(0.45, (-0.15, 0.15), (-0.15, 0.15), 0.3, &mut tris, &mut ids);
+    let n = ids.len();
+    for id in &mut ids[n - 2..] {
+        *id = 2;
+    }
+    let scene = scene(tris, ids);
+    let lf = build(&scene, 8, 64);
+    let px = proxied(&scene, &lf);
+    let cam = camera([0.35, 0.2, 2.4], 26.0, 64, None, None);
+    let film = view(&px, &cam, Filter::DepthCorrected);
+    let quad = view(&lf, &cam, Filter::Linear);
+    let (mut worst, mut worst_quad, mut far) = (0.0f32, 0.0f32, 0);
+    for y in 0..64 {
+        for x in 0..64 {
+            let ray = cam.ray(x as f32 + 0.5, y as f32 + 0.5, Vec2::ZERO);
+            let Some(hit) = scene.intersect(&ray, f32::INFINITY) else {
+                continue;
+            };
+            if hit.material != 1 {
+                continue;
+            }
+            // Pixels of the far plane away from the occluder's outline (by
+            // more than a uv cell's footprint, 0.05 here) and from the
+            // plane's own border.
+            let p = hit.point;
+            let near_outline = scene
+                .intersect(
+                    &Ray::new(ray.origin, (p + Vec3::new(0.05, 0.0, 0.0)) - ray.origin),
+                    f32::INFINITY,
+                )
+                .is_some_and(|h| h.material != 1)
+                || scene
+                    .intersect(
+                        &Ray::new(ray.origin, (p - Vec3::new(0.05, 0.0, 0.0)) - ray.origin),
+                        f32::INFINITY,
+                    )
+                    .is_some_and(|h| h.material != 1)
+                || scene
+                    .intersect(
+                        &Ray::new(ray.origin, (p + Vec3::new(0.0, 0.05, 0.0)) - ray.origin),
+                        f32::INFINITY,
+                    )
+                    .is_some_and(|h| h.material != 1)
+                || scene
+                    .intersect(
+                        &Ray::new(ray.origin, (p - Vec3::new(0.0, 0.05, 0.0)) - ray.origin),
+                        f32::INFINITY,
+                    )
+                    .is_some_and(|h| h.material != 1);
+            if near_outline || p.x.abs() > 0.8 || p.y.abs() > 0.8 {
+                continue;
+            }
+            far += 1;
+            worst = worst.max((film.pixel(x, y).x - BRIGHT).abs());
+            worst_quad = worst_quad.max((quad.pixel(x, y).x - BRIGHT).abs());
+        }
+    }
+    assert!(far > 1500, "{far} far-plane pixels");
+    // What is left is the samples beside the occluder's outline in their
+    // own st images, whose uv cells it partly covers: they count
+    // EDGE_WEIGHT as much as the others.
+    assert!(worst < 1e-2, "the occluder's ghost on the far plane: off by {worst}");
+    // Quadrilinear (no depth) does show the ghost: the test can fail.
+    assert!(worst_quad > 0.1, "quadrilinear was expected to ghost ({worst_quad})");
+}

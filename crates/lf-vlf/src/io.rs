@@ -14,7 +14,8 @@ use crate::field::VirtualLightField;
 use crate::records::{VlfInfo, VLF_FORMAT, VLF_MAGIC, VLF_VERSION};
 use crate::space::{VlfSpace, N_RANGE};
 use crate::{direction_count, VlfError, M_RANGE};
-use lf_scene::{Material, Scene};
+use lf_scene::embed::{SceneRecord, TRIANGLE_BYTES};
+use lf_scene::Scene;
 
 /// Values per conversion chunk when streaming sections.
 const CHUNK: usize = 1 << 16;
@@ -53,27 +54,6 @@ struct Sections {
     triangles: Option<Section>,
 }
 
-/// One material of the embedded scene, as the scene holds it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct MaterialRecord {
-    name: String,
-    kd: [f32; 3],
-    ks: [f32; 3],
-    ke: [f32; 3],
-    two_sided: bool,
-}
-
-/// The embedded scene's header part (version 3 on): its triangle count,
-/// object names and materials; the triangles are a section.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SceneRecord {
-    triangles: u64,
-    objects: Vec<String>,
-    materials: Vec<MaterialRecord>,
-}
-
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Header {
@@ -82,9 +62,6 @@ struct Header {
     scene: Option<SceneRecord>,
     sections: Sections,
 }
-
-/// Bytes per embedded triangle.
-const TRIANGLE_BYTES: usize = 44;
 
 /// The versions this build reads: 2 (no embedded scene) and 3.
 const READ_VERSIONS: std::ops::RangeInclusive<u64> = 2..=3;
@@ -232,37 +209,8 @@ impl VirtualLightField {
                 let surfaces: Vec<u8> = self.surface.iter().flat_map(|o| o.to_le_bytes()).collect();
                 sections.surfaces = Some(b.add(&surfaces, Codec::Zstd, 3)?);
                 drop(surfaces);
-                let mut tris = Vec::with_capacity(scene.triangles().len() * TRIANGLE_BYTES);
-                for ((c, t), &o) in scene
-                    .corners()
-                    .iter()
-                    .zip(scene.triangles())
-                    .zip(scene.triangle_objects())
-                {
-                    for v in c {
-                        for x in v.to_array() {
-                            tris.extend_from_slice(&x.to_le_bytes());
-                        }
-                    }
-                    tris.extend_from_slice(&t.material.to_le_bytes());
-                    tris.extend_from_slice(&o.to_le_bytes());
-                }
-                sections.triangles = Some(b.add(&tris, Codec::Zstd, 3)?);
-                Some(SceneRecord {
-                    triangles: scene.triangles().len() as u64,
-                    objects: scene.object_names().to_vec(),
-                    materials: scene
-                        .materials()
-                        .iter()
-                        .map(|m| MaterialRecord {
-                            name: m.name.clone(),
-                            kd: m.kd.to_array(),
-                            ks: m.ks.to_array(),
-                            ke: m.ke.to_array(),
-                            two_sided: m.two_sided,
-                        })
-                        .collect(),
-                })
+                sections.triangles = Some(b.add(&SceneRecord::triangle_bytes(scene), Codec::Zstd, 3)?);
+                Some(SceneRecord::of(scene))
             }
             None => {
                 // A field read from a version-2 file is written as one.
@@ -416,36 +364,8 @@ impl VirtualLightField {
     }
 }
 
-/// The embedded scene from its header record and triangle section; every
-/// index and number is checked (by [`Scene::from_objects`] too).
+/// The embedded scene from its header record and triangle section.
 fn read_scene(path: &Path, rec: &SceneRecord, bytes: &[u8]) -> Result<Scene, VlfError> {
-    let word = |b: &[u8], at: usize| -> [u8; 4] { [b[at], b[at + 1], b[at + 2], b[at + 3]] };
-    let f = |b: &[u8], at: usize| f32::from_le_bytes(word(b, at));
-    let u = |b: &[u8], at: usize| u32::from_le_bytes(word(b, at));
-    let mut tris = Vec::with_capacity(rec.triangles as usize);
-    let mut mats = Vec::with_capacity(rec.triangles as usize);
-    let mut objs = Vec::with_capacity(rec.triangles as usize);
-    for t in bytes.chunks_exact(TRIANGLE_BYTES) {
-        let v = |k: usize| glam::Vec3::new(f(t, 12 * k), f(t, 12 * k + 4), f(t, 12 * k + 8));
-        tris.push([v(0), v(1), v(2)]);
-        mats.push(u(t, 36));
-        objs.push(u(t, 40));
-    }
-    let materials = rec
-        .materials
-        .iter()
-        .map(|m| Material {
-            name: m.name.clone(),
-            kd: glam::Vec3::from_array(m.kd),
-            ks: glam::Vec3::from_array(m.ks),
-            ke: glam::Vec3::from_array(m.ke),
-            two_sided: m.two_sided,
-        })
-        .collect();
-    let scene = Scene::from_objects(tris, mats, objs, rec.objects.clone(), materials)
-        .map_err(|e| corrupt(path, format!("the embedded scene: {e}")))?;
-    if scene.triangles().len() as u64 != rec.triangles {
-        return Err(corrupt(path, "the embedded scene has degenerate triangles"));
-    }
-    Ok(scene)
+    rec.to_scene(bytes)
+        .map_err(|e| corrupt(path, format!("the embedded scene: {e}")))
 }

@@ -9,7 +9,7 @@ use lf_core::container::{Codec, Format, Reader, SectionsBuilder};
 use lf_core::fsio::{Output, OutputKind};
 
 use lf_scene::Bounds;
-use lf_slab::{Denoise, SlabGeometry, SlabId, SlabParams};
+use lf_slab::{Denoise, Proxy, ProxyRecord, SlabGeometry, SlabId, SlabParams};
 use lf_trace::TraceParams;
 use serde::{Deserialize, Serialize};
 
@@ -23,10 +23,12 @@ use crate::{
 pub const LFZ_MAGIC: &[u8; 8] = b"LFZ\0VQ\r\n";
 /// `format` in the header.
 pub const LFZ_FORMAT: &str = "lf-vq";
-/// Version written: version 2 with the optional header field `denoise`
-/// and the optional per-slab `surface` sections. Version 2 (without them)
-/// is still read; version 1 (no header checksum, no section codecs) is not.
-pub const LFZ_VERSION: u32 = 3;
+/// Version written: version 3 with the optional geometry proxy (header
+/// field `proxy`, its triangles a section). Version 3 (without it) and 2
+/// (also without the header field `denoise` and the per-slab `surface`
+/// sections) are still read; version 1 (no header checksum, no section
+/// codecs) is not.
+pub const LFZ_VERSION: u32 = 4;
 /// zstd level of every section.
 pub const ZSTD_LEVEL: i32 = 12;
 
@@ -115,6 +117,9 @@ pub struct LfzHeader {
     /// for none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub denoise: Option<String>,
+    /// The geometry proxy (version 4 on); absent for none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub proxy: Option<ProxyRecord>,
 }
 
 /// A serialised compressed light field and the sizes of its parts.
@@ -126,6 +131,8 @@ pub struct Encoded {
     pub slab_bytes: Vec<u64>,
     /// Compressed depth and surface bytes, all slabs.
     pub depth_bytes: u64,
+    /// Compressed bytes of the geometry proxy's triangles.
+    pub proxy_bytes: u64,
 }
 
 impl Encoded {
@@ -162,8 +169,14 @@ pub struct LfzInfo {
     pub tile: String,
     /// Codewords.
     pub codebook_size: usize,
-    /// Whether depth is present.
+    /// Whether depth is present (stored, or derived from the proxy).
     pub depth: bool,
+    /// Whether per-sample depth is stored.
+    pub stores_depth: bool,
+    /// The geometry proxy (`exact` or `simplified:N`), if any.
+    pub proxy: Option<String>,
+    /// Triangles in the geometry proxy (0 for none).
+    pub proxy_triangles: u64,
     /// File size.
     pub file_bytes: u64,
     /// The radiance as raw 24-bit RGB.
@@ -257,6 +270,11 @@ impl CompressedLightField {
                 surface,
             });
         }
+        let proxy = match &self.proxy {
+            Some(p) => Some(p.record(&mut sections)?),
+            None => None,
+        };
+        let proxy_bytes = proxy.as_ref().map_or(0, |p| p.triangles.bytes);
         let header = LfzHeader {
             format: LFZ_FORMAT.into(),
             version: LFZ_VERSION,
@@ -277,11 +295,13 @@ impl CompressedLightField {
             slabs,
             quality: self.quality.clone(),
             denoise: (self.params.denoise != Denoise::None).then(|| self.params.denoise.to_string()),
+            proxy,
         };
         Ok(Encoded {
             bytes: sections.to_bytes(&LFZ, &header)?,
             slab_bytes,
             depth_bytes,
+            proxy_bytes,
         })
     }
 
@@ -302,11 +322,11 @@ impl CompressedLightField {
             return Err(corrupt(path, format!("header `format` is not \"{LFZ_FORMAT}\"")));
         }
         match value.get("version").and_then(|v| v.as_u64()) {
-            Some(v) if v == 2 || v == LFZ_VERSION as u64 => {}
+            Some(v) if (2..=LFZ_VERSION as u64).contains(&v) => {}
             Some(v) => {
                 return Err(corrupt(
                     path,
-                    format!("version {v}, but this program reads versions 2 and {LFZ_VERSION}"),
+                    format!("version {v}, but this program reads versions 2 to {LFZ_VERSION}"),
                 ))
             }
             None => return Err(corrupt(path, "header has no version")),
@@ -319,6 +339,12 @@ impl CompressedLightField {
                     "header fields `denoise` and `surface` are not part of version {}",
                     h.version
                 ),
+            ));
+        }
+        if h.version < 4 && h.proxy.is_some() {
+            return Err(corrupt(
+                path,
+                format!("header field `proxy` is not part of version {}", h.version),
             ));
         }
         if h.transform != TRANSFORM {
@@ -456,7 +482,11 @@ impl CompressedLightField {
                 decoded.clone(),
             ));
         }
-        Ok(CompressedLightField {
+        let proxy = match &h.proxy {
+            Some(rec) => Some(std::sync::Arc::new(Proxy::read(rec, &mut r, &bounds)?)),
+            None => None,
+        };
+        let mut field = CompressedLightField {
             params,
             bounds,
             tile,
@@ -464,7 +494,10 @@ impl CompressedLightField {
             slabs,
             scene: h.scene,
             quality: h.quality,
-        })
+            proxy: None,
+        };
+        field.set_proxy(proxy);
+        Ok(field)
     }
 
     /// The header and sizes of an `.lfz` file, for `lf info` (the whole file
@@ -484,6 +517,9 @@ impl CompressedLightField {
             tile: f.tile.name(),
             codebook_size: f.codebook.len(),
             depth: f.has_depth(),
+            stores_depth: f.slabs.iter().all(|s| !s.depth.is_empty()),
+            proxy: f.proxy.as_ref().map(|p| p.kind().to_string()),
+            proxy_triangles: f.proxy.as_ref().map_or(0, |p| p.scene().triangles().len() as u64),
             file_bytes,
             raw_rgb24_bytes: raw,
             ratio_rgb24: raw as f64 / file_bytes.max(1) as f64,

@@ -7,7 +7,9 @@ use std::sync::Arc;
 use glam::Vec2;
 use lf_core::{Aperture, FieldSample, Filter, RadianceField, Ray, Rgb};
 use lf_scene::Bounds;
-use lf_slab::{blend_aperture, blend_radiance, LightField, LightSlab, SlabGeometry, SlabParams, SlabSamples};
+use lf_slab::{
+    blend_aperture, blend_radiance, LightField, LightSlab, Proxy, ProxySurfaces, SlabGeometry, SlabParams, SlabSamples,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::{decode_value, Codebook, TileGrid, TileShape, VqError, DEPTH_INFINITY, DEPTH_LEVELS};
@@ -29,6 +31,9 @@ pub struct CompressedSlab {
     /// Packed surface of every sample ([`lf_slab::pack_surface`]), same
     /// order (empty: none), kept losslessly.
     pub surface: Vec<u32>,
+    /// Depth and surfaces derived from the geometry proxy (set by
+    /// [`CompressedLightField::set_proxy`]), used where none are stored.
+    pub proxied: Option<Arc<ProxySurfaces>>,
     /// Decoded codewords: radiance of each sample of each codeword.
     words: Arc<Vec<Rgb>>,
 }
@@ -58,6 +63,7 @@ impl CompressedSlab {
             depth,
             depth_max,
             surface,
+            proxied: None,
             words,
         }
     }
@@ -70,7 +76,7 @@ impl SlabSamples for CompressedSlab {
     }
     #[inline(always)]
     fn has_depth(&self) -> bool {
-        !self.depth.is_empty()
+        !self.depth.is_empty() || self.proxied.is_some()
     }
     #[inline(always)]
     fn rgb_at(&self, i: u32, j: u32, k: u32, l: u32) -> Rgb {
@@ -79,17 +85,57 @@ impl SlabSamples for CompressedSlab {
     }
     #[inline(always)]
     fn has_surface(&self) -> bool {
-        !self.surface.is_empty()
+        !self.surface.is_empty() || self.proxied.is_some()
+    }
+    #[inline(always)]
+    fn proxied(&self) -> Option<&ProxySurfaces> {
+        self.proxied.as_deref()
     }
     #[inline(always)]
     fn surface_at(&self, i: u32, j: u32, k: u32, l: u32) -> u32 {
-        self.surface.get(self.geometry.index(i, j, k, l)).copied().unwrap_or(0)
+        if let Some(&x) = self.surface.get(self.geometry.index(i, j, k, l)) {
+            return x;
+        }
+        self.proxied.as_ref().map_or(0, |p| p.at(i, j, k, l).surface)
+    }
+    #[inline(always)]
+    fn surface_block(&self, i: u32, j: u32, k: u32, l: u32) -> [u32; 4] {
+        match &self.proxied {
+            Some(p) if self.surface.is_empty() => p.block(i, j, k, l).map(|s| s.surface),
+            _ => {
+                let n = self.geometry.n - 1;
+                let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
+                [
+                    self.surface_at(i, j, k, l),
+                    self.surface_at(i, j, k1, l),
+                    self.surface_at(i, j, k, l1),
+                    self.surface_at(i, j, k1, l1),
+                ]
+            }
+        }
+    }
+    #[inline(always)]
+    fn depth_block(&self, i: u32, j: u32, k: u32, l: u32) -> [f32; 4] {
+        match &self.proxied {
+            Some(p) if self.depth.is_empty() => p.block(i, j, k, l).map(|s| s.depth),
+            _ => {
+                let n = self.geometry.n - 1;
+                let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
+                [
+                    self.depth_at(i, j, k, l),
+                    self.depth_at(i, j, k1, l),
+                    self.depth_at(i, j, k, l1),
+                    self.depth_at(i, j, k1, l1),
+                ]
+            }
+        }
     }
     #[inline(always)]
     fn depth_at(&self, i: u32, j: u32, k: u32, l: u32) -> f32 {
         match self.depth.get(self.geometry.index(i, j, k, l)) {
-            None | Some(&DEPTH_INFINITY) => f32::INFINITY,
+            Some(&DEPTH_INFINITY) => f32::INFINITY,
             Some(&q) => q as f32 * (self.depth_max / DEPTH_LEVELS as f32),
+            None => self.proxied.as_ref().map_or(f32::INFINITY, |p| p.at(i, j, k, l).depth),
         }
     }
 }
@@ -130,6 +176,9 @@ pub struct CompressedLightField {
     pub scene: String,
     /// Distortion and timings of the compression, where known.
     pub quality: Option<Quality>,
+    /// The geometry proxy, where it has one (set with
+    /// [`CompressedLightField::set_proxy`]).
+    pub proxy: Option<Arc<Proxy>>,
 }
 
 impl CompressedLightField {
@@ -145,9 +194,20 @@ impl CompressedLightField {
         Arc::new(words)
     }
 
-    /// Whether every slab carries depth.
+    /// Whether every slab carries depth (stored, or derived from the proxy).
     pub fn has_depth(&self) -> bool {
         !self.slabs.is_empty() && self.slabs.iter().all(SlabSamples::has_depth)
+    }
+
+    /// Gives the light field a geometry proxy (or takes it away), as
+    /// [`LightField::set_proxy`] does.
+    pub fn set_proxy(&mut self, proxy: Option<Arc<Proxy>>) {
+        for slab in &mut self.slabs {
+            slab.proxied = proxy
+                .as_ref()
+                .map(|p| Arc::new(ProxySurfaces::new(p.clone(), slab.geometry)));
+        }
+        self.proxy = proxy;
     }
 
     /// Bytes held in memory: indices, depth codes, surfaces and decoded
@@ -169,7 +229,7 @@ impl CompressedLightField {
             .map(|s| {
                 let g = s.geometry;
                 let mut rgb = vec![[0.0f32; 3]; g.sample_count()];
-                let mut depth = vec![0.0f32; if s.has_depth() { g.sample_count() } else { 0 }];
+                let mut depth = vec![0.0f32; if s.depth.is_empty() { 0 } else { g.sample_count() }];
                 for j in 0..g.m {
                     for i in 0..g.m {
                         for l in 0..g.n {
@@ -188,14 +248,18 @@ impl CompressedLightField {
                     rgb,
                     depth,
                     surface: s.surface.clone(),
+                    proxied: None,
                 }
             })
             .collect();
-        LightField {
+        let mut field = LightField {
             params: self.params.clone(),
             bounds: self.bounds,
             slabs,
-        }
+            proxy: None,
+        };
+        field.set_proxy(self.proxy.clone());
+        field
     }
 }
 

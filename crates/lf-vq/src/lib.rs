@@ -177,8 +177,10 @@ pub struct VqParams {
     /// Stop when codewords move less than this (RMS per coordinate, in the
     /// training space).
     pub tolerance: f32,
-    /// Keep the depth (needed for depth-corrected views); without it the
-    /// file is several times smaller and views fall back to quadrilinear.
+    /// Keep what depth-corrected views need: the geometry proxy where the
+    /// light field has one (then no per-sample depth is stored), else the
+    /// per-sample depth and surfaces. Without it the file is smaller and
+    /// views fall back to quadrilinear.
     pub keep_depth: bool,
 }
 
@@ -213,8 +215,10 @@ pub struct CompressStats {
     /// Per slab (in slab order): raw 24-bit RGB bytes over the slab's
     /// compressed index and depth bytes.
     pub slab_ratios: Vec<f64>,
-    /// Bytes of the entropy-coded depth, all slabs.
+    /// Bytes of the entropy-coded depth and surfaces, all slabs.
     pub depth_bytes: u64,
+    /// Bytes of the compressed geometry proxy.
+    pub proxy_bytes: u64,
 }
 
 /// The result of [`compress`]: the compressed light field, what compression
@@ -531,7 +535,9 @@ pub fn compress(
     let decoded = CompressedLightField::decode_codebook(&codebook, params.tile);
     let mut slabs = Vec::with_capacity(field.slabs.len());
     for ((slab, grid), indices) in field.slabs.iter().zip(grids).zip(slabs_idx) {
-        let (depth, depth_max) = if slab.has_depth() && params.keep_depth {
+        // With a geometry proxy, depth and surfaces come from it: neither
+        // is stored.
+        let (depth, depth_max) = if !slab.depth.is_empty() && params.keep_depth && field.proxy.is_none() {
             quantise_depth(&slab.depth)
         } else {
             (Vec::new(), 0.0)
@@ -560,7 +566,9 @@ pub fn compress(
         slabs,
         scene: scene.to_string(),
         quality: None,
+        proxy: None,
     };
+    compressed.set_proxy(if params.keep_depth { field.proxy.clone() } else { None });
     // Distortion of the decoded samples, on radiance clamped to [0, 1].
     let mut se = 0.0f64;
     let mut count = 0u64;
@@ -616,6 +624,7 @@ pub fn compress(
             .map(|(s, &b)| (3 * s.geometry.sample_count()) as f64 / b.max(1) as f64)
             .collect(),
         depth_bytes: encoded.depth_bytes,
+        proxy_bytes: encoded.proxy_bytes,
     };
     Ok(Compressed {
         field: compressed,

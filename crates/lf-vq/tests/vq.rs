@@ -1,7 +1,7 @@
 //! Compression round trips, determinism, and damaged files.
 
 use glam::Vec3;
-use lf_core::{render_field, Camera, CameraSpec, Filter, NoProgress, Rng, ViewOptions};
+use lf_core::{render_field, Camera, CameraSpec, Filter, NoProgress, RadianceField, Rng, ViewOptions};
 use lf_scene::{Bounds, Scene};
 use lf_slab::{build_light_field, padded_box, LightField, LightSlab, SlabGeometry, SlabId, SlabParams, SlabSamples};
 use lf_vq::{compress, Compressed, CompressedLightField, TileGrid, TileShape, VqError, VqParams};
@@ -49,7 +49,9 @@ fn patterned(patterns: usize, seed: u64) -> LightField {
             rgb,
             depth,
             surface: Vec::new(),
+            proxied: None,
         }],
+        proxy: None,
     }
 }
 
@@ -196,10 +198,10 @@ fn damaged_files_and_bad_parameters_are_errors() {
     flipped[last] ^= 0x40;
     expect(&flipped, "checksum");
     // The header is checksummed: an edit that keeps it valid JSON is found.
-    let key = b"\"version\": 3";
+    let key = b"\"version\": 4";
     let at = good.windows(key.len()).position(|w| w == key).unwrap();
     let mut b = good.clone();
-    b[at + key.len() - 1] = b'4';
+    b[at + key.len() - 1] = b'5';
     expect(&b, "header fails its checksum");
     // With the checksum made right, the version itself is refused.
     let n = u64::from_le_bytes(good[8..16].try_into().unwrap()) as usize;
@@ -208,7 +210,7 @@ fn damaged_files_and_bad_parameters_are_errors() {
         b[16..20].copy_from_slice(&crc);
     };
     recrc(&mut b);
-    expect(&b, "version 4");
+    expect(&b, "version 5");
     // Version 2 is read, but has no packed surfaces (nor denoising).
     b[at + key.len() - 1] = b'2';
     recrc(&mut b);
@@ -261,4 +263,82 @@ fn dropping_depth_shrinks_the_file_and_disables_depth_correction() {
     // The encoded bytes are those that saving writes.
     assert_eq!(without.encoded.total_bytes(), without.stats.file_bytes);
     assert_eq!(without.field.to_bytes().unwrap(), without.encoded);
+}
+
+#[test]
+fn a_proxied_light_field_compresses_without_depth_and_views_within_the_vq_loss() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/cornell-box.obj");
+    let scene = Scene::load(&root).unwrap();
+    let mut field = cornell(6, 32);
+    let stored = compress(&field, &params(64), "test", &NoProgress).unwrap();
+    field.keep_proxy_of(&scene, lf_slab::ProxyChoice::Exact, false).unwrap();
+    let Compressed { field: vq, stats, .. } = compress(&field, &params(64), "test", &NoProgress).unwrap();
+    // No per-sample depth or surfaces: only the proxy (a few hundred bytes).
+    assert_eq!(stats.depth_bytes, 0);
+    assert!(
+        stats.proxy_bytes > 0 && stats.proxy_bytes < 2048,
+        "{}",
+        stats.proxy_bytes
+    );
+    // The same codebook and indices, without the depth (the proxy adds its
+    // triangles and, in the header, its materials and object names).
+    assert!(
+        stats.file_bytes < stored.stats.file_bytes - stored.stats.depth_bytes + stats.proxy_bytes + 4096,
+        "{} against {} with stored depth ({} of it depth)",
+        stats.file_bytes,
+        stored.stats.file_bytes,
+        stored.stats.depth_bytes
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("p.lfz");
+    vq.save(&lf_core::fsio::Output::new(&path, lf_vq::LFZ_OUTPUT).unwrap())
+        .unwrap();
+    let loaded = CompressedLightField::load(&path).unwrap();
+    assert!(loaded == vq, "the .lfz did not read back as written");
+    assert!(loaded.proxy.is_some() && loaded.has_depth() && loaded.supports(Filter::DepthCorrected));
+    let info = CompressedLightField::info(&path).unwrap();
+    assert_eq!(info.proxy.as_deref(), Some("exact"));
+    assert!(!info.stores_depth);
+    let cam = Camera::new(
+        &CameraSpec {
+            eye: Some([0.1, 0.05, 2.3]),
+            target: Some([0.0, 0.0, 0.0]),
+            width: Some(48),
+            height: Some(48),
+            ..CameraSpec::default()
+        }
+        .resolve()
+        .unwrap(),
+    );
+    let opts = ViewOptions {
+        filter: Filter::DepthCorrected,
+        ..ViewOptions::default()
+    };
+    let raw_view = render_field(&field, &cam, &opts);
+    let vq_view = render_field(&loaded, &cam, &opts);
+    // The compressed view is the raw view up to the quantisation: the same
+    // geometry (same proxy, same depth), so the difference is about the
+    // samples' own distortion, not the few dB a geometric error costs.
+    let view_psnr = vq_view.psnr(&raw_view);
+    assert!(
+        view_psnr > stats.quality.psnr_db - 3.0,
+        "view PSNR {view_psnr:.1} dB against the samples' {:.1} dB",
+        stats.quality.psnr_db
+    );
+    // Decompressing keeps the proxy, and its views are the compressed ones.
+    let back = loaded.decompress();
+    assert!(back.proxy.is_some() && !back.stores_depth());
+    assert_eq!(render_field(&back, &cam, &opts).rgb, vq_view.rgb);
+    // Without depth (`--no-depth`), the proxy is dropped too.
+    let none = compress(
+        &field,
+        &VqParams {
+            keep_depth: false,
+            ..params(64)
+        },
+        "test",
+        &NoProgress,
+    )
+    .unwrap();
+    assert!(none.field.proxy.is_none() && !none.field.has_depth());
 }

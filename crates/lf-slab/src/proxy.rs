@@ -1,0 +1,384 @@
+//! The geometry proxy of a light field (the Lumigraph's approximate
+//! geometry, Gortler et al. 1996): the scene's triangles and materials kept
+//! beside the samples. Depth correction finds each viewing ray's surface
+//! point by one ray cast against it, and the per-sample depth and surfaces
+//! it needs to drop occluded samples are derived from it per st image on
+//! first use ([`ProxySurfaces`]) instead of being stored.
+
+use std::sync::{Arc, OnceLock};
+
+use lf_core::Ray;
+use lf_scene::Scene;
+
+use crate::build::{unfolded_surface, SampleSurface};
+use crate::geometry::SlabGeometry;
+use crate::{pack_surface, SlabError};
+
+/// What `build-slabs` keeps as the light field's geometry proxy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ProxyChoice {
+    /// None: depth correction needs the stored per-sample depth.
+    None,
+    /// The scene's own triangles.
+    #[default]
+    Exact,
+    /// The scene simplified to at most this many triangles
+    /// ([`Scene::simplified`]).
+    Simplified(u32),
+}
+
+/// Fewest triangles a simplified proxy may ask for.
+pub const MIN_SIMPLIFIED: u32 = 4;
+
+impl ProxyChoice {
+    /// Parses `none`, `exact` or `simplified:N`.
+    pub fn parse(text: &str) -> Result<ProxyChoice, String> {
+        match text {
+            "none" => Ok(ProxyChoice::None),
+            "exact" => Ok(ProxyChoice::Exact),
+            _ => {
+                let n = text
+                    .strip_prefix("simplified:")
+                    .and_then(|n| n.parse::<u32>().ok())
+                    .ok_or_else(|| format!("`{text}` is not none, exact or simplified:N (N a whole number)"))?;
+                if n < MIN_SIMPLIFIED {
+                    return Err(format!("simplified:{n}: at least {MIN_SIMPLIFIED} triangles"));
+                }
+                Ok(ProxyChoice::Simplified(n))
+            }
+        }
+    }
+}
+
+impl std::fmt::Display for ProxyChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ProxyChoice::None => write!(f, "none"),
+            ProxyChoice::Exact => write!(f, "exact"),
+            ProxyChoice::Simplified(n) => write!(f, "simplified:{n}"),
+        }
+    }
+}
+
+/// A light field's geometry proxy: a scene (triangles, objects, materials,
+/// its own BVH) in the light field's units, and how it was made.
+pub struct Proxy {
+    scene: Scene,
+    kind: ProxyChoice,
+}
+
+impl std::fmt::Debug for Proxy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Proxy")
+            .field("kind", &self.kind)
+            .field("triangles", &self.scene.triangles().len())
+            .finish()
+    }
+}
+
+impl PartialEq for Proxy {
+    /// The same kind, materials, objects and set of triangles (a scene
+    /// keeps its triangles in its BVH's order, which depends on the order
+    /// they were given in).
+    fn eq(&self, other: &Proxy) -> bool {
+        use lf_scene::embed::{SceneRecord, TRIANGLE_BYTES};
+        let sorted = |s: &Scene| {
+            let bytes = SceneRecord::triangle_bytes(s);
+            let mut tris: Vec<&[u8]> = bytes.chunks_exact(TRIANGLE_BYTES).collect();
+            tris.sort_unstable();
+            tris.concat()
+        };
+        self.kind == other.kind
+            && SceneRecord::of(&self.scene) == SceneRecord::of(&other.scene)
+            && sorted(&self.scene) == sorted(&other.scene)
+    }
+}
+
+impl Proxy {
+    /// The proxy `choice` asks for, made from `scene`: `None` for
+    /// [`ProxyChoice::None`]. A simplified proxy keeps the scene's
+    /// materials and objects (each group is simplified on its own).
+    pub fn of_scene(scene: &Scene, choice: ProxyChoice) -> Result<Option<Proxy>, SlabError> {
+        let copy = |s: &Scene| {
+            Scene::from_objects(
+                s.corners().to_vec(),
+                s.triangles().iter().map(|t| t.material).collect(),
+                s.triangle_objects().to_vec(),
+                s.object_names().to_vec(),
+                s.materials().to_vec(),
+            )
+        };
+        let scene = match choice {
+            ProxyChoice::None => return Ok(None),
+            ProxyChoice::Exact => copy(scene),
+            ProxyChoice::Simplified(n) => scene.simplified(n as usize),
+        }
+        .map_err(|e| SlabError::Param {
+            name: "proxy",
+            message: e.to_string(),
+        })?;
+        Ok(Some(Proxy { scene, kind: choice }))
+    }
+
+    /// A proxy from a scene read back from a file (`kind` as recorded).
+    pub fn from_parts(scene: Scene, kind: ProxyChoice) -> Proxy {
+        Proxy { scene, kind }
+    }
+
+    /// Its scene.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// How it was made.
+    pub fn kind(&self) -> ProxyChoice {
+        self.kind
+    }
+
+    /// What a line sees in the proxy: [`unfolded_surface`] (through
+    /// mirrors, to the virtual image), exactly as the slab builder computes
+    /// it for each sample's line.
+    #[inline]
+    pub fn surface(&self, ray: &Ray) -> SampleSurface {
+        unfolded_surface(&self.scene, *ray)
+    }
+
+    /// Checks that the proxy lies inside the light field's box (with a
+    /// margin of 1 % of its size): a proxy elsewhere belongs to another
+    /// light field.
+    pub fn check_inside(&self, bounds: &lf_scene::Bounds) -> Result<(), String> {
+        let b = self.scene.bounds();
+        let margin = 0.01 * (bounds.max - bounds.min).max_element();
+        if b.min.cmplt(bounds.min - margin).any() || b.max.cmpgt(bounds.max + margin).any() {
+            return Err(format!(
+                "the proxy's triangles span {:?}..{:?}, outside the light field's box {:?}..{:?}",
+                b.min.to_array(),
+                b.max.to_array(),
+                bounds.min.to_array(),
+                bounds.max.to_array()
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What one sample's line sees, derived from the proxy: depth from the st
+/// plane, packed surface ([`pack_surface`]), and whether the sample lies on
+/// an edge of its st image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeenSurface {
+    /// Depth along the sample's line (infinite where it meets nothing).
+    pub depth: f32,
+    /// Packed surface (0 where unknown).
+    pub surface: u32,
+    /// Whether a neighbouring sample of the same st image (along u or v)
+    /// sees another surface ([`crate::surfaces_agree`] fails, or one sees
+    /// nothing): the sample's radiance, a mean over its uv cell, may then
+    /// mix the two (a lamp's light in the ceiling beside it), so
+    /// reconstruction prefers the samples that are not on an edge
+    /// ([`EDGE_WEIGHT`]).
+    pub edge: bool,
+}
+
+/// Weight, relative to samples inside a surface, of the samples on an edge
+/// of their st image ([`SeenSurface::edge`]) in depth-corrected
+/// reconstruction with a proxy: where a surface's own samples inside it
+/// are at hand, those that straddle its border with another surface count
+/// little; where there are only edge samples (a feature a cell wide), they
+/// count as before.
+pub const EDGE_WEIGHT: f32 = 1.0 / 16.0;
+
+/// The per-sample depth and surfaces of one slab, derived from the proxy:
+/// each st image's are computed (one cast per sample, exactly as the slab
+/// builder computes the stored ones) the first time a view reads it, and
+/// kept. A view touches only the st images under its rays, so it pays
+/// only for those.
+pub struct ProxySurfaces {
+    proxy: Arc<Proxy>,
+    geometry: SlabGeometry,
+    images: Box<[OnceLock<Box<[SeenSurface]>>]>,
+}
+
+impl std::fmt::Debug for ProxySurfaces {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ProxySurfaces")
+            .field("slab", &self.geometry.id)
+            .field("images_computed", &self.computed())
+            .finish()
+    }
+}
+
+impl PartialEq for ProxySurfaces {
+    /// The same proxy over the same slab (what is cached does not matter).
+    fn eq(&self, other: &ProxySurfaces) -> bool {
+        self.geometry == other.geometry && (Arc::ptr_eq(&self.proxy, &other.proxy) || self.proxy == other.proxy)
+    }
+}
+
+impl ProxySurfaces {
+    /// The derived surfaces of slab `geometry` (nothing computed yet).
+    pub fn new(proxy: Arc<Proxy>, geometry: SlabGeometry) -> ProxySurfaces {
+        let count = (geometry.m as usize).pow(2);
+        ProxySurfaces {
+            proxy,
+            geometry,
+            images: (0..count).map(|_| OnceLock::new()).collect(),
+        }
+    }
+
+    /// The proxy.
+    pub fn proxy(&self) -> &Arc<Proxy> {
+        &self.proxy
+    }
+
+    /// How many st images have been computed so far.
+    pub fn computed(&self) -> usize {
+        self.images.iter().filter(|i| i.get().is_some()).count()
+    }
+
+    /// What every sample of st image (i, j) sees, in (l, k) order.
+    #[inline]
+    pub fn image(&self, i: u32, j: u32) -> &[SeenSurface] {
+        let g = &self.geometry;
+        self.images[(j * g.m + i) as usize].get_or_init(|| {
+            let n = g.n as usize;
+            let mut out = Vec::with_capacity(n * n);
+            for l in 0..g.n {
+                for k in 0..g.n {
+                    let s = self.proxy.surface(&g.line(i as f32, j as f32, k as f32, l as f32));
+                    out.push(SeenSurface {
+                        depth: s.depth,
+                        surface: pack_surface(s.key, s.normal),
+                        edge: false,
+                    });
+                }
+            }
+            let differ = |a: &SeenSurface, b: &SeenSurface| {
+                a.depth.is_finite() != b.depth.is_finite() || !crate::surfaces_agree(a.surface, b.surface)
+            };
+            for l in 0..n {
+                for k in 0..n {
+                    let me = out[l * n + k];
+                    let edge = (k > 0 && differ(&me, &out[l * n + k - 1]))
+                        || (k + 1 < n && differ(&me, &out[l * n + k + 1]))
+                        || (l > 0 && differ(&me, &out[(l - 1) * n + k]))
+                        || (l + 1 < n && differ(&me, &out[(l + 1) * n + k]));
+                    out[l * n + k].edge = edge;
+                }
+            }
+            out.into_boxed_slice()
+        })
+    }
+
+    /// What sample (i, j, k, l) sees.
+    #[inline(always)]
+    pub fn at(&self, i: u32, j: u32, k: u32, l: u32) -> SeenSurface {
+        self.image(i, j)[(l * self.geometry.n + k) as usize]
+    }
+
+    /// The clamped 2×2 uv block at (k, l) of st image (i, j), in the order
+    /// of [`crate::SlabSamples::rgb_block`].
+    #[inline(always)]
+    pub fn block(&self, i: u32, j: u32, k: u32, l: u32) -> [SeenSurface; 4] {
+        let n = self.geometry.n;
+        let img = self.image(i, j);
+        let base = (l * n + k) as usize;
+        let dk = usize::from(k + 1 < n);
+        let dl = if l + 1 < n { n as usize } else { 0 };
+        [img[base], img[base + dk], img[base + dl], img[base + dl + dk]]
+    }
+
+    /// Bytes held by the st images computed so far.
+    pub fn memory_bytes(&self) -> u64 {
+        (self.computed() * (self.geometry.n as usize).pow(2) * std::mem::size_of::<SeenSurface>()) as u64
+    }
+}
+
+/// A proxy as a file header records it: how it was made and its scene's
+/// objects and materials; its triangles are a section of the same file
+/// ([`lf_scene::embed`]). Used by the light-field directory's `proxy.bin`
+/// and by the `.lfz` header.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProxyRecord {
+    /// `exact` or `simplified:N`.
+    pub kind: String,
+    /// Objects and materials.
+    pub scene: lf_scene::embed::SceneRecord,
+    /// The triangles ([`lf_scene::embed::TRIANGLE_BYTES`] each), zstd.
+    pub triangles: lf_core::container::Section,
+}
+
+/// Largest proxy accepted from a file, triangles.
+pub const MAX_PROXY_TRIANGLES: u64 = 1 << 26;
+
+impl Proxy {
+    /// Adds the proxy's triangles to a file being written and returns its
+    /// header record.
+    pub fn record(&self, b: &mut lf_core::container::SectionsBuilder) -> Result<ProxyRecord, lf_core::CoreError> {
+        use lf_scene::embed::SceneRecord;
+        Ok(ProxyRecord {
+            kind: self.kind.to_string(),
+            scene: SceneRecord::of(&self.scene),
+            triangles: b.add(
+                &SceneRecord::triangle_bytes(&self.scene),
+                lf_core::container::Codec::Zstd,
+                19,
+            )?,
+        })
+    }
+
+    /// The proxy a header record describes, its triangles read (and
+    /// checked) from `r`, and checked to lie inside the light field's box
+    /// `bounds` ([`Proxy::check_inside`]). Errors name the file.
+    pub fn read(
+        rec: &ProxyRecord,
+        r: &mut lf_core::container::Reader,
+        bounds: &lf_scene::Bounds,
+    ) -> Result<Proxy, SlabError> {
+        let path = r.path().to_path_buf();
+        let bad = |m: String| SlabError::Corrupt {
+            path: path.clone(),
+            message: format!("geometry proxy: {m}"),
+        };
+        let kind = match ProxyChoice::parse(&rec.kind) {
+            Ok(ProxyChoice::None) | Err(_) => return Err(bad(format!("unknown kind `{}`", rec.kind))),
+            Ok(k) => k,
+        };
+        if rec.scene.triangles == 0 || rec.scene.triangles > MAX_PROXY_TRIANGLES {
+            return Err(bad(format!(
+                "{} triangles (accepted: 1 to {MAX_PROXY_TRIANGLES})",
+                rec.scene.triangles
+            )));
+        }
+        let expect = rec.scene.triangles * lf_scene::embed::TRIANGLE_BYTES as u64;
+        let bytes = r.section(&rec.triangles, expect, "proxy triangle section")?;
+        let scene = rec.scene.to_scene(&bytes).map_err(bad)?;
+        let proxy = Proxy { scene, kind };
+        proxy.check_inside(bounds).map_err(bad)?;
+        Ok(proxy)
+    }
+}
+
+impl crate::LightField {
+    /// Keeps `scene` (as `choice` asks: exact or simplified) as the light
+    /// field's geometry proxy, and drops the stored per-sample depth and
+    /// surfaces unless `keep_depth` (with the proxy they are derived from
+    /// it). With [`ProxyChoice::None`] the stored depth stays whatever
+    /// `keep_depth` says, since nothing else could give it. Returns the
+    /// proxy's triangle count (0 for none).
+    pub fn keep_proxy_of(&mut self, scene: &Scene, choice: ProxyChoice, keep_depth: bool) -> Result<usize, SlabError> {
+        let proxy = Proxy::of_scene(scene, choice)?;
+        let triangles = proxy.as_ref().map_or(0, |p| p.scene().triangles().len());
+        if let Some(p) = &proxy {
+            p.check_inside(&self.bounds)
+                .map_err(|message| SlabError::Param { name: "proxy", message })?;
+        }
+        let has = proxy.is_some();
+        self.set_proxy(proxy.map(Arc::new));
+        if has && !keep_depth {
+            self.drop_stored_depth();
+        }
+        Ok(triangles)
+    }
+}
