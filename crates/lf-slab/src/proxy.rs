@@ -172,8 +172,9 @@ pub struct SeenSurface {
     /// Packed surface (0 where unknown).
     pub surface: u32,
     /// Whether a neighbouring sample of the same st image (along u or v)
-    /// sees another surface ([`crate::surfaces_agree`] fails, or one sees
-    /// nothing): the sample's radiance, a mean over its uv cell, may then
+    /// sees another surface ([`crate::surfaces_agree`] fails, one sees
+    /// nothing, or its point lies off this sample's plane by more than the
+    /// depth tolerance): the sample's radiance, a mean over its uv cell, may then
     /// mix the two (a lamp's light in the ceiling beside it), so
     /// reconstruction prefers the samples that are not on an edge
     /// ([`EDGE_WEIGHT`]).
@@ -243,9 +244,15 @@ impl ProxySurfaces {
         self.images[(j * g.m + i) as usize].get_or_init(|| {
             let n = g.n as usize;
             let mut out = Vec::with_capacity(n * n);
+            // The point each line meets and the normal there, to find
+            // edges between surfaces of the same kind (a box's top over the
+            // floor beyond it).
+            let mut at = Vec::with_capacity(n * n);
             for l in 0..g.n {
                 for k in 0..g.n {
-                    let s = self.proxy.surface(&g.line(i as f32, j as f32, k as f32, l as f32));
+                    let line = g.line(i as f32, j as f32, k as f32, l as f32);
+                    let s = self.proxy.surface(&line);
+                    at.push((line.origin + line.dir * s.depth, s.normal));
                     out.push(SeenSurface {
                         depth: s.depth,
                         surface: pack_surface(s.key, s.normal),
@@ -253,18 +260,31 @@ impl ProxySurfaces {
                     });
                 }
             }
-            let differ = |a: &SeenSurface, b: &SeenSurface| {
-                a.depth.is_finite() != b.depth.is_finite() || !crate::surfaces_agree(a.surface, b.surface)
-            };
-            for l in 0..n {
-                for k in 0..n {
-                    let me = out[l * n + k];
-                    let edge = (k > 0 && differ(&me, &out[l * n + k - 1]))
-                        || (k + 1 < n && differ(&me, &out[l * n + k + 1]))
-                        || (l > 0 && differ(&me, &out[(l - 1) * n + k]))
-                        || (l + 1 < n && differ(&me, &out[(l + 1) * n + k]));
-                    out[l * n + k].edge = edge;
+            let tau = g.depth_tolerance();
+            let differ = |a: usize, b: usize| {
+                let (x, y) = (&out[a], &out[b]);
+                if x.depth.is_finite() != y.depth.is_finite() || !crate::surfaces_agree(x.surface, y.surface) {
+                    return true;
                 }
+                // Both on one plane. (For lines unfolded through a mirror
+                // the point is the virtual image but the normal is the real
+                // surface's, so samples seen in a mirror may be flagged as
+                // edges; neighbours seen in the same mirror then are too,
+                // and count alike.)
+                let ((pa, na), (pb, _)) = (at[a], at[b]);
+                x.depth.is_finite() && na != glam::Vec3::ZERO && ((pb - pa).dot(na)).abs() > tau
+            };
+            let edges: Vec<bool> = (0..n * n)
+                .map(|me| {
+                    let (k, l) = (me % n, me / n);
+                    (k > 0 && differ(me, me - 1))
+                        || (k + 1 < n && differ(me, me + 1))
+                        || (l > 0 && differ(me, me - n))
+                        || (l + 1 < n && differ(me, me + n))
+                })
+                .collect();
+            for (o, e) in out.iter_mut().zip(edges) {
+                o.edge = e;
             }
             out.into_boxed_slice()
         })

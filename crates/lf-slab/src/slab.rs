@@ -195,7 +195,8 @@ impl Local {
 pub trait SlabSamples: Sync {
     /// Placement and resolution.
     fn geometry(&self) -> &SlabGeometry;
-    /// Whether per-sample depth is present.
+    /// Whether per-sample depth is present (stored, or derived from a
+    /// geometry proxy).
     fn has_depth(&self) -> bool;
     /// Radiance of sample (i, j, k, l).
     fn rgb_at(&self, i: u32, j: u32, k: u32, l: u32) -> Rgb;
@@ -400,8 +401,8 @@ pub trait SlabSamples: Sync {
         let mut count = 0;
         let mut mixed = false;
         let surfaces = self.has_surface();
-        // With a proxy, its surfaces and edges (the stored surfaces, where
-        // kept, are the same words).
+        // With a proxy, its surfaces and edge flags decide (for the exact
+        // proxy its surfaces are the stored ones, where those are kept).
         let proxied = self.proxied();
         let normal_local = |id: u32| surface_normal(id).map(|n| Vec3::new(n.dot(g.e1), n.dot(g.e2), n.dot(g.normal)));
         for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
@@ -435,13 +436,8 @@ pub trait SlabSamples: Sync {
                 // usual case inside a face).
                 let n0 = normal_local(ids[0]);
                 let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
-                for q in 0..4 {
-                    let w = w_st * wq[q];
-                    if w == 0.0 {
-                        continue;
-                    }
-                    let radiance = rgb[q];
-                    all += w * radiance;
+                // How well sample q of the block sees P.
+                let sees = |q: usize| {
                     let d = depth[q];
                     // Where the sample's surface is known, the depth its
                     // line would have on the plane through P with that
@@ -469,14 +465,27 @@ pub trait SlabSamples: Sync {
                         }
                         _ => expected,
                     };
-                    let sees_p = if expected.is_finite() {
+                    if expected.is_finite() {
                         let x = (d - expected) * inv_tau;
                         (1.0 - x * x).max(0.0)
                     } else if d.is_infinite() {
                         1.0
                     } else {
                         0.0
-                    };
+                    }
+                };
+                // Four samples of the ray's own surface, none on an edge of
+                // its st image, lie on one plane (within τ): one test
+                // answers for all four.
+                let shared = (seen != 0 && ids == [seen; 4] && edges == [false; 4]).then(|| sees(0));
+                for q in 0..4 {
+                    let w = w_st * wq[q];
+                    if w == 0.0 {
+                        continue;
+                    }
+                    let radiance = rgb[q];
+                    all += w * radiance;
+                    let sees_p = shared.unwrap_or_else(|| sees(q));
                     if sees_p > 0.0 {
                         cw[count] = w * sees_p * if edges[q] { EDGE_WEIGHT } else { 1.0 };
                         crgb[count] = radiance;
