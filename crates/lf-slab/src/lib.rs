@@ -11,6 +11,9 @@
 //!   surfaces that keep edges in depth-corrected views.
 //! * [`build_light_field`] — rendering the slabs; [`LightField::save`] and
 //!   [`LightField::load`] — the on-disk format (docs/FORMAT.md).
+//! * [`Proxy`], [`LightField::keep_proxy_of`] — the geometry proxy (the
+//!   scene kept beside the samples): depth correction casts each ray
+//!   against it, and per-sample depth need not be stored.
 //!
 //! # Example
 //!
@@ -32,6 +35,14 @@
 //! let camera = Camera::new(&spec.resolve().unwrap());
 //! let film = render_field(&field, &camera, &ViewOptions { filter: Filter::Linear, ..ViewOptions::default() });
 //! assert!((film.pixel(8, 8) - Vec3::new(1.0, 0.5, 0.25)).abs().max_element() < 1e-5);
+//!
+//! // Keep the scene as the geometry proxy instead of per-sample depth:
+//! // depth-corrected views then find each ray's surface point by one cast.
+//! let mut field = field;
+//! field.keep_proxy_of(&scene, lf_slab::ProxyChoice::Exact, false).unwrap();
+//! assert!(!field.stores_depth() && field.has_depth());
+//! let sharp = render_field(&field, &camera, &ViewOptions { filter: Filter::DepthCorrected, ..ViewOptions::default() });
+//! assert!((sharp.pixel(8, 8) - Vec3::new(1.0, 0.5, 0.25)).abs().max_element() < 1e-5);
 //! ```
 
 #![warn(missing_docs)]
