@@ -164,21 +164,50 @@ impl Proxy {
 
 /// What one sample's line sees, derived from the proxy: depth from the st
 /// plane, packed surface ([`pack_surface`]), and whether the sample lies on
-/// an edge of its st image.
+/// an edge of its st image; 8 bytes (the edge flag is the depth's sign
+/// bit, depth being ≥ 0).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SeenSurface {
+    /// The depth, negated for an edge sample.
+    signed_depth: f32,
+    surface: u32,
+}
+
+impl SeenSurface {
+    /// What a line with this depth (≥ 0, infinite where it meets nothing)
+    /// and packed surface sees; `edge` as [`SeenSurface::edge`].
+    #[inline]
+    pub fn new(depth: f32, surface: u32, edge: bool) -> SeenSurface {
+        debug_assert!(depth >= 0.0);
+        SeenSurface {
+            signed_depth: if edge { -depth } else { depth },
+            surface,
+        }
+    }
+
     /// Depth along the sample's line (infinite where it meets nothing).
-    pub depth: f32,
+    #[inline(always)]
+    pub fn depth(self) -> f32 {
+        self.signed_depth.abs()
+    }
+
     /// Packed surface (0 where unknown).
-    pub surface: u32,
+    #[inline(always)]
+    pub fn surface(self) -> u32 {
+        self.surface
+    }
+
     /// Whether a neighbouring sample of the same st image (along u or v)
     /// sees another surface ([`crate::surfaces_agree`] fails, one sees
     /// nothing, or its point lies off this sample's plane by more than the
-    /// depth tolerance): the sample's radiance, a mean over its uv cell, may then
-    /// mix the two (a lamp's light in the ceiling beside it), so
+    /// depth tolerance): the sample's radiance, a mean over its uv cell,
+    /// may then mix the two (a lamp's light in the ceiling beside it), so
     /// reconstruction prefers the samples that are not on an edge
     /// ([`EDGE_WEIGHT`]).
-    pub edge: bool,
+    #[inline(always)]
+    pub fn edge(self) -> bool {
+        self.signed_depth.is_sign_negative()
+    }
 }
 
 /// Weight, relative to samples inside a surface, of the samples on an edge
@@ -253,17 +282,13 @@ impl ProxySurfaces {
                     let line = g.line(i as f32, j as f32, k as f32, l as f32);
                     let s = self.proxy.surface(&line);
                     at.push((line.origin + line.dir * s.depth, s.normal));
-                    out.push(SeenSurface {
-                        depth: s.depth,
-                        surface: pack_surface(s.key, s.normal),
-                        edge: false,
-                    });
+                    out.push(SeenSurface::new(s.depth, pack_surface(s.key, s.normal), false));
                 }
             }
             let tau = g.depth_tolerance();
             let differ = |a: usize, b: usize| {
-                let (x, y) = (&out[a], &out[b]);
-                if x.depth.is_finite() != y.depth.is_finite() || !crate::surfaces_agree(x.surface, y.surface) {
+                let (x, y) = (out[a], out[b]);
+                if x.depth().is_finite() != y.depth().is_finite() || !crate::surfaces_agree(x.surface(), y.surface()) {
                     return true;
                 }
                 // Both on one plane. (For lines unfolded through a mirror
@@ -272,7 +297,7 @@ impl ProxySurfaces {
                 // edges; neighbours seen in the same mirror then are too,
                 // and count alike.)
                 let ((pa, na), (pb, _)) = (at[a], at[b]);
-                x.depth.is_finite() && na != glam::Vec3::ZERO && ((pb - pa).dot(na)).abs() > tau
+                x.depth().is_finite() && na != glam::Vec3::ZERO && ((pb - pa).dot(na)).abs() > tau
             };
             let edges: Vec<bool> = (0..n * n)
                 .map(|me| {
@@ -284,7 +309,7 @@ impl ProxySurfaces {
                 })
                 .collect();
             for (o, e) in out.iter_mut().zip(edges) {
-                o.edge = e;
+                *o = SeenSurface::new(o.depth(), o.surface(), e);
             }
             out.into_boxed_slice()
         })

@@ -401,8 +401,8 @@ pub trait SlabSamples: Sync {
         let mut count = 0;
         let mut mixed = false;
         let surfaces = self.has_surface();
-        // With a proxy, its surfaces and edge flags decide (for the exact
-        // proxy its surfaces are the stored ones, where those are kept).
+        // With a proxy, its depth, surfaces and edge flags decide (for the
+        // exact proxy they are the stored ones, where those are kept).
         let proxied = self.proxied();
         let normal_local = |id: u32| surface_normal(id).map(|n| Vec3::new(n.dot(g.e1), n.dot(g.e2), n.dot(g.normal)));
         for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
@@ -423,14 +423,17 @@ pub trait SlabSamples: Sync {
                 let (k0, fu) = lerp_index(uv.x, g.n);
                 let (l0, fv) = lerp_index(uv.y, g.n);
                 let rgb = self.rgb_block(i, j, k0, l0);
-                let depth = self.depth_block(i, j, k0, l0);
-                let (ids, edges) = match proxied {
+                let (depth, ids, edges) = match proxied {
                     Some(p) => {
                         let b = p.block(i, j, k0, l0);
-                        (b.map(|x| x.surface), b.map(|x| x.edge))
+                        (b.map(|x| x.depth()), b.map(|x| x.surface()), b.map(|x| x.edge()))
                     }
-                    None if surfaces => (self.surface_block(i, j, k0, l0), [false; 4]),
-                    None => ([0; 4], [false; 4]),
+                    None if surfaces => (
+                        self.depth_block(i, j, k0, l0),
+                        self.surface_block(i, j, k0, l0),
+                        [false; 4],
+                    ),
+                    None => (self.depth_block(i, j, k0, l0), [0; 4], [false; 4]),
                 };
                 // The block's normals, decoded once where they agree (the
                 // usual case inside a face).
@@ -755,7 +758,7 @@ impl SlabSamples for LightSlab {
             return self.block(i, j, k, l).map(|x| self.depth[x]);
         }
         match &self.proxied {
-            Some(p) => p.block(i, j, k, l).map(|s| s.depth),
+            Some(p) => p.block(i, j, k, l).map(|s| s.depth()),
             None => [f32::INFINITY; 4],
         }
     }
@@ -772,7 +775,7 @@ impl SlabSamples for LightSlab {
         if let Some(&x) = self.surface.get(self.geometry.index(i, j, k, l)) {
             return x;
         }
-        self.proxied.as_ref().map_or(0, |p| p.at(i, j, k, l).surface)
+        self.proxied.as_ref().map_or(0, |p| p.at(i, j, k, l).surface())
     }
     #[inline(always)]
     fn surface_block(&self, i: u32, j: u32, k: u32, l: u32) -> [u32; 4] {
@@ -780,7 +783,7 @@ impl SlabSamples for LightSlab {
             return self.block(i, j, k, l).map(|x| self.surface[x]);
         }
         match &self.proxied {
-            Some(p) => p.block(i, j, k, l).map(|s| s.surface),
+            Some(p) => p.block(i, j, k, l).map(|s| s.surface()),
             None => [0; 4],
         }
     }
@@ -801,7 +804,9 @@ impl SlabSamples for LightSlab {
         if let Some(&d) = self.depth.get(self.geometry.index(i, j, k, l)) {
             return d;
         }
-        self.proxied.as_ref().map_or(f32::INFINITY, |p| p.at(i, j, k, l).depth)
+        self.proxied
+            .as_ref()
+            .map_or(f32::INFINITY, |p| p.at(i, j, k, l).depth())
     }
 }
 

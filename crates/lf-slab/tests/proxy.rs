@@ -34,7 +34,7 @@ fn derived_depth_and_surfaces_equal_the_stored_ones_for_the_exact_proxy() {
                     for k in 0..g.n {
                         let idx = g.index(i, j, k, l);
                         let seen = p.at(i, j, k, l);
-                        if seen.depth != slab.depth[idx] || seen.surface != slab.surface[idx] {
+                        if seen.depth() != slab.depth[idx] || seen.surface() != slab.surface[idx] {
                             if bad < 10 {
                                 eprintln!(
                                     "{:?} ({i},{j},{k},{l}): derived {:?}, stored {} {:#x}",

@@ -96,12 +96,12 @@ impl SlabSamples for CompressedSlab {
         if let Some(&x) = self.surface.get(self.geometry.index(i, j, k, l)) {
             return x;
         }
-        self.proxied.as_ref().map_or(0, |p| p.at(i, j, k, l).surface)
+        self.proxied.as_ref().map_or(0, |p| p.at(i, j, k, l).surface())
     }
     #[inline(always)]
     fn surface_block(&self, i: u32, j: u32, k: u32, l: u32) -> [u32; 4] {
         match &self.proxied {
-            Some(p) if self.surface.is_empty() => p.block(i, j, k, l).map(|s| s.surface),
+            Some(p) if self.surface.is_empty() => p.block(i, j, k, l).map(|s| s.surface()),
             _ => {
                 let n = self.geometry.n - 1;
                 let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
@@ -117,7 +117,7 @@ impl SlabSamples for CompressedSlab {
     #[inline(always)]
     fn depth_block(&self, i: u32, j: u32, k: u32, l: u32) -> [f32; 4] {
         match &self.proxied {
-            Some(p) if self.depth.is_empty() => p.block(i, j, k, l).map(|s| s.depth),
+            Some(p) if self.depth.is_empty() => p.block(i, j, k, l).map(|s| s.depth()),
             _ => {
                 let n = self.geometry.n - 1;
                 let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
@@ -135,7 +135,10 @@ impl SlabSamples for CompressedSlab {
         match self.depth.get(self.geometry.index(i, j, k, l)) {
             Some(&DEPTH_INFINITY) => f32::INFINITY,
             Some(&q) => q as f32 * (self.depth_max / DEPTH_LEVELS as f32),
-            None => self.proxied.as_ref().map_or(f32::INFINITY, |p| p.at(i, j, k, l).depth),
+            None => self
+                .proxied
+                .as_ref()
+                .map_or(f32::INFINITY, |p| p.at(i, j, k, l).depth()),
         }
     }
 }
