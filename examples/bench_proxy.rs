@@ -200,6 +200,34 @@ fn main() {
             rd.push(run);
         }
     }
+    // Tile shapes at the default codebook size, with the proxy.
+    let shapes: &[&str] = if quick {
+        &["1x2x2x2", "2x2x2x2"]
+    } else {
+        &["2x2x2x2", "1x2x2x2", "2x1x2x2", "2x2x2x1", "2x2x1x1", "1x1x2x2"]
+    };
+    let mut tiles = Vec::new();
+    for &shape in shapes {
+        let vq = VqParams {
+            tile: lightfield::vq::TileShape::parse(shape).unwrap(),
+            codebook: if quick { 64 } else { VqParams::default().codebook },
+            ..VqParams::default()
+        };
+        let t = Instant::now();
+        let out = compress(&proxied, &vq, "cornell-box", &NoProgress).unwrap();
+        let secs = t.elapsed().as_secs_f64();
+        let psnr: Vec<f64> = cameras
+            .iter()
+            .zip(&truths)
+            .map(|((_, cam, _), truth)| psnr_srgb(&view(&out.field, cam, Filter::DepthCorrected), truth))
+            .collect();
+        let run = json!({
+            "tile": shape, "codebook": vq.codebook, "compress_s": secs, "file_bytes": out.stats.file_bytes,
+            "ratio": out.stats.ratio_rgb24, "sample_psnr_db": out.stats.quality.psnr_db, "view_psnr_srgb_db": psnr,
+        });
+        eprintln!("{run}");
+        tiles.push(run);
+    }
     let uncompressed: Vec<f64> = cameras
         .iter()
         .zip(&truths)
@@ -210,7 +238,8 @@ fn main() {
         "light_field": { "st": params.st, "uv": params.uv, "spp": params.spp, "denoise": params.denoise.to_string(),
             "build_s": build_s, "proxy_triangles": proxied.proxy.as_ref().map(|p| p.scene().triangles().len()) },
         "size": SIZE, "fps_size": FPS_SIZE, "reference_spp": ref_spp,
-        "views": views, "speed": speed, "rate_distortion": rd,
+        "views": views, "speed": speed, "rate_distortion": rd, "tiles": tiles,
+        "default_tile": VqParams::default().tile.name(),
         "uncompressed_proxy_view_psnr_srgb_db": uncompressed,
     });
     println!("{}", serde_json::to_string_pretty(&out).unwrap());
@@ -228,6 +257,41 @@ fn write(root: &Path, out: &serde_json::Value) {
     plot(out, &root.join("docs/proxy-rate-distortion.png"));
     docs::write_section(&root.join("docs/benchmarks.md"), "proxy-views", &views_table(out));
     docs::write_section(&root.join("docs/benchmarks.md"), "proxy-rd", &rd_table(out));
+    docs::write_section(&root.join("docs/benchmarks.md"), "proxy-tiles", &tiles_table(out));
+}
+
+fn tiles_table(out: &serde_json::Value) -> String {
+    let unc: Vec<f64> = out["uncompressed_proxy_view_psnr_srgb_db"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let mut md = String::from(
+        "| tile | K | file | ratio | sample PSNR | view PSNR (loss), front | view PSNR (loss), oblique | compress time |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in out["tiles"].as_array().unwrap() {
+        let v: Vec<f64> = r["view_psnr_srgb_db"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        md += &format!(
+            "| {} | {} | {:.0} KiB | {:.0}:1 | {:.2} dB | {:.2} dB ({:+.2}) | {:.2} dB ({:+.2}) | {:.1} s |\n",
+            r["tile"].as_str().unwrap(),
+            r["codebook"],
+            r["file_bytes"].as_f64().unwrap() / 1024.0,
+            r["ratio"].as_f64().unwrap(),
+            r["sample_psnr_db"].as_f64().unwrap(),
+            v[0],
+            v[0] - unc[0],
+            v[1],
+            v[1] - unc[1],
+            r["compress_s"].as_f64().unwrap()
+        );
+    }
+    md
 }
 
 fn views_table(out: &serde_json::Value) -> String {

@@ -154,8 +154,13 @@ impl TileShape {
 }
 
 impl Default for TileShape {
+    /// 1×2×2×2: one st sample along s, two along t, 2×2 in uv. On the
+    /// quick-start light field with its geometry proxy this was the only
+    /// shape measured whose depth-corrected views stay within 1 dB of the
+    /// uncompressed ones at 100:1 or more (163:1 at K = 1024;
+    /// docs/DECISIONS.md).
     fn default() -> Self {
-        TileShape { s: 2, t: 2, u: 2, v: 2 }
+        TileShape { s: 1, t: 2, u: 2, v: 2 }
     }
 }
 

@@ -6,7 +6,7 @@ use lf_scene::{Bounds, Scene};
 use lf_slab::{build_light_field, padded_box, LightField, LightSlab, SlabGeometry, SlabId, SlabParams, SlabSamples};
 use lf_vq::{compress, Compressed, CompressedLightField, TileGrid, TileShape, VqError, VqParams};
 
-/// A slab of M = 4, N = 8 whose 2×2×2×2 tiles are each one of `patterns`
+/// A slab of M = 4, N = 8 whose tiles (of the default shape) are each one of `patterns`
 /// distinct random tiles (values exactly representable in half floats).
 fn patterned(patterns: usize, seed: u64) -> LightField {
     let bounds = padded_box(Bounds {
