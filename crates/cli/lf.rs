@@ -73,8 +73,9 @@ enum Command {
 #[derive(Args)]
 #[command(
     after_help = "Every tile of SxTxUxV samples becomes the index of its nearest codeword; the index \
-stream and the 12-bit depth codes are zstd-coded. `lf view`, `lf refocus` and `lf info` read the .lfz directly.\n\n\
-Example: lf compress cornell.lf -o cornell.lfz --codebook 4096 --tile 2x2x2x2"
+stream is zstd-coded, with the light field's geometry proxy (or, where it has none, 12-bit depth codes \
+per sample). `lf view`, `lf refocus` and `lf info` read the .lfz directly.\n\n\
+Example: lf compress cornell.lf -o cornell.lfz --codebook 4096 --tile 1x2x2x2"
 )]
 struct CompressArgs {
     /// Raw light field directory (from `lf build-slabs`).
