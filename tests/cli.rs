@@ -847,11 +847,12 @@ fn build_slabs_keeps_a_geometry_proxy_and_compress_keeps_it() {
     // derived depth is the stored depth.
     let cam = data("cornell-box.camera.json");
     let mut views = Vec::new();
-    for (p, name) in [(&exact, "a.exr"), (&both, "b.exr"), (&none, "c.exr")] {
+    // `lf view FIELD` depth-corrected at 32×32 into `name`.
+    let depth_view = |field: &Path, name: &str| {
         let v = d.join(name);
         ok(&[
             "view",
-            s(p),
+            s(field),
             "--camera",
             s(&cam),
             "--size",
@@ -862,7 +863,10 @@ fn build_slabs_keeps_a_geometry_proxy_and_compress_keeps_it() {
             s(&v),
             "-q",
         ]);
-        views.push(read_film(&v));
+        read_film(&v)
+    };
+    for (p, name) in [(&exact, "a.exr"), (&both, "b.exr"), (&none, "c.exr")] {
+        views.push(depth_view(p, name));
     }
     assert_eq!(
         views[0].rgb, views[1].rgb,
@@ -919,20 +923,6 @@ fn build_slabs_keeps_a_geometry_proxy_and_compress_keeps_it() {
     let lfz_none = d.join("none.lfz");
     ok(&["compress", s(&none), "-o", s(&lfz_none), "--codebook", "64", "-q"]);
     assert!(info(&lfz_none)["file_bytes"].as_u64() > j["file_bytes"].as_u64());
-    let v = d.join("z.exr");
-    ok(&[
-        "view",
-        s(&lfz),
-        "--camera",
-        s(&cam),
-        "--size",
-        "32x32",
-        "--interp",
-        "depth",
-        "-o",
-        s(&v),
-        "-q",
-    ]);
-    let dz = shown(&read_film(&v), &views[0]);
+    let dz = shown(&depth_view(&lfz, "z.exr"), &views[0]);
     assert!(dz < 0.06, "the compressed view differs by {dz} on average");
 }

@@ -351,8 +351,8 @@ fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join(name)
 }
 
-/// A tiny scene and its light field, written to `dir/s.lf`.
-fn tiny_light_field(dir: &Path) -> PathBuf {
+/// A tiny scene: a square and a smaller glowing one above it.
+fn tiny_scene() -> Scene {
     let q = |z: f32, h: f32| {
         let (a, b, c, d) = (
             glam::Vec3::new(-h, -h, z),
@@ -368,7 +368,12 @@ fn tiny_light_field(dir: &Path) -> PathBuf {
         ke: glam::Vec3::new(2.0, 1.0, 0.5),
         ..Material::default()
     };
-    let scene = Scene::from_triangles(tris, vec![0, 0, 1, 1], vec![Material::default(), light]).unwrap();
+    Scene::from_triangles(tris, vec![0, 0, 1, 1], vec![Material::default(), light]).unwrap()
+}
+
+/// The tiny scene's light field, written to `dir/s.lf`.
+fn tiny_light_field(dir: &Path) -> PathBuf {
+    let scene = tiny_scene();
     let params = SlabParams {
         st: 2,
         uv: 4,
@@ -545,22 +550,7 @@ fn geometry_proxies() {
     let lfp = tiny_light_field(dir.path());
     let mut field = LightField::load(&lfp).unwrap();
     // The tiny scene again, as the field's proxy.
-    let q = |z: f32, h: f32| {
-        let (a, b, c, d) = (
-            glam::Vec3::new(-h, -h, z),
-            glam::Vec3::new(h, -h, z),
-            glam::Vec3::new(h, h, z),
-            glam::Vec3::new(-h, h, z),
-        );
-        vec![[a, b, c], [a, c, d]]
-    };
-    let mut tris = q(0.0, 1.0);
-    tris.extend(q(0.4, 0.3));
-    let light = Material {
-        ke: glam::Vec3::new(2.0, 1.0, 0.5),
-        ..Material::default()
-    };
-    let scene = Scene::from_triangles(tris, vec![0, 0, 1, 1], vec![Material::default(), light]).unwrap();
+    let scene = tiny_scene();
     field
         .keep_proxy_of(&scene, lightfield::slab::ProxyChoice::Exact, false)
         .unwrap();

@@ -256,6 +256,12 @@ impl ProxySurfaces {
         }
     }
 
+    /// What a slab of `geometry` keeps of `proxy` (none without one): the
+    /// helper of every light field's `set_proxy`.
+    pub fn attach(proxy: Option<&Arc<Proxy>>, geometry: SlabGeometry) -> Option<Arc<ProxySurfaces>> {
+        proxy.map(|p| Arc::new(ProxySurfaces::new(p.clone(), geometry)))
+    }
+
     /// The proxy.
     pub fn proxy(&self) -> &Arc<Proxy> {
         &self.proxy

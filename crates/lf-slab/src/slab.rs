@@ -863,9 +863,7 @@ impl LightField {
     /// derives from it the depth and surfaces it does not store.
     pub fn set_proxy(&mut self, proxy: Option<Arc<Proxy>>) {
         for slab in &mut self.slabs {
-            slab.proxied = proxy
-                .as_ref()
-                .map(|p| Arc::new(ProxySurfaces::new(p.clone(), slab.geometry)));
+            slab.proxied = ProxySurfaces::attach(proxy.as_ref(), slab.geometry);
         }
         self.proxy = proxy;
     }
