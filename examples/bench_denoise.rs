@@ -166,12 +166,8 @@ fn table(out: &serde_json::Value) -> String {
 /// Depth-corrected view PSNR (sRGB) against build time, one line per
 /// scene, grid and denoise mode.
 fn plot(out: &serde_json::Value, file: &Path) {
-    use plotters::prelude::*;
-    if !docs::plot_font() {
-        return;
-    }
     let runs = out["runs"].as_array().unwrap();
-    let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    let mut series: Vec<(String, u32, Vec<(f64, f64)>)> = Vec::new();
     for r in runs {
         let label = format!(
             "{} st {} / uv {}, denoise {}",
@@ -185,66 +181,20 @@ fn plot(out: &serde_json::Value, file: &Path) {
             r["views"]["depth"]["psnr_srgb_db"].as_f64().unwrap(),
         );
         match series.iter_mut().find(|s| s.0 == label) {
-            Some(s) => s.1.push(pt),
-            None => series.push((label, vec![pt])),
+            Some(s) => s.2.push(pt),
+            None => {
+                let width = if label.ends_with("none") { 1 } else { 3 };
+                series.push((label, width, vec![pt]))
+            }
         }
     }
-    let (w, h) = (960u32, 600u32);
-    let mut buf = vec![0u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).unwrap();
-        let pts = series.iter().flat_map(|s| s.1.iter());
-        let (xmin, xmax, ymin, ymax) = pts.fold((f64::INFINITY, 1.0f64, f64::INFINITY, 0.0f64), |(a, b, c, d), p| {
-            (a.min(p.0), b.max(p.0), c.min(p.1), d.max(p.1))
-        });
-        let mut chart = ChartBuilder::on(&root)
-            .caption(
-                "Depth-corrected view PSNR (sRGB, 256x256) against build time, 2 cores",
-                ("sans-serif", 20),
-            )
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
-            .build_cartesian_2d(
-                (xmin * 0.3..xmax * 1.3).log_scale(),
-                (ymin - 0.5).floor()..(ymax + 0.5).ceil(),
-            )
-            .unwrap();
-        chart
-            .configure_mesh()
-            .x_desc("build time (s, log scale)")
-            .x_labels(6)
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc("PSNR (dB)")
-            .label_style(("sans-serif", 14))
-            .draw()
-            .unwrap();
-        for (n, (label, p)) in series.iter().enumerate() {
-            let colour = Palette99::pick(n).to_rgba();
-            let style = if label.ends_with("none") {
-                colour.stroke_width(1)
-            } else {
-                colour.stroke_width(3)
-            };
-            chart
-                .draw_series(LineSeries::new(p.iter().copied(), style))
-                .unwrap()
-                .label(label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
-            chart
-                .draw_series(p.iter().map(|&q| Circle::new(q, 3, colour.filled())))
-                .unwrap();
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .unwrap();
-        root.present().unwrap();
-    }
-    image::RgbImage::from_raw(w, h, buf).unwrap().save(file).unwrap();
+    let plot = docs::LogPlot {
+        title: "Depth-corrected view PSNR (sRGB, 256x256) against build time, 2 cores",
+        x_desc: "build time (s, log scale)",
+        x_labels: 6,
+        x_margin: (0.3, 1.3),
+        legend: plotters::chart::SeriesLabelPosition::UpperLeft,
+        reference: None,
+    };
+    docs::log_plot(file, &plot, &series);
 }

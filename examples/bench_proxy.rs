@@ -380,11 +380,7 @@ fn rd_table(out: &serde_json::Value) -> String {
 /// Front-camera view PSNR against the compression ratio, one line per way
 /// of keeping depth.
 fn plot(out: &serde_json::Value, file: &Path) {
-    use plotters::prelude::*;
-    if !docs::plot_font() {
-        return;
-    }
-    let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    let mut series: Vec<(String, u32, Vec<(f64, f64)>)> = Vec::new();
     for r in out["rate_distortion"].as_array().unwrap() {
         let label = match r["mode"].as_str().unwrap() {
             "proxy" => "depth-corrected, geometry proxy".to_string(),
@@ -396,72 +392,20 @@ fn plot(out: &serde_json::Value, file: &Path) {
             r["view_psnr_srgb_db"][0].as_f64().unwrap(),
         );
         match series.iter_mut().find(|s| s.0 == label) {
-            Some(s) => s.1.push(pt),
-            None => series.push((label, vec![pt])),
+            Some(s) => s.2.push(pt),
+            None => series.push((label, 3, vec![pt])),
         }
     }
-    let unc = out["uncompressed_proxy_view_psnr_srgb_db"][0].as_f64().unwrap();
-    let (w, h) = (960u32, 600u32);
-    let mut buf = vec![0u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).unwrap();
-        let pts = series.iter().flat_map(|s| s.1.iter());
-        let (xmin, xmax, ymin, ymax) = pts.fold((f64::INFINITY, 1.0f64, unc, unc), |(a, b, c, d), p| {
-            (a.min(p.0), b.max(p.0), c.min(p.1), d.max(p.1))
-        });
-        let mut chart = ChartBuilder::on(&root)
-            .caption(
-                "Front view PSNR (sRGB, 256x256) against compression ratio, Cornell box st 16 / uv 128",
-                ("sans-serif", 20),
-            )
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
-            .build_cartesian_2d(
-                (xmin * 0.7..xmax * 1.4).log_scale(),
-                (ymin - 0.5).floor()..(ymax + 0.5).ceil(),
-            )
-            .unwrap();
-        chart
-            .configure_mesh()
-            .x_desc("compression ratio against raw 24-bit RGB (log scale)")
-            .x_labels(8)
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc("PSNR (dB)")
-            .label_style(("sans-serif", 14))
-            .draw()
-            .unwrap();
-        let grey = RGBColor(120, 120, 120);
-        chart
-            .draw_series(LineSeries::new(
-                [(xmin * 0.7, unc), (xmax * 1.4, unc)],
-                grey.stroke_width(1),
-            ))
-            .unwrap()
-            .label("uncompressed, geometry proxy")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(1)));
-        for (n, (label, p)) in series.iter().enumerate() {
-            let colour = Palette99::pick(n).to_rgba();
-            let style = colour.stroke_width(3);
-            chart
-                .draw_series(LineSeries::new(p.iter().copied(), style))
-                .unwrap()
-                .label(label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
-            chart
-                .draw_series(p.iter().map(|&q| Circle::new(q, 4, colour.filled())))
-                .unwrap();
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .unwrap();
-        root.present().unwrap();
-    }
-    image::RgbImage::from_raw(w, h, buf).unwrap().save(file).unwrap();
+    let plot = docs::LogPlot {
+        title: "Front view PSNR (sRGB, 256x256) against compression ratio, Cornell box st 16 / uv 128",
+        x_desc: "compression ratio against raw 24-bit RGB (log scale)",
+        x_labels: 8,
+        x_margin: (0.7, 1.4),
+        legend: plotters::chart::SeriesLabelPosition::LowerLeft,
+        reference: Some((
+            "uncompressed, geometry proxy",
+            out["uncompressed_proxy_view_psnr_srgb_db"][0].as_f64().unwrap(),
+        )),
+    };
+    docs::log_plot(file, &plot, &series);
 }
