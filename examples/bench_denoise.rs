@@ -167,7 +167,7 @@ fn table(out: &serde_json::Value) -> String {
 /// scene, grid and denoise mode.
 fn plot(out: &serde_json::Value, file: &Path) {
     let runs = out["runs"].as_array().unwrap();
-    let mut series: Vec<(String, u32, Vec<(f64, f64)>)> = Vec::new();
+    let mut series: Vec<docs::Series> = Vec::new();
     for r in runs {
         let label = format!(
             "{} st {} / uv {}, denoise {}",

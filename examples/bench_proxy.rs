@@ -380,7 +380,7 @@ fn rd_table(out: &serde_json::Value) -> String {
 /// Front-camera view PSNR against the compression ratio, one line per way
 /// of keeping depth.
 fn plot(out: &serde_json::Value, file: &Path) {
-    let mut series: Vec<(String, u32, Vec<(f64, f64)>)> = Vec::new();
+    let mut series: Vec<docs::Series> = Vec::new();
     for r in out["rate_distortion"].as_array().unwrap() {
         let label = match r["mode"].as_str().unwrap() {
             "proxy" => "depth-corrected, geometry proxy".to_string(),

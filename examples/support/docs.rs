@@ -66,10 +66,14 @@ pub struct LogPlot<'a> {
     pub reference: Option<(&'a str, f64)>,
 }
 
+/// One line of a [`log_plot`]: label, line width, points (x, PSNR).
+#[allow(dead_code)]
+pub type Series = (String, u32, Vec<(f64, f64)>);
+
 /// Draws `series` (label, line width, points (x, PSNR)) into the PNG at
 /// `file`; nothing where the plot font is missing ([`plot_font`]).
 #[allow(dead_code)]
-pub fn log_plot(file: &Path, plot: &LogPlot, series: &[(String, u32, Vec<(f64, f64)>)]) {
+pub fn log_plot(file: &Path, plot: &LogPlot, series: &[Series]) {
     use plotters::prelude::*;
     if !plot_font() {
         return;
