@@ -488,3 +488,39 @@ pub(crate) fn check_supersample(s: u32) -> Result<u32> {
     }
     Ok(s)
 }
+
+/// `--shard I/N`, parsed.
+pub(crate) fn parse_shard(s: &str) -> Result<lf_core::shard::ShardSpec, String> {
+    s.parse()
+}
+
+/// The program and its build, as shard files record it: the version and a
+/// CRC-32 of the executable, so that shards traced by different builds
+/// (which may trace differently) are never merged.
+pub(crate) fn producer() -> String {
+    let bin = env!("CARGO_BIN_NAME");
+    let version = env!("CARGO_PKG_VERSION");
+    match std::env::current_exe().and_then(std::fs::read) {
+        Ok(bytes) => format!("{bin} {version} (executable crc32 {:08x})", crc32fast::hash(&bytes)),
+        Err(_) => format!("{bin} {version}"),
+    }
+}
+
+/// The summary line of a finished shard.
+pub(crate) fn shard_note(
+    spec: lf_core::shard::ShardSpec,
+    r: &lf_core::shard::ShardReport,
+    what: &str,
+    out: &Path,
+) -> String {
+    format!(
+        "shard {spec}: {} of {} {what} in {:.2} s (pilot {:.2} s), {} paths, {} -> {}",
+        r.units.0,
+        r.units.1,
+        r.stats.seconds,
+        r.stats.pilot_seconds,
+        r.stats.paths,
+        lf_core::human_bytes(r.file_bytes),
+        out.display()
+    )
+}

@@ -52,6 +52,16 @@ enum Command {
     View(ViewArgs),
     /// Render a focal stack: one view per focus distance, through a synthetic aperture.
     Refocus(RefocusArgs),
+    /// Join the shard files of a sharded `build-slabs`, `render` or `vlf export-slabs` into its output.
+    #[command(
+        long_about = "Join the shard files of a sharded run (`lf build-slabs --shard I/N`, `lf render --shard I/N`, \
+    `vlf export-slabs --shard I/N`) into the light field or image the unsharded command writes, byte for byte.\n\n\
+    The shards are checked first: all of one job (same scene checksum, parameters, seed and program build), \
+    every shard 1..N present exactly once, none truncated or damaged; otherwise the error names the shards \
+    missing or the fields that differ, and nothing is written. A light field is denoised here (denoising looks \
+    across st rows, so shards cannot do it)."
+    )]
+    Merge(MergeArgs),
     /// Vector-quantise a light field into one .lfz file (views render straight from it).
     Compress(CompressArgs),
     /// Restore the raw light field (a directory of slabs) from a .lfz file.
@@ -109,6 +119,21 @@ struct CompressArgs {
 }
 
 #[derive(Args)]
+#[command(
+    after_help = "Example, four shards run by any runner (or a Slurm job array, scripts/slurm/):\n  \
+for i in 1 2 3 4; do lf build-slabs data/cornell-box.obj --shard $i/4 -o shards/cornell-$i.lfshard & done; wait\n  \
+lf merge shards/cornell-*.lfshard -o cornell.lf"
+)]
+struct MergeArgs {
+    /// Shard files, in any order (every shard of the run, once each).
+    #[arg(required = true)]
+    shards: Vec<PathBuf>,
+    /// Output: a light field directory for light-field shards; a .png or .exr image for render shards.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+#[derive(Args)]
 struct DecompressArgs {
     /// Compressed light field (.lfz).
     compressed: PathBuf,
@@ -138,6 +163,11 @@ struct RenderArgs {
     /// Exposure multiplier for PNG output (finite and > 0).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
+    /// Render only shard I of N (1 <= I <= N): a band of the image's rows,
+    /// balanced by estimated cost, written to the shard file -o; `lf merge`
+    /// joins the N shards into the image, identical to the unsharded render.
+    #[arg(long, value_name = "I/N", value_parser = parse_shard)]
+    shard: Option<lf_core::shard::ShardSpec>,
 }
 
 #[derive(Args)]
@@ -191,6 +221,12 @@ struct BuildArgs {
     /// Also store the per-sample depth and surfaces when there is a proxy.
     #[arg(long)]
     keep_depth: bool,
+    /// Build only shard I of N (1 <= I <= N): a run of the slabs' st rows,
+    /// balanced by estimated cost, written to the shard file -o; `lf merge`
+    /// joins the N shards into the light field, identical to the unsharded
+    /// build (README, "Scaling out").
+    #[arg(long, value_name = "I/N", value_parser = parse_shard)]
+    shard: Option<lf_core::shard::ShardSpec>,
     #[command(flatten)]
     trace: TraceArgs,
 }
@@ -314,7 +350,52 @@ fn parse_slabs(s: &str) -> Result<SlabList, String> {
     SlabId::parse_list(s).map(SlabList)
 }
 
+/// Refuses a shard written to a name that says it is an image.
+fn check_shard_name(path: &Path) -> Result<()> {
+    if lf_core::ImageFormat::from_path(path).is_ok() {
+        bail!(
+            "with --shard, -o names the shard file, not the image (for example part-1.lfshard); `lf merge` writes the image: {} would be a shard file with an image's name",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+fn render_shard(ctx: &Ctx, a: &RenderArgs, spec: lf_core::shard::ShardSpec) -> Result<()> {
+    check_shard_name(&a.output)?;
+    let out = ctx.output(&a.output, lf_core::shard::SHARD_OUTPUT, &[&a.scene])?;
+    lf_core::check_exposure(a.exposure)?;
+    let camera = resolve_camera_spec(&a.camera)?;
+    let scene = load_scene(&a.scene, &[&out])?;
+    let tracer = PathTracer::new(
+        &scene,
+        TraceParams {
+            max_depth: a.trace.max_depth,
+            ..TraceParams::default()
+        },
+    );
+    let job = lf_trace::shard::ShardedRender {
+        tracer: &tracer,
+        camera: &camera,
+        params: RenderParams {
+            spp: a.spp,
+            seed: a.trace.seed,
+        },
+        name: a.scene.display().to_string(),
+        checksum: lf_scene::embed::checksum(&scene),
+        producer: producer(),
+        exposure: a.exposure,
+    };
+    let r = lf_trace::shard::render_shard(&job, spec, &out, &Bar::new(ctx.quiet))
+        .with_context(|| format!("writing {}", a.output.display()))?;
+    ctx.note(shard_note(spec, &r, "image rows", &a.output));
+    Ok(())
+}
+
 fn render(ctx: &Ctx, a: &RenderArgs) -> Result<()> {
+    if let Some(spec) = a.shard {
+        return render_shard(ctx, a, spec);
+    }
     let out = image_output(ctx, &a.output, &[&a.scene])?;
     lf_core::check_exposure(a.exposure)?;
     let camera = resolve_camera(&a.camera)?;
@@ -366,6 +447,9 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
         denoise: a.denoise,
     };
     params.validate().map_err(as_flag)?;
+    if let Some(spec) = a.shard {
+        return build_shard(ctx, a, params, spec);
+    }
     let out = ctx.output(&a.output, lf_slab::LIGHT_FIELD, &[&a.scene])?;
     let scene = load_scene(&a.scene, &[&out])?;
     ctx.note(format!(
@@ -415,6 +499,73 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
             100.0 * d.kept as f64 / (d.filtered + d.kept).max(1) as f64,
         ));
     }
+    Ok(())
+}
+
+fn build_shard(ctx: &Ctx, a: &BuildArgs, params: SlabParams, spec: lf_core::shard::ShardSpec) -> Result<()> {
+    check_shard_name(&a.output)?;
+    let out = ctx.output(&a.output, lf_core::shard::SHARD_OUTPUT, &[&a.scene])?;
+    let scene = load_scene(&a.scene, &[&out])?;
+    // The proxy is made at the merge, from the scene the shards carry;
+    // checking the choice here fails early instead.
+    lf_slab::Proxy::of_scene(&scene, a.proxy)?;
+    let build = lf_slab::shard::ShardedBuild {
+        source: lf_slab::shard::ShardSource::Scene(&scene),
+        name: a.scene.display().to_string(),
+        checksum: lf_scene::embed::checksum(&scene),
+        producer: producer(),
+        params,
+        proxy: (a.proxy != lf_slab::ProxyChoice::None).then_some((&scene, a.proxy, a.keep_depth)),
+    };
+    let r = lf_slab::shard::build_shard(&build, spec, &out, &Bar::new(ctx.quiet))
+        .with_context(|| format!("writing {}", a.output.display()))?;
+    ctx.note(shard_note(spec, &r, "slab st rows", &a.output));
+    Ok(())
+}
+
+fn merge(ctx: &Ctx, a: &MergeArgs) -> Result<()> {
+    let inputs: Vec<&Path> = a.shards.iter().map(PathBuf::as_path).collect();
+    let kind = lf_core::shard::job_kind(&a.shards[0])?;
+    let start = Instant::now();
+    let bar = Bar::new(ctx.quiet);
+    let (shards, stats) = match kind.as_str() {
+        lf_slab::shard::LIGHT_FIELD_KIND => {
+            let out = ctx.output(&a.output, lf_slab::LIGHT_FIELD, &inputs)?;
+            let m = lf_slab::shard::merge_shards(&a.shards, &bar)?;
+            m.field
+                .save(&out, &m.name)
+                .with_context(|| format!("writing {}", a.output.display()))?;
+            if m.build.denoise_seconds > 0.0 {
+                ctx.note(format!(
+                    "denoised ({}) in {:.2} s",
+                    m.field.params.denoise, m.build.denoise_seconds
+                ));
+            }
+            (m.shards, m.shard_stats)
+        }
+        lf_trace::shard::IMAGE_KIND => {
+            let out = image_output(ctx, &a.output, &inputs)?;
+            let m = lf_trace::shard::merge_image_shards(&a.shards, &bar)?;
+            m.film.write(&out, m.exposure)?;
+            (m.shards, m.shard_stats)
+        }
+        other => bail!(
+            "{}: shards of an unknown kind of job `{other}` (written by a newer program?)",
+            a.shards[0].display()
+        ),
+    };
+    let secs = start.elapsed().as_secs_f64();
+    ctx.note(format!(
+        "merged {} shards ({}, {:.1} MiB/s) in {:.2} s; the shards took {:.2} s in all ({:.2} s of it pilots), {} paths -> {}",
+        shards.0,
+        lf_core::human_bytes(shards.1),
+        shards.1 as f64 / secs / (1 << 20) as f64,
+        secs,
+        stats.seconds,
+        stats.pilot_seconds,
+        stats.paths,
+        a.output.display()
+    ));
     Ok(())
 }
 
@@ -793,6 +944,7 @@ fn main() -> ExitCode {
         Command::Info(a) => info(a),
         Command::View(a) => view(ctx, a),
         Command::Refocus(a) => refocus(ctx, a),
+        Command::Merge(a) => merge(ctx, a),
         Command::Compress(a) => compress(ctx, a),
         Command::Decompress(a) => decompress(ctx, a),
         Command::Walk(a) => walk(ctx, a),

@@ -268,6 +268,12 @@ struct ExportArgs {
     interp: Option<Interp>,
     #[command(flatten)]
     exact: ExactArgs,
+    /// Fill only shard I of N (1 <= I <= N): a run of the slabs' st rows,
+    /// balanced by estimated cost, written to the shard file -o; `lf merge`
+    /// joins the N shards into the light field, identical to the unsharded
+    /// export.
+    #[arg(long, value_name = "I/N", value_parser = parse_shard)]
+    shard: Option<lf_core::shard::ShardSpec>,
 }
 
 #[derive(Clone)]
@@ -595,7 +601,10 @@ fn info(a: &InfoArgs) -> Result<()> {
 }
 
 fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
-    let out = ctx.output(&a.output, lf_slab::LIGHT_FIELD, &[&a.vlf])?;
+    let out = match a.shard {
+        Some(_) => ctx.output(&a.output, lf_core::shard::SHARD_OUTPUT, &[&a.vlf])?,
+        None => ctx.output(&a.output, lf_slab::LIGHT_FIELD, &[&a.vlf])?,
+    };
     let params = SlabParams {
         st: a.st,
         uv: a.uv,
@@ -609,6 +618,29 @@ fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
     })?;
     let mut vlf = load_vlf(&a.vlf)?;
     let filter = choose_filter(ctx, &mut vlf, a.interp, a.exact, &a.vlf)?;
+    let name = format!("{} (from {})", vlf.info.scene, a.vlf.display());
+    if let Some(spec) = a.shard {
+        let build = lf_slab::shard::ShardedBuild {
+            source: lf_slab::shard::ShardSource::Field {
+                field: &vlf,
+                bounds: vlf.bounds(),
+                filter,
+            },
+            name,
+            checksum: lf_core::shard::container_fingerprint(&a.vlf, &lf_vlf::VLF)?,
+            producer: producer(),
+            // As sample_light_field: lookups are not denoised.
+            params: SlabParams {
+                denoise: lf_slab::Denoise::None,
+                ..params
+            },
+            proxy: vlf.scene().map(|s| (s, lf_slab::ProxyChoice::Exact, false)),
+        };
+        let r = lf_slab::shard::build_shard(&build, spec, &out, &Bar::new(ctx.quiet))
+            .with_context(|| format!("writing {}", a.output.display()))?;
+        ctx.note(shard_note(spec, &r, "slab st rows", &a.output));
+        return Ok(());
+    }
     let start = Instant::now();
     let mut field = lf_slab::sample_light_field(&vlf, vlf.bounds(), filter, &params, &Bar::new(ctx.quiet))?;
     let secs = start.elapsed().as_secs_f64();
@@ -621,7 +653,7 @@ fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
         ));
     }
     field
-        .save(&out, &format!("{} (from {})", vlf.info.scene, a.vlf.display()))
+        .save(&out, &name)
         .with_context(|| format!("writing {}", a.output.display()))?;
     ctx.note(format!(
         "{} slab(s) of st {} × uv {} filled in {:.2} s -> {}",

@@ -111,6 +111,21 @@ impl<'a> SectionsBuilder<'a> {
         Ok(s)
     }
 
+    /// Adds bytes already stored with `codec` (compressed by the caller,
+    /// for example in parallel), which decode to `raw_bytes` bytes.
+    pub fn add_stored(&mut self, stored: Vec<u8>, raw_bytes: u64, codec: Codec) -> Section {
+        let s = Section {
+            offset: self.end,
+            bytes: stored.len() as u64,
+            raw_bytes,
+            crc32: crc32fast::hash(&stored),
+            codec,
+        };
+        self.end += s.bytes;
+        self.parts.push(Part::Bytes(stored));
+        s
+    }
+
     /// Adds a raw section of `bytes` bytes with CRC-32 `crc32`, which
     /// `write` produces when the file is written (for data too large to copy).
     pub fn add_streamed(

@@ -66,6 +66,13 @@ pub enum CoreError {
         /// What is wrong and what is accepted.
         message: String,
     },
+    /// A set of shard files cannot be merged: incomplete, duplicated, or of
+    /// different jobs.
+    #[error("shards: {message}")]
+    Shards {
+        /// What is wrong, naming the shards and files.
+        message: String,
+    },
     /// The estimated memory need exceeds what the machine has.
     #[error("{what} needs about {} but only {} is available; lower the resolution", crate::human_bytes(*needed), crate::human_bytes(*available))]
     OutOfMemory {

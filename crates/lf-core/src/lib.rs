@@ -56,6 +56,7 @@ mod path;
 mod ray;
 mod rng;
 mod sequence;
+pub mod shard;
 
 /// The half-precision float of [`ExrChannel::F16`] (the `half` crate's, as
 /// `exr` uses it).

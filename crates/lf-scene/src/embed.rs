@@ -13,6 +13,16 @@ use crate::{Material, Scene};
 /// material and its object (u32 LE each).
 pub const TRIANGLE_BYTES: usize = 44;
 
+/// A checksum of a scene's content: CRC-32 (IEEE) of its record's JSON
+/// and its triangle bytes. Equal for scenes that trace alike; any change
+/// of a corner, material or object name changes it (up to CRC collisions).
+pub fn checksum(scene: &Scene) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    h.update(&serde_json::to_vec(&SceneRecord::of(scene)).expect("a scene record serialises"));
+    h.update(&SceneRecord::triangle_bytes(scene));
+    h.finalize()
+}
+
 /// One material, as the scene holds it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

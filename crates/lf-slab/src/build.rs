@@ -257,6 +257,130 @@ impl SampleEstimator for Looked<'_> {
     }
 }
 
+/// The samples of a run of st rows of one slab as traced, before
+/// denoising: st image (i, j) of the rows `rows` is at image index
+/// `(j - rows.start) * M + i`, each image N×N samples in the order of
+/// [`SlabGeometry::index`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TracedRows {
+    /// Radiance, rounded to half precision.
+    pub rgb: Vec<[f32; 3]>,
+    /// Depth along each sample's line ([`SampleSurface::depth`]).
+    pub depth: Vec<f32>,
+    /// Normal seen ([`SampleSurface::normal`]).
+    pub normal: Vec<glam::Vec3>,
+    /// Denoising key ([`SampleSurface::key`]).
+    pub key: Vec<u32>,
+}
+
+impl TracedRows {
+    /// Room for `count` samples, zeroed.
+    pub fn zeroed(count: usize) -> TracedRows {
+        TracedRows {
+            rgb: vec![[0.0; 3]; count],
+            depth: vec![0.0; count],
+            normal: vec![glam::Vec3::ZERO; count],
+            key: vec![0; count],
+        }
+    }
+}
+
+/// Traces st rows `rows` of slab `g` (the `slab`-th in the sample
+/// numbering, [`SlabId::index`]) from `estimator`, in parallel over st
+/// images, into `out` (which holds exactly those rows). One image is one
+/// step of `progress`. See [`fill_light_field`] for what a sample is.
+fn trace_rows(
+    g: &SlabGeometry,
+    params: &SlabParams,
+    estimator: &dyn SampleEstimator,
+    rows: std::ops::Range<u32>,
+    out: &mut TracedRows,
+    progress: &dyn Progress,
+) -> PathStats {
+    let (m, n) = (params.st, params.uv);
+    let per_image = (n as usize) * (n as usize);
+    let first_image = rows.start as usize * m as usize;
+    let slab_base = g.id.index() as u64 * params.samples_per_slab();
+    let TracedRows {
+        rgb,
+        depth,
+        normal,
+        key,
+    } = out;
+    let stats: Vec<PathStats> = rgb
+        .par_chunks_mut(per_image)
+        .zip(depth.par_chunks_mut(per_image))
+        .zip(normal.par_chunks_mut(per_image).zip(key.par_chunks_mut(per_image)))
+        .enumerate()
+        .map(|(local_img, ((rgb, depth), (normal, key)))| {
+            let img = first_image + local_img;
+            let (i, j) = ((img % m as usize) as f32, (img / m as usize) as f32);
+            let mut stats = PathStats::default();
+            for l in 0..n {
+                for k in 0..n {
+                    let local = (l * n + k) as usize;
+                    let sample = slab_base + (img * per_image + local) as u64;
+                    let surface = estimator.surface(&g.line(i, j, k as f32, l as f32), &mut stats);
+                    let mut sum = lf_core::Rgb::ZERO;
+                    for p in 0..params.spp {
+                        let mut rng = Rng::sobol(params.seed, sample, p as u64);
+                        let [a, b, _, _] = rng.next_4d();
+                        let uv = Vec2::new(a, b) - Vec2::splat(0.5);
+                        let ray = g.line(i, j, k as f32 + uv.x, l as f32 + uv.y);
+                        sum += estimator.radiance(&ray, &mut rng, &mut stats);
+                    }
+                    rgb[local] = (sum / params.spp as f32).to_array().map(crate::io::to_half_precision);
+                    depth[local] = surface.depth;
+                    normal[local] = surface.normal;
+                    key[local] = surface.key;
+                }
+            }
+            progress.advance(1);
+            stats
+        })
+        .collect();
+    stats.into_iter().fold(PathStats::default(), |a, s| PathStats {
+        paths: a.paths + s.paths,
+        rays: a.rays + s.rays,
+    })
+}
+
+/// A slab from all its traced samples: denoised as `denoise` says (stats
+/// into `total`), surfaces packed where the estimator knew any.
+pub(crate) fn finish_slab(g: SlabGeometry, traced: TracedRows, denoise: Denoise, total: &mut BuildStats) -> LightSlab {
+    let TracedRows {
+        mut rgb,
+        depth,
+        normal,
+        key,
+    } = traced;
+    if let Denoise::Views { radius } = denoise {
+        let start = std::time::Instant::now();
+        let (filtered, ds) = denoise_slab(&g, &rgb, &depth, &normal, &key, radius);
+        rgb = filtered;
+        total.denoise.add(&ds);
+        total.denoise_seconds += start.elapsed().as_secs_f64();
+    }
+    // Packed surfaces, where the estimator knows any (the path tracer
+    // does; a lookup in another field does not).
+    let surface = if key.iter().all(|&k| k == 0) {
+        Vec::new()
+    } else {
+        normal
+            .iter()
+            .zip(&key)
+            .map(|(&n, &k)| crate::pack_surface(k, n))
+            .collect()
+    };
+    LightSlab {
+        geometry: g,
+        rgb,
+        depth,
+        surface,
+        proxied: None,
+    }
+}
+
 /// Fills every slab of a light field around `bounds` (padded as
 /// [`padded_box`] does) from `estimator`, in parallel over st images:
 /// sample (slab, i, j, k, l) is the mean of `params.spp` rays from the st
@@ -267,7 +391,8 @@ impl SampleEstimator for Looked<'_> {
 /// uses the random stream (seed, g, p) for its jitter and its path — the
 /// jitter and each bounce's light point and direction from sample g's
 /// scrambled Sobol sequence at index p ([`Rng::sobol`]), stratified across
-/// the sample's paths — so the result is bit-identical at any thread count. Radiance is rounded to the
+/// the sample's paths — so the result is bit-identical at any thread count
+/// (and in shards, [`crate::shard`]). Radiance is rounded to the
 /// half precision the files keep. Refuses, before allocating, a light field
 /// larger than the available memory.
 pub fn fill_light_field(
@@ -279,80 +404,17 @@ pub fn fill_light_field(
     params.validate()?;
     lf_core::check_memory(params.build_memory_bytes(), "this light field")?;
     let bounds = padded_box(bounds);
-    let (m, n) = (params.st, params.uv);
-    let per_image = (n as usize) * (n as usize);
+    let m = params.st;
     progress.start("slabs", params.slabs.len() as u64 * (m as u64).pow(2));
     let mut slabs = Vec::new();
     let mut total = BuildStats::default();
     for &id in &params.slabs {
-        let g = SlabGeometry::new(id, bounds, m, n);
-        let count = g.sample_count();
-        let mut rgb = vec![[0.0f32; 3]; count];
-        let mut depth = vec![0.0f32; count];
-        // The surface features of the slab being built (for denoising).
-        let mut normal = vec![glam::Vec3::ZERO; count];
-        let mut key = vec![0u32; count];
-        let slab_base = id.index() as u64 * params.samples_per_slab();
-        let stats: Vec<PathStats> = rgb
-            .par_chunks_mut(per_image)
-            .zip(depth.par_chunks_mut(per_image))
-            .zip(normal.par_chunks_mut(per_image).zip(key.par_chunks_mut(per_image)))
-            .enumerate()
-            .map(|(img, ((rgb, depth), (normal, key)))| {
-                let (i, j) = ((img % m as usize) as f32, (img / m as usize) as f32);
-                let mut stats = PathStats::default();
-                for l in 0..n {
-                    for k in 0..n {
-                        let local = (l * n + k) as usize;
-                        let sample = slab_base + (img * per_image + local) as u64;
-                        let surface = estimator.surface(&g.line(i, j, k as f32, l as f32), &mut stats);
-                        let mut sum = lf_core::Rgb::ZERO;
-                        for p in 0..params.spp {
-                            let mut rng = Rng::sobol(params.seed, sample, p as u64);
-                            let [a, b, _, _] = rng.next_4d();
-                            let uv = Vec2::new(a, b) - Vec2::splat(0.5);
-                            let ray = g.line(i, j, k as f32 + uv.x, l as f32 + uv.y);
-                            sum += estimator.radiance(&ray, &mut rng, &mut stats);
-                        }
-                        rgb[local] = (sum / params.spp as f32).to_array().map(crate::io::to_half_precision);
-                        depth[local] = surface.depth;
-                        normal[local] = surface.normal;
-                        key[local] = surface.key;
-                    }
-                }
-                progress.advance(1);
-                stats
-            })
-            .collect();
-        for s in stats {
-            total.paths += s.paths;
-            total.rays += s.rays;
-        }
-        if let Denoise::Views { radius } = params.denoise {
-            let start = std::time::Instant::now();
-            let (filtered, ds) = denoise_slab(&g, &rgb, &depth, &normal, &key, radius);
-            rgb = filtered;
-            total.denoise.add(&ds);
-            total.denoise_seconds += start.elapsed().as_secs_f64();
-        }
-        // Packed surfaces, where the estimator knows any (the path tracer
-        // does; a lookup in another field does not).
-        let surface = if key.iter().all(|&k| k == 0) {
-            Vec::new()
-        } else {
-            normal
-                .iter()
-                .zip(&key)
-                .map(|(&n, &k)| crate::pack_surface(k, n))
-                .collect()
-        };
-        slabs.push(LightSlab {
-            geometry: g,
-            rgb,
-            depth,
-            surface,
-            proxied: None,
-        });
+        let g = SlabGeometry::new(id, bounds, m, params.uv);
+        let mut traced = TracedRows::zeroed(g.sample_count());
+        let s = trace_rows(&g, params, estimator, 0..m, &mut traced, progress);
+        total.paths += s.paths;
+        total.rays += s.rays;
+        slabs.push(finish_slab(g, traced, params.denoise, &mut total));
     }
     progress.finish();
     Ok((
@@ -366,6 +428,39 @@ pub fn fill_light_field(
     ))
 }
 
+/// Traces the st rows `rows` of slab `id` of the light field around
+/// `bounds` (already padded) into a new [`TracedRows`]: the unit of work of
+/// a shard ([`crate::shard`]), equal bit for bit to the same rows of
+/// [`fill_light_field`].
+pub(crate) fn trace_slab_rows(
+    bounds: lf_scene::Bounds,
+    params: &SlabParams,
+    estimator: &dyn SampleEstimator,
+    id: SlabId,
+    rows: std::ops::Range<u32>,
+    progress: &dyn Progress,
+) -> (TracedRows, PathStats) {
+    let g = SlabGeometry::new(id, bounds, params.st, params.uv);
+    let count = rows.len() * params.st as usize * (params.uv as usize).pow(2);
+    let mut traced = TracedRows::zeroed(count);
+    let stats = trace_rows(&g, params, estimator, rows, &mut traced, progress);
+    (traced, stats)
+}
+
+/// The path tracer as a [`SampleEstimator`] for `scene`.
+pub(crate) fn path_traced<'a>(scene: &'a Scene, params: &SlabParams) -> impl SampleEstimator + 'a {
+    Traced {
+        scene,
+        tracer: PathTracer::new(scene, params.trace),
+    }
+}
+
+/// Another radiance field as a [`SampleEstimator`], looked up through
+/// `filter`.
+pub(crate) fn looked_up(field: &dyn lf_core::RadianceField, filter: lf_core::Filter) -> impl SampleEstimator + '_ {
+    Looked { field, filter }
+}
+
 /// Renders the light field of `scene` with the path tracer
 /// ([`fill_light_field`] with unbiased path-traced radiance and depth
 /// unfolded through mirrors, [`unfolded_depth`]).
@@ -374,11 +469,7 @@ pub fn build_light_field(
     params: &SlabParams,
     progress: &dyn Progress,
 ) -> Result<(LightField, BuildStats), SlabError> {
-    let traced = Traced {
-        scene,
-        tracer: PathTracer::new(scene, params.trace),
-    };
-    fill_light_field(scene.bounds(), params, &traced, progress)
+    fill_light_field(scene.bounds(), params, &path_traced(scene, params), progress)
 }
 
 /// Fills a light field from any radiance field instead of the path tracer
@@ -397,5 +488,5 @@ pub fn sample_light_field(
         denoise: Denoise::None,
         ..params.clone()
     };
-    Ok(fill_light_field(bounds, &params, &Looked { field, filter }, progress)?.0)
+    Ok(fill_light_field(bounds, &params, &looked_up(field, filter), progress)?.0)
 }

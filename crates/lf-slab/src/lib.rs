@@ -52,6 +52,7 @@ mod denoise;
 mod geometry;
 mod io;
 mod proxy;
+pub mod shard;
 mod slab;
 
 pub use build::{

@@ -65,6 +65,13 @@ impl std::fmt::Display for ProxyChoice {
 pub struct Proxy {
     scene: Scene,
     kind: ProxyChoice,
+    /// The triangles as they were read (a scene keeps its triangles in its
+    /// BVH's order, which depends on the order they were given in, so a
+    /// scene rebuilt from bytes writes them in another order): written back
+    /// as they are, so that a proxy read and written again — by a merge of
+    /// shards, by `lf decompress` — keeps its bytes. `None` for a proxy
+    /// made from a scene, which writes its scene's order.
+    written: Option<Vec<u8>>,
 }
 
 impl std::fmt::Debug for Proxy {
@@ -117,12 +124,55 @@ impl Proxy {
             name: "proxy",
             message: e.to_string(),
         })?;
-        Ok(Some(Proxy { scene, kind: choice }))
+        Ok(Some(Proxy {
+            scene,
+            kind: choice,
+            written: None,
+        }))
     }
 
     /// A proxy from a scene read back from a file (`kind` as recorded).
     pub fn from_parts(scene: Scene, kind: ProxyChoice) -> Proxy {
-        Proxy { scene, kind }
+        Proxy {
+            scene,
+            kind,
+            written: None,
+        }
+    }
+
+    /// The triangles as [`Proxy::record`] writes them
+    /// ([`lf_scene::embed::SceneRecord::triangle_bytes`], in the order read
+    /// where the proxy was read).
+    pub fn triangle_bytes(&self) -> Vec<u8> {
+        match &self.written {
+            Some(b) => b.clone(),
+            None => lf_scene::embed::SceneRecord::triangle_bytes(&self.scene),
+        }
+    }
+
+    /// The proxy of an embedded scene record and its triangle bytes (as
+    /// [`Proxy::triangle_bytes`] gives them), of `kind`; the bytes are kept
+    /// and written back as they are. Errors say what is wrong, for the
+    /// caller to name the file.
+    pub fn from_embedded(
+        kind: ProxyChoice,
+        scene: &lf_scene::embed::SceneRecord,
+        bytes: Vec<u8>,
+    ) -> Result<Proxy, String> {
+        if kind == ProxyChoice::None {
+            return Err("a proxy of kind `none`".into());
+        }
+        if scene.triangles == 0 || scene.triangles > MAX_PROXY_TRIANGLES {
+            return Err(format!(
+                "{} triangles (accepted: 1 to {MAX_PROXY_TRIANGLES})",
+                scene.triangles
+            ));
+        }
+        Ok(Proxy {
+            scene: scene.to_scene(&bytes)?,
+            kind,
+            written: Some(bytes),
+        })
     }
 
     /// Its scene.
@@ -371,11 +421,7 @@ impl Proxy {
         Ok(ProxyRecord {
             kind: self.kind.to_string(),
             scene: SceneRecord::of(&self.scene),
-            triangles: b.add(
-                &SceneRecord::triangle_bytes(&self.scene),
-                lf_core::container::Codec::Zstd,
-                19,
-            )?,
+            triangles: b.add(&self.triangle_bytes(), lf_core::container::Codec::Zstd, 19)?,
         })
     }
 
@@ -404,8 +450,7 @@ impl Proxy {
         }
         let expect = rec.scene.triangles * lf_scene::embed::TRIANGLE_BYTES as u64;
         let bytes = r.section(&rec.triangles, expect, "proxy triangle section")?;
-        let scene = rec.scene.to_scene(&bytes).map_err(bad)?;
-        let proxy = Proxy { scene, kind };
+        let proxy = Proxy::from_embedded(kind, &rec.scene, bytes).map_err(bad)?;
         proxy.check_inside(bounds).map_err(bad)?;
         Ok(proxy)
     }
@@ -419,7 +464,13 @@ impl crate::LightField {
     /// `keep_depth` says, since nothing else could give it. Returns the
     /// proxy's triangle count (0 for none).
     pub fn keep_proxy_of(&mut self, scene: &Scene, choice: ProxyChoice, keep_depth: bool) -> Result<usize, SlabError> {
-        let proxy = Proxy::of_scene(scene, choice)?;
+        self.keep_proxy(Proxy::of_scene(scene, choice)?, keep_depth)
+    }
+
+    /// Keeps `proxy` as [`LightField::keep_proxy_of`] keeps the one it
+    /// makes (checked to lie inside the box; the stored depth dropped
+    /// unless `keep_depth`). Returns its triangle count (0 for none).
+    pub fn keep_proxy(&mut self, proxy: Option<Proxy>, keep_depth: bool) -> Result<usize, SlabError> {
         let triangles = proxy.as_ref().map_or(0, |p| p.scene().triangles().len());
         if let Some(p) = &proxy {
             p.check_inside(&self.bounds)

@@ -74,6 +74,11 @@ impl<'a> PathTracer<'a> {
         self.scene
     }
 
+    /// The settings.
+    pub fn params(&self) -> TraceParams {
+        self.params
+    }
+
     /// Radiance arriving at `ray.origin` from `ray.dir`: one path sample.
     pub fn radiance(&self, ray: &Ray, rng: &mut Rng) -> Rgb {
         self.trace(ray, rng, &mut PathStats::default()).0

@@ -36,9 +36,10 @@
 
 mod integrator;
 mod render;
+pub mod shard;
 
 pub use integrator::{PathStats, PathTracer, TraceParams};
-pub use render::{render, RenderParams, MAX_SPP};
+pub use render::{render, render_rows, RenderParams, MAX_SPP};
 
 use glam::Vec3;
 

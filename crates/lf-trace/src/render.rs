@@ -34,12 +34,35 @@ pub fn render(
     params: &RenderParams,
     progress: &dyn Progress,
 ) -> (Film, PathStats) {
-    let (w, h) = (camera.width as usize, camera.height as usize);
+    progress.start("render", camera.height as u64);
+    let (rgb, depth, total) = render_rows(tracer, camera, params, 0..camera.height, progress);
+    progress.finish();
+    let film = Film {
+        width: camera.width,
+        height: camera.height,
+        rgb,
+        depth: Some(depth),
+    };
+    (film, total)
+}
+
+/// Rows `rows` of the image [`render`] makes, bit for bit (the unit of
+/// work of a sharded render, [`crate::shard`]): radiance and depth, row by
+/// row, and the work counts. One row is one step of `progress` (which the
+/// caller starts and finishes).
+pub fn render_rows(
+    tracer: &PathTracer<'_>,
+    camera: &Camera,
+    params: &RenderParams,
+    rows: std::ops::Range<u32>,
+    progress: &dyn Progress,
+) -> (Vec<Rgb>, Vec<f32>, PathStats) {
+    let w = camera.width as usize;
     let spp = params.spp.max(1);
-    progress.start("render", h as u64);
-    let rows: Vec<(Vec<Rgb>, Vec<f32>, PathStats)> = (0..h)
+    let rows: Vec<(Vec<Rgb>, Vec<f32>, PathStats)> = rows
         .into_par_iter()
         .map(|y| {
+            let y = y as usize;
             let mut stats = PathStats::default();
             let mut row = Vec::with_capacity(w);
             let mut drow = Vec::with_capacity(w);
@@ -66,9 +89,8 @@ pub fn render(
             (row, drow, stats)
         })
         .collect();
-    progress.finish();
-    let mut rgb = Vec::with_capacity(w * h);
-    let mut depth = Vec::with_capacity(w * h);
+    let mut rgb = Vec::with_capacity(w * rows.len());
+    let mut depth = Vec::with_capacity(w * rows.len());
     let mut total = PathStats::default();
     for (row, drow, s) in rows {
         rgb.extend(row);
@@ -76,11 +98,5 @@ pub fn render(
         total.paths += s.paths;
         total.rays += s.rays;
     }
-    let film = Film {
-        width: camera.width,
-        height: camera.height,
-        rgb,
-        depth: Some(depth),
-    };
-    (film, total)
+    (rgb, depth, total)
 }
