@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# An image path-traced on a Slurm cluster, N bands of rows at once:
+#
+#   scripts/slurm/render.sh SCENE.obj -o IMAGE.png --shards N
+#       [--only LIST] [--shard-dir DIR] [--lf PATH] [--wait]
+#       [SBATCH-OPTION...] -- --camera CAMERA.json [RENDER-OPTION...]
+#
+# submits `lf render SCENE --shard I/N` for I = 1..N as a job array and
+# `lf merge` into IMAGE (.png or .exr) once all have succeeded; the image is
+# byte for byte the unsharded render. Options as for build-slabs.sh.
+set -euo pipefail
+lf=lf
+for ((k = 1; k <= $#; k++)); do
+    if [ "${!k}" = "--lf" ]; then next=$((k + 1)); lf=${!next}; fi
+    [ "${!k}" = "--" ] && break
+done
+[ $# -ge 1 ] && [[ $1 != -* ]] || { sed -n '2,/^$/s/^# \{0,1\}//p' "$0" >&2; exit 2; }
+exec "$(dirname "$0")/submit.sh" "$lf" render "$@"

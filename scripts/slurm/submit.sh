@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Submits a sharded run to Slurm: a job array of N shards and a merge job
+# that starts once every shard has succeeded. Called by build-slabs.sh,
+# render.sh and export-slabs.sh, which name the program and subcommand:
+#
+#   submit.sh BIN SUBCOMMAND INPUT -o OUTPUT --shards N [--only LIST]
+#             [--shard-dir DIR] [--lf LF] [--wait] [SBATCH-OPTION...]
+#             [-- SUBCOMMAND-OPTION...]
+#
+# Shared storage is assumed: INPUT, OUTPUT, the shard directory and the
+# programs must be at the same paths on every node (relative paths are made
+# absolute here).
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+usage() {
+    sed -n '2,/^$/s/^# \{0,1\}//p' "$0" >&2
+    exit 2
+}
+[ $# -ge 3 ] || usage
+bin=$1 sub=$2 input=$3
+shift 3
+out="" n="" only="" dir="" lf="" wait=0
+sbatch_opts=() prog_opts=()
+while [ $# -gt 0 ]; do
+    case $1 in
+        -o|--output) out=$2; shift 2 ;;
+        --shards) n=$2; shift 2 ;;
+        --only) only=$2; shift 2 ;;
+        --shard-dir) dir=$2; shift 2 ;;
+        --lf) lf=$2; shift 2 ;;
+        --wait) wait=1; shift ;;
+        --) shift; prog_opts=("$@"); break ;;
+        -h|--help) usage ;;
+        *) sbatch_opts+=("$1"); shift ;;
+    esac
+done
+die() { echo "$(basename "$0"): $*" >&2; exit 2; }
+[ -n "$out" ] || die "no output: give -o OUTPUT"
+[[ $n =~ ^[1-9][0-9]*$ ]] || die "--shards N: a positive number, not \`$n'"
+[ -e "$input" ] || die "$input: no such file"
+[[ -z $only || $only =~ ^[0-9,-]+$ ]] || die "--only LIST: shard numbers such as 3 or 2,5-7, not \`$only'"
+command -v sbatch >/dev/null || die "sbatch not found: is this a Slurm submit host?"
+abs() { case $1 in /*) printf '%s\n' "$1" ;; *) printf '%s/%s\n' "$PWD" "$1" ;; esac; }
+resolve() { # a program given by name or path, as an absolute path
+    local p
+    p=$(command -v "$1") || die "$1: program not found (give its path)"
+    abs "$p"
+}
+bin=$(resolve "$bin")
+lf=$(resolve "${lf:-$(dirname "$bin")/lf}")
+input=$(abs "$input")
+out=$(abs "${out%/}")
+dir=$(abs "${dir:-$out.shards}")
+mkdir -p "$dir"
+array=${only:-1-$n}
+jid=$(sbatch --parsable --array="$array" --output="$dir/slurm-%A_%a.out" "${sbatch_opts[@]}" \
+    "$here/shard.sbatch" "$bin" "$sub" "$n" "$dir" "$input" "${prog_opts[@]}")
+jid=${jid%%;*}
+echo "submitted shards $array of $n as job array $jid (logs: $dir/slurm-${jid}_I.out)"
+merge_opts=(--parsable --dependency="afterok:$jid" --kill-on-invalid-dep=yes --output="$dir/slurm-merge-%j.out")
+[ $wait -eq 1 ] && merge_opts+=(--wait)
+echo "submitting the merge -> $out (after every shard succeeds)"
+set +e
+mid=$(sbatch "${merge_opts[@]}" "${sbatch_opts[@]}" "$here/merge.sbatch" "$lf" "$dir" "$out")
+rc=$?
+set -e
+mid=${mid%%;*}
+if [ $wait -eq 1 ]; then
+    if [ $rc -ne 0 ]; then
+        echo "the merge job ${mid:-?} did not succeed (exit $rc): a shard failed, or the set is incomplete;" >&2
+        echo "see $dir/slurm-*.out, then resubmit the missing shards with --only LIST" >&2
+        exit 1
+    fi
+    echo "merged -> $out"
+else
+    echo "merge job $mid; watch with: squeue -j $jid,$mid"
+fi
