@@ -494,12 +494,18 @@ pub(crate) fn parse_shard(s: &str) -> Result<lf_core::shard::ShardSpec, String> 
     s.parse()
 }
 
-/// The program and its build, as shard files record it: the version and a
-/// CRC-32 of the executable, so that shards traced by different builds
-/// (which may trace differently) are never merged.
+/// The program and its build, as shard files record it: the version and
+/// the executable's build id (the GNU build-id the linker writes, which
+/// changes with any object linked in; else a CRC-32 of the executable), so
+/// that shards traced by different builds (which may trace differently)
+/// are never merged.
 pub(crate) fn producer() -> String {
     let bin = env!("CARGO_BIN_NAME");
     let version = env!("CARGO_PKG_VERSION");
+    if let Some(id) = buildid::build_id().filter(|id| !id.is_empty()) {
+        let hex: String = id.iter().map(|b| format!("{b:02x}")).collect();
+        return format!("{bin} {version} (build id {hex})");
+    }
     match std::env::current_exe().and_then(std::fs::read) {
         Ok(bytes) => format!("{bin} {version} (executable crc32 {:08x})", crc32fast::hash(&bytes)),
         Err(_) => format!("{bin} {version}"),

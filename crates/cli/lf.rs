@@ -506,9 +506,6 @@ fn build_shard(ctx: &Ctx, a: &BuildArgs, params: SlabParams, spec: lf_core::shar
     check_shard_name(&a.output)?;
     let out = ctx.output(&a.output, lf_core::shard::SHARD_OUTPUT, &[&a.scene])?;
     let scene = load_scene(&a.scene, &[&out])?;
-    // The proxy is made at the merge, from the scene the shards carry;
-    // checking the choice here fails early instead.
-    lf_slab::Proxy::of_scene(&scene, a.proxy)?;
     let build = lf_slab::shard::ShardedBuild {
         source: lf_slab::shard::ShardSource::Scene(&scene),
         name: a.scene.display().to_string(),

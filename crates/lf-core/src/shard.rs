@@ -315,18 +315,28 @@ fn shards_error(message: impl Into<String>) -> CoreError {
     }
 }
 
-/// The top-level fields in which two jobs differ, with both values.
+/// The top-level fields in which two jobs differ, with both values (long
+/// ones shortened); only the kind where the kinds differ.
 fn job_differences(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
     let (Some(a), Some(b)) = (a.as_object(), b.as_object()) else {
-        return vec![format!("{a} vs {b}")];
+        return vec!["their jobs' form".into()];
     };
-    let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+    let show = |v: Option<&serde_json::Value>| {
+        let t = v.map_or("(absent)".to_string(), |v| v.to_string());
+        if t.chars().count() > 72 {
+            format!("{}…", t.chars().take(71).collect::<String>())
+        } else {
+            t
+        }
+    };
+    let keys: Vec<&String> = if a.get("kind") != b.get("kind") {
+        vec![a.keys().chain(b.keys()).find(|k| *k == "kind").expect("a kind")]
+    } else {
+        let all: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+        all.into_iter().filter(|k| a.get(*k) != b.get(*k)).collect()
+    };
     keys.into_iter()
-        .filter(|k| a.get(*k) != b.get(*k))
-        .map(|k| {
-            let show = |v: Option<&serde_json::Value>| v.map_or("(absent)".to_string(), |v| v.to_string());
-            format!("`{k}` ({} vs {})", show(a.get(k)), show(b.get(k)))
-        })
+        .map(|k| format!("`{k}` ({} vs {})", show(a.get(k)), show(b.get(k))))
         .collect()
 }
 

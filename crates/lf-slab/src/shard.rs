@@ -178,6 +178,12 @@ pub struct MergedLightField {
     pub build: BuildStats,
     /// Shards merged, and their files' bytes.
     pub shards: (u32, u64),
+    /// Wall time of reading and assembling the samples (checks, reading,
+    /// decompressing, placing), seconds: the merge's own cost, before the
+    /// denoising and writing that the unsharded build does too.
+    pub read_seconds: f64,
+    /// Bytes of sample data assembled (26 per sample).
+    pub sample_bytes: u64,
 }
 
 /// Pilot paths per unit: 4 st images × 8 × 8 uv cells.
@@ -292,14 +298,25 @@ pub fn build_shard(
     // Traced samples (28 bytes) and their stored copies (about as much).
     lf_core::check_memory(samples * 56, "this shard")?;
     progress.start("shard", mine.len() as u64 * m);
+    // Each slab's run of rows in one parallel loop (a loop per row would
+    // wait for the slowest st image of every row), then encoded in
+    // parallel, unit by unit.
     let mut stats = PathStats::default();
     let mut data = Vec::with_capacity(mine.len());
-    for u in mine.clone() {
-        let (id, j) = all[u as usize];
-        let (t, s) = trace_slab_rows(bounds, params, est.as_ref(), id, j..j + 1, progress);
+    let per_unit = (m * n * n) as usize;
+    let mut u = mine.start;
+    while u < mine.end {
+        let (id, j0) = all[u as usize];
+        let run = (u..mine.end).take_while(|&v| all[v as usize].0 == id).count() as u32;
+        let (t, s) = trace_slab_rows(bounds, params, est.as_ref(), id, j0..j0 + run, progress);
         stats.paths += s.paths;
         stats.rays += s.rays;
-        data.push(encode(&t));
+        data.par_extend(
+            (0..run as usize)
+                .into_par_iter()
+                .map(|k| encode(&t, k * per_unit..(k + 1) * per_unit)),
+        );
+        u += run;
     }
     progress.finish();
     let shared = proxy.iter().map(crate::Proxy::triangle_bytes).collect();
@@ -319,19 +336,18 @@ pub fn build_shard(
     })
 }
 
-fn encode(t: &TracedRows) -> Vec<Vec<u8>> {
-    let rgb = t
-        .rgb
+/// The sections of samples `at` of `t`.
+fn encode(t: &TracedRows, at: std::ops::Range<usize>) -> Vec<Vec<u8>> {
+    let rgb = t.rgb[at.clone()]
         .iter()
         .flat_map(|c| c.iter().flat_map(|&x| lf_core::f16::from_f32(x).to_le_bytes()))
         .collect();
-    let depth = t.depth.iter().flat_map(|x| x.to_le_bytes()).collect();
-    let normal = t
-        .normal
+    let depth = t.depth[at.clone()].iter().flat_map(|x| x.to_le_bytes()).collect();
+    let normal = t.normal[at.clone()]
         .iter()
         .flat_map(|v| v.to_array().into_iter().flat_map(f32::to_le_bytes))
         .collect();
-    let key = t.key.iter().flat_map(|x| x.to_le_bytes()).collect();
+    let key = t.key[at].iter().flat_map(|x| x.to_le_bytes()).collect();
     vec![rgb, depth, normal, key]
 }
 
@@ -358,6 +374,7 @@ fn decode(d: &[Vec<u8>], into: &mut [[f32; 3]], depth: &mut [f32], normal: &mut 
 /// than the available memory. The caller saves the result under
 /// [`MergedLightField::name`].
 pub fn merge_shards(paths: &[PathBuf], progress: &dyn Progress) -> Result<MergedLightField, SlabError> {
+    let start = Instant::now();
     let set = ShardSet::<LightFieldJob>::open(paths, SECTIONS)?;
     let job = &set.job;
     let shard_error = |m: String| SlabError::Core(lf_core::CoreError::Shards { message: m });
@@ -399,20 +416,23 @@ pub fn merge_shards(paths: &[PathBuf], progress: &dyn Progress) -> Result<Merged
     set.read_units(
         |_| sizes.clone(),
         |u, d| {
-            let mut t = TracedRows::zeroed(per_unit);
-            decode(&d, &mut t.rgb, &mut t.depth, &mut t.normal, &mut t.key);
             let (slab_pos, j) = (u as usize / m, u as usize % m);
-            let mut s = slabs[slab_pos].lock().expect("no panics while held");
             let at = j * per_unit..(j + 1) * per_unit;
-            s.rgb[at.clone()].copy_from_slice(&t.rgb);
-            s.depth[at.clone()].copy_from_slice(&t.depth);
-            s.normal[at.clone()].copy_from_slice(&t.normal);
-            s.key[at].copy_from_slice(&t.key);
+            let mut guard = slabs[slab_pos].lock().expect("no panics while held");
+            let s = &mut *guard;
+            decode(
+                &d,
+                &mut s.rgb[at.clone()],
+                &mut s.depth[at.clone()],
+                &mut s.normal[at.clone()],
+                &mut s.key[at],
+            );
             progress.advance(1);
             Ok(())
         },
     )?;
     progress.finish();
+    let read_seconds = start.elapsed().as_secs_f64();
     let mut build = BuildStats::default();
     let slabs = params
         .slabs
@@ -454,5 +474,7 @@ pub fn merge_shards(paths: &[PathBuf], progress: &dyn Progress) -> Result<Merged
         shard_stats: set.stats(),
         build,
         shards: (set.shards.len() as u32, set.file_bytes()),
+        read_seconds,
+        sample_bytes: (all.len() * per_unit * 26) as u64,
     })
 }
