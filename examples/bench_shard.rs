@@ -7,7 +7,8 @@
 //! time of every process, the shards' own reported work and pilot time, the
 //! shard files' bytes, and whether the merged light field equals the
 //! unsharded one byte for byte. From these: the sharding overhead in CPU
-//! time, each shard's start-up (its wall time less its own work), the merge
+//! time (against the unsharded build of the same repeat, median over the
+//! repeats), each shard's start-up (its wall time less its own work), the merge
 //! rate, and the model of a cluster run (time ≈ build / N + start-up +
 //! merge).
 //!
@@ -91,7 +92,7 @@ fn main() {
     let repeats: usize = args
         .iter()
         .position(|a| a == "--repeats")
-        .map_or(if quick { 1 } else { 3 }, |i| args[i + 1].parse().unwrap());
+        .map_or(if quick { 1 } else { 5 }, |i| args[i + 1].parse().unwrap());
     let lf = std::env::current_exe()
         .unwrap()
         .parent()
@@ -112,7 +113,7 @@ fn main() {
     let whole = t.join("whole.lf");
     let mut unsharded = (vec![], vec![]);
     let mut per_n: Vec<serde_json::Value> = vec![];
-    let mut samples: Vec<(u32, Vec<[f64; 9]>)> = shard_counts.iter().map(|&n| (n, vec![])).collect();
+    let mut samples: Vec<(u32, Vec<[f64; 10]>)> = shard_counts.iter().map(|&n| (n, vec![])).collect();
     let mut identical = true;
     let mut shard_file_bytes = vec![0u64; shard_counts.len()];
     let mut light_field_bytes = 0;
@@ -163,9 +164,21 @@ fn main() {
             eprintln!(
                 "  N = {n}: shards {sw:.2} s wall / {sc:.2} s CPU (own work {own:.2} s, pilots {pilot:.3} s), merge {mw:.2} s wall / {mc:.2} s CPU, identical: {same}"
             );
-            samples[k]
-                .1
-                .push([sw, sc, own, pilot, startup_max, mw, mc, read_s, sample_bytes as f64]);
+            // The overhead against the unsharded build of the same repeat
+            // (paired, so that the machine's drift between repeats cancels).
+            let paired = (sc + mc) / c - 1.0;
+            samples[k].1.push([
+                sw,
+                sc,
+                own,
+                pilot,
+                startup_max,
+                mw,
+                mc,
+                read_s,
+                sample_bytes as f64,
+                paired,
+            ]);
         }
     }
     let (uw, uc) = (median(&mut unsharded.0), median(&mut unsharded.1));
@@ -173,6 +186,7 @@ fn main() {
         let col = |i: usize| median(&mut s.iter().map(|x| x[i]).collect::<Vec<_>>());
         let (sw, sc, own, pilot, startup, mw, mc) = (col(0), col(1), col(2), col(3), col(4), col(5), col(6));
         let (read_s, sample_bytes) = (col(7), col(8));
+        let paired: Vec<f64> = s.iter().map(|x| x[9]).collect();
         per_n.push(json!({
             "shards": n,
             "shards_wall_s": sw,
@@ -183,7 +197,9 @@ fn main() {
             "merge_wall_s": mw,
             "merge_cpu_s": mc,
             "total_cpu_s": sc + mc,
-            "cpu_overhead": (sc + mc) / uc - 1.0,
+            "cpu_overhead": median(&mut paired.clone()),
+            "cpu_overhead_min": paired.iter().copied().fold(f64::INFINITY, f64::min),
+            "cpu_overhead_max": paired.iter().copied().fold(f64::NEG_INFINITY, f64::max),
             "shard_file_bytes": shard_file_bytes[k],
             "merge_read_s": read_s,
             "merge_read_sample_mib_per_s": sample_bytes / read_s / (1u64 << 20) as f64,
@@ -225,10 +241,10 @@ fn write(root: &Path, out: &serde_json::Value) {
         f(&out["unsharded_cpu_s"]),
         if out["identical_at_every_n"].as_bool().unwrap() { "yes" } else { "**no**" }
     );
-    t += "| N | shards: CPU s (sum) | largest start-up s | pilots s (sum) | shard files | merge: wall s | merge CPU s | merge read: s (sample data / files MiB/s) | total CPU s | CPU overhead |\n|---|---|---|---|---|---|---|---|---|---|\n";
+    t += "| N | shards: CPU s (sum) | largest start-up s | pilots s (sum) | shard files | merge: wall s | merge CPU s | merge read: s (sample data / files MiB/s) | total CPU s | CPU overhead: median (range) |\n|---|---|---|---|---|---|---|---|---|---|\n";
     for r in out["per_shard_count"].as_array().unwrap() {
         t += &format!(
-            "| {} | {:.1} | {:.2} | {:.3} | {:.1} MiB | {:.2} | {:.2} | {:.2} ({:.0} / {:.0}) | {:.1} | {:+.1} % |\n",
+            "| {} | {:.1} | {:.2} | {:.3} | {:.1} MiB | {:.2} | {:.2} | {:.2} ({:.0} / {:.0}) | {:.1} | {:+.1} % ({:+.1} to {:+.1} %) |\n",
             r["shards"],
             f(&r["shards_cpu_s"]),
             f(&r["startup_max_s"]),
@@ -241,6 +257,8 @@ fn write(root: &Path, out: &serde_json::Value) {
             f(&r["merge_read_file_mib_per_s"]),
             f(&r["total_cpu_s"]),
             100.0 * f(&r["cpu_overhead"]),
+            100.0 * f(&r["cpu_overhead_min"]),
+            100.0 * f(&r["cpu_overhead_max"]),
         );
     }
     docs::write_section(&root.join("docs/benchmarks.md"), "shard", &t);

@@ -532,12 +532,20 @@ fn merge(ctx: &Ctx, a: &MergeArgs) -> Result<()> {
             m.field
                 .save(&out, &m.name)
                 .with_context(|| format!("writing {}", a.output.display()))?;
-            if m.build.denoise_seconds > 0.0 {
-                ctx.note(format!(
-                    "denoised ({}) in {:.2} s",
-                    m.field.params.denoise, m.build.denoise_seconds
-                ));
-            }
+            ctx.note(format!(
+                "read and assembled {} of samples in {:.2} s ({:.0} MiB/s){}",
+                lf_core::human_bytes(m.sample_bytes),
+                m.read_seconds,
+                m.sample_bytes as f64 / m.read_seconds.max(1e-9) / (1 << 20) as f64,
+                if m.build.denoise_seconds > 0.0 {
+                    format!(
+                        "; denoised ({}) in {:.2} s",
+                        m.field.params.denoise, m.build.denoise_seconds
+                    )
+                } else {
+                    String::new()
+                }
+            ));
             (m.shards, m.shard_stats)
         }
         lf_trace::shard::IMAGE_KIND => {

@@ -21,5 +21,5 @@ for ((k = 1; k <= $#; k++)); do
     if [ "${!k}" = "--lf" ]; then next=$((k + 1)); lf=${!next}; fi
     [ "${!k}" = "--" ] && break
 done
-[ $# -ge 1 ] && [[ $1 != -* ]] || { sed -n '2,/^$/s/^# \{0,1\}//p' "$0" >&2; exit 2; }
-exec "$(dirname "$0")/submit.sh" "$lf" build-slabs "$@"
+[ $# -ge 1 ] && [[ $1 != -* ]] || { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0" >&2; exit 2; }
+LF_SLURM_DRIVER=build-slabs.sh exec "$(dirname "$0")/submit.sh" "$lf" build-slabs "$@"

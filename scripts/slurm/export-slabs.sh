@@ -20,5 +20,5 @@ while [ $# -gt 0 ]; do
         *) args+=("$1"); shift ;;
     esac
 done
-[ ${#args[@]} -ge 1 ] && [[ ${args[0]} != -* ]] || { sed -n '2,/^$/s/^# \{0,1\}//p' "$0" >&2; exit 2; }
-exec "$(dirname "$0")/submit.sh" "$vlf" export-slabs "${args[@]}"
+[ ${#args[@]} -ge 1 ] && [[ ${args[0]} != -* ]] || { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0" >&2; exit 2; }
+LF_SLURM_DRIVER=export-slabs.sh exec "$(dirname "$0")/submit.sh" "$vlf" export-slabs "${args[@]}"

@@ -13,7 +13,7 @@
 set -euo pipefail
 cmd=${1:-} dir=${2:-}
 if [ -z "$cmd" ] || [ -z "$dir" ]; then
-    sed -n '2,/^$/s/^# \{0,1\}//p' "$0" >&2
+    awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0" >&2
     exit 2
 fi
 mkdir -p "$dir"

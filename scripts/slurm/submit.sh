@@ -13,7 +13,7 @@
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 usage() {
-    sed -n '2,/^$/s/^# \{0,1\}//p' "$0" >&2
+    awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0" >&2
     exit 2
 }
 [ $# -ge 3 ] || usage
@@ -21,29 +21,31 @@ bin=$1 sub=$2 input=$3
 shift 3
 out="" n="" only="" dir="" lf="" wait=0
 sbatch_opts=() prog_opts=()
+me=${LF_SLURM_DRIVER:-$(basename "$0")}
+die() { echo "$me: $*" >&2; exit 2; }
+value() { [ $# -ge 2 ] || die "$1 needs a value"; }
 while [ $# -gt 0 ]; do
     case $1 in
-        -o|--output) out=$2; shift 2 ;;
-        --shards) n=$2; shift 2 ;;
-        --only) only=$2; shift 2 ;;
-        --shard-dir) dir=$2; shift 2 ;;
-        --lf) lf=$2; shift 2 ;;
+        -o|--output) value "$@"; out=$2; shift 2 ;;
+        --shards) value "$@"; n=$2; shift 2 ;;
+        --only) value "$@"; only=$2; shift 2 ;;
+        --shard-dir) value "$@"; dir=$2; shift 2 ;;
+        --lf) value "$@"; lf=$2; shift 2 ;;
         --wait) wait=1; shift ;;
         --) shift; prog_opts=("$@"); break ;;
         -h|--help) usage ;;
         *) sbatch_opts+=("$1"); shift ;;
     esac
 done
-die() { echo "$(basename "$0"): $*" >&2; exit 2; }
 [ -n "$out" ] || die "no output: give -o OUTPUT"
-[[ $n =~ ^[1-9][0-9]*$ ]] || die "--shards N: a positive number, not \`$n'"
+[[ $n =~ ^[1-9][0-9]{0,3}$ ]] && [ "$n" -le 4096 ] || die "--shards N: a number from 1 to 4096, not \`$n'"
 [ -e "$input" ] || die "$input: no such file"
 [[ -z $only || $only =~ ^[0-9,-]+$ ]] || die "--only LIST: shard numbers such as 3 or 2,5-7, not \`$only'"
 command -v sbatch >/dev/null || die "sbatch not found: is this a Slurm submit host?"
 abs() { case $1 in /*) printf '%s\n' "$1" ;; *) printf '%s/%s\n' "$PWD" "$1" ;; esac; }
 resolve() { # a program given by name or path, as an absolute path
     local p
-    p=$(command -v "$1") || die "$1: program not found (give its path)"
+    p=$(command -v "$1") || die "$1: program not found (give its path: --lf PATH, or --vlf PATH for export-slabs.sh)"
     abs "$p"
 }
 bin=$(resolve "$bin")

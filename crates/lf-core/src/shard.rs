@@ -329,10 +329,10 @@ fn job_differences(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> 
             t
         }
     };
-    let keys: Vec<&String> = if a.get("kind") != b.get("kind") {
-        vec![a.keys().chain(b.keys()).find(|k| *k == "kind").expect("a kind")]
+    let keys: Vec<&str> = if a.get("kind") != b.get("kind") {
+        vec!["kind"]
     } else {
-        let all: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+        let all: std::collections::BTreeSet<&str> = a.keys().chain(b.keys()).map(String::as_str).collect();
         all.into_iter().filter(|k| a.get(*k) != b.get(*k)).collect()
     };
     keys.into_iter()

@@ -336,34 +336,48 @@ pub fn build_shard(
     })
 }
 
+/// Little-endian bytes of `items`, `W` bytes each as `put` writes them.
+fn bytes_of<T, const W: usize>(items: &[T], put: impl Fn(&T) -> [u8; W]) -> Vec<u8> {
+    let mut out = vec![0u8; items.len() * W];
+    for (o, x) in out.chunks_exact_mut(W).zip(items) {
+        o.copy_from_slice(&put(x));
+    }
+    out
+}
+
+fn word(b: &[u8], at: usize) -> [u8; 4] {
+    [b[at], b[at + 1], b[at + 2], b[at + 3]]
+}
+
 /// The sections of samples `at` of `t`.
 fn encode(t: &TracedRows, at: std::ops::Range<usize>) -> Vec<Vec<u8>> {
-    let rgb = t.rgb[at.clone()]
-        .iter()
-        .flat_map(|c| c.iter().flat_map(|&x| lf_core::f16::from_f32(x).to_le_bytes()))
-        .collect();
-    let depth = t.depth[at.clone()].iter().flat_map(|x| x.to_le_bytes()).collect();
-    let normal = t.normal[at.clone()]
-        .iter()
-        .flat_map(|v| v.to_array().into_iter().flat_map(f32::to_le_bytes))
-        .collect();
-    let key = t.key[at].iter().flat_map(|x| x.to_le_bytes()).collect();
+    let half = |x: f32| lf_core::f16::from_f32(x).to_le_bytes();
+    let rgb = bytes_of(&t.rgb[at.clone()], |c| {
+        let [r, g, b] = [half(c[0]), half(c[1]), half(c[2])];
+        [r[0], r[1], g[0], g[1], b[0], b[1]]
+    });
+    let depth = bytes_of(&t.depth[at.clone()], |x| x.to_le_bytes());
+    let normal = bytes_of(&t.normal[at.clone()], |v| {
+        let [x, y, z] = v.to_array().map(f32::to_le_bytes);
+        [x[0], x[1], x[2], x[3], y[0], y[1], y[2], y[3], z[0], z[1], z[2], z[3]]
+    });
+    let key = bytes_of(&t.key[at], |x| x.to_le_bytes());
     vec![rgb, depth, normal, key]
 }
 
 fn decode(d: &[Vec<u8>], into: &mut [[f32; 3]], depth: &mut [f32], normal: &mut [glam::Vec3], key: &mut [u32]) {
-    let w = |b: &[u8]| f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+    let half = |b: &[u8], at: usize| lf_core::f16::from_le_bytes([b[at], b[at + 1]]).to_f32();
     for (c, b) in into.iter_mut().zip(d[0].chunks_exact(6)) {
-        *c = [0, 2, 4].map(|k| lf_core::f16::from_le_bytes([b[k], b[k + 1]]).to_f32());
+        *c = [half(b, 0), half(b, 2), half(b, 4)];
     }
     for (x, b) in depth.iter_mut().zip(d[1].chunks_exact(4)) {
-        *x = w(b);
+        *x = f32::from_le_bytes(word(b, 0));
     }
     for (v, b) in normal.iter_mut().zip(d[2].chunks_exact(12)) {
-        *v = glam::Vec3::new(w(&b[0..]), w(&b[4..]), w(&b[8..]));
+        *v = glam::Vec3::from_array([0, 4, 8].map(|k| f32::from_le_bytes(word(b, k))));
     }
     for (k, b) in key.iter_mut().zip(d[3].chunks_exact(4)) {
-        *k = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        *k = u32::from_le_bytes(word(b, 0));
     }
 }
 
