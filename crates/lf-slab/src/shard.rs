@@ -6,7 +6,9 @@
 //! `params.slabs` and then rows. A pilot traces one path through an 8×8
 //! grid of uv cells of four st images of every unit (about 0.03 % of a
 //! default build) and counts its rays; the units are split into N
-//! contiguous runs of about equal ray count ([`lf_core::shard::partition`]).
+//! contiguous runs of about equal ray count ([`lf_core::shard::partition`]);
+//! the grid is coarser where the N shards' pilots would otherwise exceed
+//! 1/64 of a small build.
 //! A shard stores its units' samples as traced — radiance rounded to half
 //! precision, depth, normal and denoising key — and the merge assembles the
 //! slabs, denoises them (denoising looks across st rows, so it cannot run in
@@ -210,16 +212,20 @@ fn units(params: &SlabParams) -> Vec<(SlabId, u32)> {
 
 /// Estimated cost of every unit: rays (plus one per path, for lookups that
 /// trace none) of a small deterministic pilot.
-fn pilot_costs(bounds: Bounds, params: &SlabParams, est: &dyn SampleEstimator) -> Vec<u64> {
+fn pilot_costs(bounds: Bounds, params: &SlabParams, est: &dyn SampleEstimator, shards: u32) -> Vec<u64> {
     let (m, n) = (params.st, params.uv);
+    let images = PILOT_IMAGES.min(m);
+    // Every shard runs the whole pilot: at most 1/64 of a unit's paths
+    // over the shard count, so that all pilots together stay within 1/64
+    // of the build.
+    let budget = (m as u64 * (n as u64).pow(2) * params.spp as u64 / (64 * shards as u64 * images as u64)).max(1);
+    let grid = PILOT_GRID.min(n).min(budget.isqrt() as u32).max(1);
     units(params)
         .par_iter()
         .enumerate()
         .map(|(u, &(id, j))| {
             let g = SlabGeometry::new(id, bounds, m, n);
             let mut stats = PathStats::default();
-            let images = PILOT_IMAGES.min(m);
-            let grid = PILOT_GRID.min(n);
             let mut p = 0u64;
             for a in 0..images {
                 let i = (a * m + m / 2) / images;
@@ -288,7 +294,7 @@ pub fn build_shard(
     let start = Instant::now();
     let (est, bounds) = estimator(&build.source, params);
     let bounds = padded_box(bounds);
-    let costs = pilot_costs(bounds, params, est.as_ref());
+    let costs = pilot_costs(bounds, params, est.as_ref(), spec.count);
     let plan = lf_core::shard::partition(&costs, spec.count)?;
     let pilot_seconds = start.elapsed().as_secs_f64();
     let all = units(params);

@@ -3,7 +3,9 @@
 //! makes, bit for bit ([`merge_image_shards`]).
 //!
 //! The units are the image rows. A pilot traces one path through every
-//! 64th pixel of every row (at least one per row) and counts its rays; the
+//! 64th pixel of every row (at least one per row; sparser where N shards at
+//! few paths per pixel would make the N pilots more than 1/64 of the
+//! render) and counts its rays; the
 //! rows are split into N contiguous bands of about equal ray count
 //! ([`lf_core::shard::partition`]). A shard stores its rows' radiance and
 //! depth as f32; the merge assembles the film.
@@ -80,18 +82,21 @@ pub struct MergedImage {
     pub shards: (u32, u64),
 }
 
-/// Pixels of a row between pilot paths.
+/// Pixels of a row between pilot paths, at least: every shard runs the
+/// whole pilot, so the stride grows with the shard count over the samples
+/// per pixel, keeping the pilots of all shards together within 1/64 of the
+/// render.
 const PILOT_STRIDE: u32 = 64;
 /// Salt of the pilot's random streams.
 const PILOT_SEED: u64 = 0x5A4D_7069_6C6F_7449;
 
-fn pilot_costs(tracer: &PathTracer<'_>, camera: &Camera, seed: u64) -> Vec<u64> {
+fn pilot_costs(tracer: &PathTracer<'_>, camera: &Camera, seed: u64, stride: u32) -> Vec<u64> {
     (0..camera.height)
         .into_par_iter()
         .map(|y| {
             let mut stats = PathStats::default();
             let mut paths = 0;
-            for x in (PILOT_STRIDE / 2..camera.width.max(PILOT_STRIDE / 2 + 1)).step_by(PILOT_STRIDE as usize) {
+            for x in (stride / 2..camera.width.max(stride / 2 + 1)).step_by(stride as usize) {
                 let x = x.min(camera.width - 1);
                 let mut rng = Rng::sobol(seed ^ PILOT_SEED, y as u64, x as u64);
                 let ray = camera.ray(x as f32 + 0.5, y as f32 + 0.5, Vec2::splat(0.5));
@@ -114,7 +119,11 @@ pub fn render_shard(
 ) -> Result<ShardReport, CoreError> {
     let start = Instant::now();
     let camera = Camera::new(job.camera);
-    let costs = pilot_costs(job.tracer, &camera, job.params.seed);
+    let spp = job.params.spp.max(1) as u64;
+    let stride = (PILOT_STRIDE as u64 * spec.count as u64)
+        .div_ceil(spp)
+        .clamp(PILOT_STRIDE as u64, 1 << 20) as u32;
+    let costs = pilot_costs(job.tracer, &camera, job.params.seed, stride);
     let plan = lf_core::shard::partition(&costs, spec.count)?;
     let pilot_seconds = start.elapsed().as_secs_f64();
     let rows = spec.units(&plan);
