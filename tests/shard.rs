@@ -222,6 +222,14 @@ fn bad_shard_sets_are_named_errors_and_write_nothing() {
     };
     let [a, b, c] = [&shards[0], &shards[1], &shards[2]].map(PathBuf::as_path);
 
+    // `lf info` describes a shard (and checks every section).
+    let info = String::from_utf8_lossy(&ok(LF, &["info", s(b)]).stdout).to_string();
+    assert!(info.contains("shard         2/3 of a `light-field` job"), "{info}");
+    assert!(info.contains("every section checked"), "{info}");
+    let json: serde_json::Value = serde_json::from_slice(&ok(LF, &["info", "--json", s(b)]).stdout).unwrap();
+    assert_eq!(json["job"]["spp"], 2);
+    assert_eq!(json["units"][2], 30, "6 slabs of 5 st rows");
+
     // Missing and duplicated shards.
     let e = merge(&[a, c]);
     assert!(e.contains("missing shard 2/3"), "{e}");
@@ -295,6 +303,11 @@ fn bad_shard_sets_are_named_errors_and_write_nothing() {
     let e = merge(&[a, &img]);
     assert!(e.contains("different jobs"), "{e}");
 
+    // A shard named as an output is refused before any work.
+    let e = fails(&["build-slabs", s(&cornell), "--shard", "1/3", "-o", s(&d.join("x.lf"))]);
+    assert!(e.contains("names the shard file"), "{e}");
+    assert!(!d.join("x.lf").exists());
+
     // Truncated and corrupted shards name the file.
     let bytes = std::fs::read(b).unwrap();
     let cut = d.join("cut.lfshard");
@@ -307,6 +320,8 @@ fn bad_shard_sets_are_named_errors_and_write_nothing() {
     let bad = d.join("bad.lfshard");
     std::fs::write(&bad, &flipped).unwrap();
     let e = merge(&[a, &bad, c]);
+    assert!(e.contains("bad.lfshard") && e.contains("checksum"), "{e}");
+    let e = fails(&["info", s(&bad)]);
     assert!(e.contains("bad.lfshard") && e.contains("checksum"), "{e}");
     let e = merge(&[a, &d.join("absent.lfshard"), c]);
     assert!(e.contains("absent.lfshard"), "{e}");

@@ -512,6 +512,20 @@ pub(crate) fn producer() -> String {
     }
 }
 
+/// Refuses a shard file written to a name that says it is an image, a
+/// light field, a `.lfz` or a `.vlf`: with `--shard`, `-o` names the shard
+/// file, and `lf merge` writes the output.
+pub(crate) fn check_shard_name(path: &Path) -> Result<()> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    if let Some(e) = ext.filter(|e| ["png", "exr", "lf", "lfz", "vlf"].contains(&e.as_str())) {
+        bail!(
+            "with --shard, -o names the shard file (for example part-1.lfshard), not the .{e} output, which `lf merge` writes: {} would be a shard file under an output's name",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
 /// The summary line of a finished shard.
 pub(crate) fn shard_note(
     spec: lf_core::shard::ShardSpec,

@@ -233,7 +233,7 @@ struct BuildArgs {
 
 #[derive(Args)]
 struct InfoArgs {
-    /// Light field: a directory or a .lfz file.
+    /// Light field: a directory or a .lfz file (or a shard file of a sharded run).
     light_field: PathBuf,
     /// Print JSON for scripts.
     #[arg(long)]
@@ -348,17 +348,6 @@ struct SlabList(Vec<SlabId>);
 
 fn parse_slabs(s: &str) -> Result<SlabList, String> {
     SlabId::parse_list(s).map(SlabList)
-}
-
-/// Refuses a shard written to a name that says it is an image.
-fn check_shard_name(path: &Path) -> Result<()> {
-    if lf_core::ImageFormat::from_path(path).is_ok() {
-        bail!(
-            "with --shard, -o names the shard file, not the image (for example part-1.lfshard); `lf merge` writes the image: {} would be a shard file with an image's name",
-            path.display()
-        );
-    }
-    Ok(())
 }
 
 fn render_shard(ctx: &Ctx, a: &RenderArgs, spec: lf_core::shard::ShardSpec) -> Result<()> {
@@ -617,9 +606,63 @@ fn info_lfz(a: &InfoArgs) -> Result<()> {
     o.finish()
 }
 
+fn info_shard(a: &InfoArgs) -> Result<()> {
+    let mut o = Stdout::open()?;
+    let i = lf_core::shard::info(&a.light_field)?;
+    if a.json {
+        outln!(o, "{}", serde_json::to_string_pretty(&i)?);
+        return o.finish();
+    }
+    let text = |k: &str| {
+        i.job
+            .get(k)
+            .map_or("?".to_string(), |v| v.as_str().map_or(v.to_string(), str::to_string))
+    };
+    outln!(o, "shard file    {}", a.light_field.display());
+    outln!(o, "format        lf-shard version {}", lf_core::shard::SHARD_VERSION);
+    outln!(o, "shard         {}/{} of a `{}` job", i.shard, i.count, i.kind);
+    outln!(
+        o,
+        "source        {} (checksum {})",
+        text("source"),
+        text("source_checksum")
+    );
+    outln!(o, "program       {}", text("producer"));
+    outln!(
+        o,
+        "units         {}..{} of {} ({})",
+        i.units[0],
+        i.units[1],
+        i.units[2],
+        if i.kind == lf_trace::shard::IMAGE_KIND {
+            "image rows"
+        } else {
+            "slab st rows"
+        }
+    );
+    outln!(
+        o,
+        "work          {} paths, {} rays in {:.2} s (pilot {:.3} s)",
+        i.stats.paths,
+        i.stats.rays,
+        i.stats.seconds,
+        i.stats.pilot_seconds
+    );
+    outln!(
+        o,
+        "on disk       {} (every section checked)",
+        lf_core::human_bytes(i.file_bytes)
+    );
+    outln!(o, "merge with    lf merge <all {} shards> -o OUTPUT", i.count);
+    o.finish()
+}
+
 fn info(a: &InfoArgs) -> Result<()> {
     if CompressedLightField::is_lfz(&a.light_field) {
         return info_lfz(a);
+    }
+    if lf_core::container::is_format(&a.light_field, &lf_core::shard::SHARD_FORMAT) {
+        return info_shard(a);
     }
     let mut o = Stdout::open()?;
     let i = LightField::info(&a.light_field)?;

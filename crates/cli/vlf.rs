@@ -602,7 +602,10 @@ fn info(a: &InfoArgs) -> Result<()> {
 
 fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
     let out = match a.shard {
-        Some(_) => ctx.output(&a.output, lf_core::shard::SHARD_OUTPUT, &[&a.vlf])?,
+        Some(_) => {
+            check_shard_name(&a.output)?;
+            ctx.output(&a.output, lf_core::shard::SHARD_OUTPUT, &[&a.vlf])?
+        }
         None => ctx.output(&a.output, lf_slab::LIGHT_FIELD, &[&a.vlf])?,
     };
     let params = SlabParams {

@@ -518,6 +518,59 @@ impl<J: DeserializeOwned + Serialize + PartialEq + Clone + Sync> ShardSet<J> {
     }
 }
 
+/// A summary of a shard file for people and scripts (`lf info`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ShardInfo {
+    /// This shard's number, 1-based.
+    pub shard: u32,
+    /// Shards in the job.
+    pub count: u32,
+    /// The job's kind (`light-field`, `image`).
+    pub kind: String,
+    /// The units this shard holds (`start..end`) and the job's total.
+    pub units: [u32; 3],
+    /// The job, as recorded.
+    pub job: serde_json::Value,
+    /// What the shard did.
+    pub stats: ShardStats,
+    /// Bytes of the file.
+    pub file_bytes: u64,
+}
+
+/// Reads a shard file's header and checks every section's bounds and
+/// checksum (streamed, nothing kept), for `lf info`.
+pub fn info(path: &Path) -> Result<ShardInfo, CoreError> {
+    let mut r = Reader::open(path, &SHARD_FORMAT)?;
+    let h: ShardHeader<serde_json::Value> = r.parse()?;
+    let corrupt = |m: &str| CoreError::Corrupt {
+        path: path.to_path_buf(),
+        message: m.into(),
+    };
+    if h.format != SHARD_FORMAT_NAME || h.version != SHARD_VERSION {
+        return Err(corrupt("not a shard file of this program's version"));
+    }
+    if h.plan.len() != h.count as usize + 1 || h.shard == 0 || h.shard > h.count {
+        return Err(corrupt("the shard plan is malformed"));
+    }
+    for s in h.shared.iter().chain(h.units.iter().flat_map(|u| &u.sections)) {
+        r.verify(s, "shard section")?;
+    }
+    let spec = ShardSpec {
+        index: h.shard,
+        count: h.count,
+    };
+    let units = spec.units(&h.plan);
+    Ok(ShardInfo {
+        shard: h.shard,
+        count: h.count,
+        kind: h.job.get("kind").and_then(|k| k.as_str()).unwrap_or("?").to_string(),
+        units: [units.start, units.end, *h.plan.last().expect("a plan")],
+        job: h.job,
+        stats: h.stats,
+        file_bytes: std::fs::metadata(path).map_or(0, |m| m.len()),
+    })
+}
+
 /// The CRC-32 of a container file's header as stored in its preamble:
 /// since the header holds every section's CRC, it fingerprints the whole
 /// file's content without reading it (used to tie shards to one `.vlf`).
