@@ -467,7 +467,7 @@ impl crate::LightField {
         self.keep_proxy(Proxy::of_scene(scene, choice)?, keep_depth)
     }
 
-    /// Keeps `proxy` as [`LightField::keep_proxy_of`] keeps the one it
+    /// Keeps `proxy` as [`crate::LightField::keep_proxy_of`] keeps the one it
     /// makes (checked to lie inside the box; the stored depth dropped
     /// unless `keep_depth`). Returns its triangle count (0 for none).
     pub fn keep_proxy(&mut self, proxy: Option<Proxy>, keep_depth: bool) -> Result<usize, SlabError> {
