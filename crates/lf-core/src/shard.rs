@@ -493,17 +493,24 @@ impl<J: DeserializeOwned + Serialize + PartialEq + Clone + Sync> ShardSet<J> {
             .collect()
     }
 
-    /// Reads every unit's sections, shards in parallel, and hands each
-    /// unit's decoded bytes to `take` with the unit's number; `expect`
-    /// gives each section's size for a unit. Errors name the shard file.
+    /// Reads the sections of the units in `units` (by number in the job),
+    /// the shards that hold them in parallel, and hands each unit's decoded
+    /// bytes to `take` with the unit's number; `expect` gives each
+    /// section's size for a unit. Errors name the shard file.
     pub fn read_units(
         &self,
+        units: std::ops::Range<u32>,
         expect: impl Fn(u32) -> Vec<u64> + Sync,
         take: impl Fn(u32, Vec<Vec<u8>>) -> Result<(), CoreError> + Sync,
     ) -> Result<(), CoreError> {
-        self.shards.par_iter().try_for_each(|(path, h)| {
+        let holding: Vec<&(PathBuf, ShardHeader<J>)> = self
+            .shards
+            .iter()
+            .filter(|(_, h)| h.units.iter().any(|u| units.contains(&u.unit)))
+            .collect();
+        holding.par_iter().try_for_each(|(path, h)| {
             let mut r = Reader::open(path, &SHARD_FORMAT)?;
-            for u in &h.units {
+            for u in h.units.iter().filter(|u| units.contains(&u.unit)) {
                 let sizes = expect(u.unit);
                 let data = u
                     .sections
@@ -646,6 +653,7 @@ mod tests {
         assert_eq!(set.read_shared(&[6]).unwrap(), vec![b"shared".to_vec()]);
         let seen = std::sync::Mutex::new(vec![]);
         set.read_units(
+            0..5,
             |_| vec![10],
             |u, d| {
                 assert_eq!(d, vec![vec![u as u8; 10]]);
@@ -676,7 +684,10 @@ mod tests {
         let bytes = std::fs::read(&paths[2]).unwrap();
         std::fs::write(&paths[2], &bytes[..bytes.len() - 3]).unwrap();
         let set = ShardSet::<Job>::open(&paths, 1).unwrap();
-        let e = set.read_units(|_| vec![10], |_, _| Ok(())).unwrap_err().to_string();
+        let e = set
+            .read_units(0..5, |_| vec![10], |_, _| Ok(()))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("s3.shard") && e.contains("truncated"), "{e}");
     }
 }

@@ -180,9 +180,10 @@ pub struct MergedLightField {
     pub build: BuildStats,
     /// Shards merged, and their files' bytes.
     pub shards: (u32, u64),
-    /// Wall time of reading and assembling the samples (checks, reading,
-    /// decompressing, placing), seconds: the merge's own cost, before the
-    /// denoising and writing that the unsharded build does too.
+    /// Wall time of reading and assembling the samples (reading,
+    /// decompressing, placing; the set's checks apart), seconds: the
+    /// merge's own cost, beside the denoising and writing that the
+    /// unsharded build does too.
     pub read_seconds: f64,
     /// Bytes of sample data assembled (26 per sample).
     pub sample_bytes: u64,
@@ -394,7 +395,6 @@ fn decode(d: &[Vec<u8>], into: &mut [[f32; 3]], depth: &mut [f32], normal: &mut 
 /// than the available memory. The caller saves the result under
 /// [`MergedLightField::name`].
 pub fn merge_shards(paths: &[PathBuf], progress: &dyn Progress) -> Result<MergedLightField, SlabError> {
-    let start = Instant::now();
     let set = ShardSet::<LightFieldJob>::open(paths, SECTIONS)?;
     let job = &set.job;
     let shard_error = |m: String| SlabError::Core(lf_core::CoreError::Shards { message: m });
@@ -421,11 +421,10 @@ pub fn merge_shards(paths: &[PathBuf], progress: &dyn Progress) -> Result<Merged
     let bounds = job.bounds();
     let (m, n) = (params.st as usize, params.uv as usize);
     let per_unit = m * n * n;
-    let slabs: Vec<Mutex<TracedRows>> = params
-        .slabs
-        .iter()
-        .map(|_| Mutex::new(TracedRows::zeroed(m * per_unit)))
-        .collect();
+    // Slab by slab, as the unsharded build goes: its samples as traced,
+    // read from the shards that hold its rows, then denoised and packed
+    // before the next slab is read (so the peak memory is the unsharded
+    // build's, [`SlabParams::build_memory_bytes`]).
     progress.start("merge", all.len() as u64);
     let sizes = vec![
         6 * per_unit as u64,
@@ -433,41 +432,38 @@ pub fn merge_shards(paths: &[PathBuf], progress: &dyn Progress) -> Result<Merged
         12 * per_unit as u64,
         4 * per_unit as u64,
     ];
-    set.read_units(
-        |_| sizes.clone(),
-        |u, d| {
-            let (slab_pos, j) = (u as usize / m, u as usize % m);
-            let at = j * per_unit..(j + 1) * per_unit;
-            let mut guard = slabs[slab_pos].lock().expect("no panics while held");
-            let s = &mut *guard;
-            decode(
-                &d,
-                &mut s.rgb[at.clone()],
-                &mut s.depth[at.clone()],
-                &mut s.normal[at.clone()],
-                &mut s.key[at],
-            );
-            progress.advance(1);
-            Ok(())
-        },
-    )?;
-    progress.finish();
-    let read_seconds = start.elapsed().as_secs_f64();
     let mut build = BuildStats::default();
-    let slabs = params
-        .slabs
-        .iter()
-        .zip(slabs)
-        .map(|(&id, t)| {
-            let g = SlabGeometry::new(id, bounds, params.st, params.uv);
-            finish_slab(
-                g,
-                t.into_inner().expect("no panics while held"),
-                params.denoise,
-                &mut build,
-            )
-        })
-        .collect();
+    let mut read_seconds = 0.0;
+    let mut slabs = Vec::with_capacity(params.slabs.len());
+    for (pos, &id) in params.slabs.iter().enumerate() {
+        let read = Instant::now();
+        let traced = Mutex::new(TracedRows::zeroed(m * per_unit));
+        let first = (pos * m) as u32;
+        set.read_units(
+            first..first + m as u32,
+            |_| sizes.clone(),
+            |u, d| {
+                let j = (u - first) as usize;
+                let at = j * per_unit..(j + 1) * per_unit;
+                let mut guard = traced.lock().expect("no panics while held");
+                let s = &mut *guard;
+                decode(
+                    &d,
+                    &mut s.rgb[at.clone()],
+                    &mut s.depth[at.clone()],
+                    &mut s.normal[at.clone()],
+                    &mut s.key[at],
+                );
+                progress.advance(1);
+                Ok(())
+            },
+        )?;
+        read_seconds += read.elapsed().as_secs_f64();
+        let g = SlabGeometry::new(id, bounds, params.st, params.uv);
+        let traced = traced.into_inner().expect("no panics while held");
+        slabs.push(finish_slab(g, traced, params.denoise, &mut build));
+    }
+    progress.finish();
     let mut field = LightField {
         params,
         bounds,

@@ -204,6 +204,7 @@ pub fn merge_image_shards(paths: &[PathBuf], progress: &dyn Progress) -> Result<
     progress.start("merge", h as u64);
     let f = |b: &[u8]| f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
     set.read_units(
+        0..h,
         |_| vec![12 * w as u64, 4 * w as u64],
         |y, d| {
             let row: Vec<Rgb> = d[0]
