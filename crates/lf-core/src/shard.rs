@@ -494,33 +494,31 @@ impl<J: DeserializeOwned + Serialize + PartialEq + Clone + Sync> ShardSet<J> {
     }
 
     /// Reads the sections of the units in `units` (by number in the job),
-    /// the shards that hold them in parallel, and hands each unit's decoded
-    /// bytes to `take` with the unit's number; `expect` gives each
-    /// section's size for a unit. Errors name the shard file.
+    /// unit by unit in parallel, and hands each unit's decoded bytes to
+    /// `take` with the unit's number; `expect` gives each section's size for
+    /// a unit. Errors name the shard file.
     pub fn read_units(
         &self,
         units: std::ops::Range<u32>,
         expect: impl Fn(u32) -> Vec<u64> + Sync,
         take: impl Fn(u32, Vec<Vec<u8>>) -> Result<(), CoreError> + Sync,
     ) -> Result<(), CoreError> {
-        let holding: Vec<&(PathBuf, ShardHeader<J>)> = self
+        let wanted: Vec<(&PathBuf, &UnitEntry)> = self
             .shards
             .iter()
-            .filter(|(_, h)| h.units.iter().any(|u| units.contains(&u.unit)))
+            .flat_map(|(path, h)| h.units.iter().map(move |u| (path, u)))
+            .filter(|(_, u)| units.contains(&u.unit))
             .collect();
-        holding.par_iter().try_for_each(|(path, h)| {
+        wanted.par_iter().try_for_each(|(path, u)| {
             let mut r = Reader::open(path, &SHARD_FORMAT)?;
-            for u in h.units.iter().filter(|u| units.contains(&u.unit)) {
-                let sizes = expect(u.unit);
-                let data = u
-                    .sections
-                    .iter()
-                    .zip(&sizes)
-                    .map(|(s, &e)| r.section(s, e, &format!("data of unit {}", u.unit)))
-                    .collect::<Result<Vec<_>, _>>()?;
-                take(u.unit, data)?;
-            }
-            Ok(())
+            let sizes = expect(u.unit);
+            let data = u
+                .sections
+                .iter()
+                .zip(&sizes)
+                .map(|(s, &e)| r.section(s, e, &format!("data of unit {}", u.unit)))
+                .collect::<Result<Vec<_>, _>>()?;
+            take(u.unit, data)
         })
     }
 }
