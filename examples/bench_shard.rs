@@ -7,8 +7,9 @@
 //! time of every process, the shards' own reported work and pilot time, the
 //! shard files' bytes, and whether the merged light field equals the
 //! unsharded one byte for byte. From these: the sharding overhead in CPU
-//! time (against the unsharded build of the same repeat, median over the
-//! repeats), each shard's start-up (its wall time less its own work), the merge
+//! time (the least total over the repeats against the least unsharded
+//! total, since interference on a shared machine only ever adds time; and
+//! paired within each repeat, median and range), each shard's start-up (its wall time less its own work), the merge
 //! rate, and the model of a cluster run (time ≈ build / N + start-up +
 //! merge).
 //!
@@ -181,12 +182,16 @@ fn main() {
             ]);
         }
     }
+    let unsharded_runs = unsharded.1.clone();
+    let unsharded_min = unsharded_runs.iter().copied().fold(f64::INFINITY, f64::min);
     let (uw, uc) = (median(&mut unsharded.0), median(&mut unsharded.1));
     for (k, (n, s)) in samples.iter().enumerate() {
         let col = |i: usize| median(&mut s.iter().map(|x| x[i]).collect::<Vec<_>>());
         let (sw, sc, own, pilot, startup, mw, mc) = (col(0), col(1), col(2), col(3), col(4), col(5), col(6));
         let (read_s, sample_bytes) = (col(7), col(8));
         let paired: Vec<f64> = s.iter().map(|x| x[9]).collect();
+        let totals: Vec<f64> = s.iter().map(|x| x[1] + x[6]).collect();
+        let total_min = totals.iter().copied().fold(f64::INFINITY, f64::min);
         per_n.push(json!({
             "shards": n,
             "shards_wall_s": sw,
@@ -197,6 +202,8 @@ fn main() {
             "merge_wall_s": mw,
             "merge_cpu_s": mc,
             "total_cpu_s": sc + mc,
+            "total_cpu_runs_s": totals,
+            "cpu_overhead_min_to_min": total_min / unsharded_min - 1.0,
             "cpu_overhead": median(&mut paired.clone()),
             "cpu_overhead_min": paired.iter().copied().fold(f64::INFINITY, f64::min),
             "cpu_overhead_max": paired.iter().copied().fold(f64::NEG_INFINITY, f64::max),
@@ -212,6 +219,7 @@ fn main() {
         "repeats": repeats,
         "unsharded_wall_s": uw,
         "unsharded_cpu_s": uc,
+        "unsharded_cpu_runs_s": unsharded_runs,
         "light_field_bytes": light_field_bytes,
         "sample_data_bytes_per_sample": 26,
         "samples": if quick { 6u64 * 64 * 64 * 64 } else { 6u64 * 256 * 128 * 128 },
@@ -241,10 +249,10 @@ fn write(root: &Path, out: &serde_json::Value) {
         f(&out["unsharded_cpu_s"]),
         if out["identical_at_every_n"].as_bool().unwrap() { "yes" } else { "**no**" }
     );
-    t += "| N | shards: CPU s (sum) | largest start-up s | pilots s (sum) | shard files | merge: wall s | merge CPU s | merge read: s (sample data / files MiB/s) | total CPU s | CPU overhead: median (range) |\n|---|---|---|---|---|---|---|---|---|---|\n";
+    t += "| N | shards: CPU s (sum) | largest start-up s | pilots s (sum) | shard files | merge: wall s | merge CPU s | merge read: s (sample data / files MiB/s) | total CPU s | CPU overhead: least of each (paired: median, range) |\n|---|---|---|---|---|---|---|---|---|---|\n";
     for r in out["per_shard_count"].as_array().unwrap() {
         t += &format!(
-            "| {} | {:.1} | {:.2} | {:.3} | {:.1} MiB | {:.2} | {:.2} | {:.2} ({:.0} / {:.0}) | {:.1} | {:+.1} % ({:+.1} to {:+.1} %) |\n",
+            "| {} | {:.1} | {:.2} | {:.3} | {:.1} MiB | {:.2} | {:.2} | {:.2} ({:.0} / {:.0}) | {:.1} | {:+.1} % ({:+.1} %, {:+.1} to {:+.1} %) |\n",
             r["shards"],
             f(&r["shards_cpu_s"]),
             f(&r["startup_max_s"]),
@@ -256,6 +264,7 @@ fn write(root: &Path, out: &serde_json::Value) {
             f(&r["merge_read_sample_mib_per_s"]),
             f(&r["merge_read_file_mib_per_s"]),
             f(&r["total_cpu_s"]),
+            100.0 * f(&r["cpu_overhead_min_to_min"]),
             100.0 * f(&r["cpu_overhead"]),
             100.0 * f(&r["cpu_overhead_min"]),
             100.0 * f(&r["cpu_overhead_max"]),
