@@ -4,6 +4,10 @@
 //! its named error with nothing written. (tests/slurm.rs runs the same
 //! through a real Slurm.)
 
+#[path = "support/dirs.rs"]
+mod dirs;
+use dirs::assert_same_dir;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -39,27 +43,6 @@ fn fails(args: &[&str]) -> String {
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
-}
-
-/// Every file of two directories, byte for byte.
-fn assert_same_dir(a: &Path, b: &Path) {
-    let names = |d: &Path| {
-        let mut v: Vec<String> = std::fs::read_dir(d)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().into_string().unwrap())
-            .collect();
-        v.sort();
-        v
-    };
-    assert_eq!(names(a), names(b));
-    for n in names(a) {
-        assert!(
-            std::fs::read(a.join(&n)).unwrap() == std::fs::read(b.join(&n)).unwrap(),
-            "{n} differs between {} and {}",
-            a.display(),
-            b.display()
-        );
-    }
 }
 
 /// Builds `scene` whole and in `n` shards (merged from the shard files in

@@ -9,6 +9,10 @@
 //! unless `LF_REQUIRE_SLURM` is set, as `.ci/run` sets it after installing
 //! them.
 
+#[path = "support/dirs.rs"]
+mod dirs;
+use dirs::assert_same_dir;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
@@ -168,33 +172,6 @@ fn unsharded(dir: &Path, spp: &str) -> PathBuf {
         .unwrap();
     assert!(st.success());
     out
-}
-
-/// Every file of two directories, compared byte for byte.
-fn assert_same_dir(a: &Path, b: &Path) {
-    let names = |d: &Path| {
-        let mut v: Vec<String> = std::fs::read_dir(d)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().into_string().unwrap())
-            .collect();
-        v.sort();
-        v
-    };
-    assert_eq!(
-        names(a),
-        names(b),
-        "{} and {} hold different files",
-        a.display(),
-        b.display()
-    );
-    for n in names(a) {
-        assert!(
-            std::fs::read(a.join(&n)).unwrap() == std::fs::read(b.join(&n)).unwrap(),
-            "{n} differs between {} and {}",
-            a.display(),
-            b.display()
-        );
-    }
 }
 
 /// Submits build-slabs.sh; returns its output (and the job array's id).

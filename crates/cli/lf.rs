@@ -180,6 +180,16 @@ struct TraceArgs {
     max_depth: u32,
 }
 
+impl TraceArgs {
+    /// The path tracer's settings these flags give.
+    fn params(&self) -> TraceParams {
+        TraceParams {
+            max_depth: self.max_depth,
+            ..TraceParams::default()
+        }
+    }
+}
+
 #[derive(Args)]
 struct BuildArgs {
     /// Scene (Wavefront OBJ with its MTL).
@@ -355,14 +365,9 @@ fn render_shard(ctx: &Ctx, a: &RenderArgs, spec: lf_core::shard::ShardSpec) -> R
     let out = ctx.output(&a.output, lf_core::shard::SHARD_OUTPUT, &[&a.scene])?;
     lf_core::check_exposure(a.exposure)?;
     let camera = resolve_camera_spec(&a.camera)?;
+    lf_core::check_image_memory(camera.width, camera.height, "this image")?;
     let scene = load_scene(&a.scene, &[&out])?;
-    let tracer = PathTracer::new(
-        &scene,
-        TraceParams {
-            max_depth: a.trace.max_depth,
-            ..TraceParams::default()
-        },
-    );
+    let tracer = PathTracer::new(&scene, a.trace.params());
     let job = lf_trace::shard::ShardedRender {
         tracer: &tracer,
         camera: &camera,
@@ -390,13 +395,7 @@ fn render(ctx: &Ctx, a: &RenderArgs) -> Result<()> {
     let camera = resolve_camera(&a.camera)?;
     lf_core::check_image_memory(camera.width, camera.height, "this image")?;
     let scene = load_scene(&a.scene, &[&out])?;
-    let tracer = PathTracer::new(
-        &scene,
-        TraceParams {
-            max_depth: a.trace.max_depth,
-            ..TraceParams::default()
-        },
-    );
+    let tracer = PathTracer::new(&scene, a.trace.params());
     let start = Instant::now();
     let (film, stats) = lf_trace::render(
         &tracer,
@@ -428,10 +427,7 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
         uv: a.uv,
         spp: a.spp,
         seed: a.trace.seed,
-        trace: TraceParams {
-            max_depth: a.trace.max_depth,
-            ..TraceParams::default()
-        },
+        trace: a.trace.params(),
         slabs: a.slabs.0.clone(),
         denoise: a.denoise,
     };

@@ -16,10 +16,5 @@
 # (default: the one on PATH); --wait returns once the merge has finished.
 # Shared storage is assumed: every path must be the same on every node.
 set -euo pipefail
-lf=lf
-for ((k = 1; k <= $#; k++)); do
-    if [ "${!k}" = "--lf" ]; then next=$((k + 1)); lf=${!next}; fi
-    [ "${!k}" = "--" ] && break
-done
 [ $# -ge 1 ] && [[ $1 != -* ]] || { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0" >&2; exit 2; }
-LF_SLURM_DRIVER=build-slabs.sh exec "$(dirname "$0")/submit.sh" "$lf" build-slabs "$@"
+LF_SLURM_DRIVER=build-slabs.sh exec "$(dirname "$0")/submit.sh" lf build-slabs "$@"

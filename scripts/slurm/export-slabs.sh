@@ -11,14 +11,5 @@
 # byte for byte the unsharded export. --vlf names the vlf program (default:
 # the one on PATH), --lf the lf program that merges (default: beside vlf).
 set -euo pipefail
-vlf=vlf
-args=()
-while [ $# -gt 0 ]; do
-    case $1 in
-        --vlf) vlf=$2; shift 2 ;;
-        --) args+=("$@"); break ;;
-        *) args+=("$1"); shift ;;
-    esac
-done
-[ ${#args[@]} -ge 1 ] && [[ ${args[0]} != -* ]] || { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0" >&2; exit 2; }
-LF_SLURM_DRIVER=export-slabs.sh exec "$(dirname "$0")/submit.sh" "$vlf" export-slabs "${args[@]}"
+[ $# -ge 1 ] && [[ $1 != -* ]] || { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0" >&2; exit 2; }
+LF_SLURM_DRIVER=export-slabs.sh exec "$(dirname "$0")/submit.sh" vlf export-slabs "$@"

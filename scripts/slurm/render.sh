@@ -9,10 +9,5 @@
 # `lf merge` into IMAGE (.png or .exr) once all have succeeded; the image is
 # byte for byte the unsharded render. Options as for build-slabs.sh.
 set -euo pipefail
-lf=lf
-for ((k = 1; k <= $#; k++)); do
-    if [ "${!k}" = "--lf" ]; then next=$((k + 1)); lf=${!next}; fi
-    [ "${!k}" = "--" ] && break
-done
 [ $# -ge 1 ] && [[ $1 != -* ]] || { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0" >&2; exit 2; }
-LF_SLURM_DRIVER=render.sh exec "$(dirname "$0")/submit.sh" "$lf" render "$@"
+LF_SLURM_DRIVER=render.sh exec "$(dirname "$0")/submit.sh" lf render "$@"

@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
 # Submits a sharded run to Slurm: a job array of N shards and a merge job
 # that starts once every shard has succeeded. Called by build-slabs.sh,
-# render.sh and export-slabs.sh, which name the program and subcommand:
+# render.sh and export-slabs.sh, which name the program (lf or vlf) and
+# subcommand:
 #
-#   submit.sh BIN SUBCOMMAND INPUT -o OUTPUT --shards N [--only LIST]
-#             [--shard-dir DIR] [--lf LF] [--wait] [SBATCH-OPTION...]
-#             [-- SUBCOMMAND-OPTION...]
+#   submit.sh PROGRAM SUBCOMMAND INPUT -o OUTPUT --shards N [--only LIST]
+#             [--shard-dir DIR] [--lf PATH] [--vlf PATH] [--wait]
+#             [SBATCH-OPTION...] [-- SUBCOMMAND-OPTION...]
+#
+# --lf and --vlf name the programs (default: on PATH; lf, which merges,
+# beside vlf for export-slabs.sh).
 #
 # Shared storage is assumed: INPUT, OUTPUT, the shard directory and the
 # programs must be at the same paths on every node (relative paths are made
@@ -17,9 +21,9 @@ usage() {
     exit 2
 }
 [ $# -ge 3 ] || usage
-bin=$1 sub=$2 input=$3
+prog=$1 sub=$2 input=$3
 shift 3
-out="" n="" only="" dir="" lf="" wait=0
+out="" n="" only="" dir="" lf="" vlf="" wait=0
 sbatch_opts=() prog_opts=()
 me=${LF_SLURM_DRIVER:-$(basename "$0")}
 die() { echo "$me: $*" >&2; exit 2; }
@@ -31,6 +35,7 @@ while [ $# -gt 0 ]; do
         --only) value "$@"; only=$2; shift 2 ;;
         --shard-dir) value "$@"; dir=$2; shift 2 ;;
         --lf) value "$@"; lf=$2; shift 2 ;;
+        --vlf) value "$@"; vlf=$2; shift 2 ;;
         --wait) wait=1; shift ;;
         --) shift; prog_opts=("$@"); break ;;
         -h|--help) usage ;;
@@ -48,8 +53,11 @@ resolve() { # a program given by name or path, as an absolute path
     p=$(command -v "$1") || die "$1: program not found (give its path: --lf PATH, or --vlf PATH for export-slabs.sh)"
     abs "$p"
 }
-bin=$(resolve "$bin")
-lf=$(resolve "${lf:-$(dirname "$bin")/lf}")
+case $prog in
+    lf) bin=$(resolve "${lf:-lf}"); lf=$bin ;;
+    vlf) bin=$(resolve "${vlf:-vlf}"); lf=$(resolve "${lf:-$(dirname "$bin")/lf}") ;;
+    *) die "unknown program \`$prog' (lf or vlf)" ;;
+esac
 input=$(abs "$input")
 out=$(abs "${out%/}")
 dir=$(abs "${dir:-$out.shards}")
