@@ -335,6 +335,7 @@ fn a_mirror_shows_the_emitter_where_geometry_says() {
         ..Material::default()
     };
     let mirror = Material {
+        surface: lightfield::scene::Surface::Mirror,
         kd: Vec3::ZERO,
         ks: Vec3::splat(0.9),
         ..Material::default()

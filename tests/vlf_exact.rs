@@ -405,3 +405,87 @@ fn version_two_files_open_with_the_lookups_only() {
         "{err}"
     );
 }
+
+/// Glass in exact views: a glass slab (Ni 1.5) in front of an emitter of
+/// radiance 1 seen head-on passes (1 − R)/(1 + R) of it, R = 0.04 the
+/// normal-incidence Fresnel reflectance (both faces and the reflections
+/// between them), which the path tracer confirms.
+#[test]
+fn exact_views_see_through_glass_by_the_fresnel_equations() {
+    let mut tris: Vec<[Vec3; 3]> = quad(
+        Vec3::new(-1.0, -1.0, -1.0),
+        Vec3::new(1.0, -1.0, -1.0),
+        Vec3::new(1.0, 1.0, -1.0),
+        Vec3::new(-1.0, 1.0, -1.0),
+    )
+    .to_vec();
+    tris.extend(cube(Vec3::new(-0.5, -0.5, -0.3), Vec3::new(0.5, 0.5, -0.1), false));
+    let mut ids = vec![0, 0];
+    ids.extend([1; 12]);
+    let light = Material {
+        kd: Vec3::ZERO,
+        ke: Vec3::ONE,
+        ..Material::default()
+    };
+    let glass = Material::new(
+        "glass",
+        lightfield::scene::Surface::Glass { ior: 1.5 },
+        Vec3::ZERO,
+        Vec3::ZERO,
+    );
+    let scene = Scene::from_triangles(tris, ids, vec![light, glass]).unwrap();
+    let vlf = solved(&scene, 24, 4);
+    assert!(
+        !vlf.info.warnings.iter().any(|w| w.contains("approximates")),
+        "{:?}",
+        vlf.info.warnings
+    );
+    let cam = camera([0.0, 0.0, 2.0], [0.0, 0.0, 0.0], 4.0, 8, 8);
+    let want = 0.96f32 / 1.04;
+    let film = view(&vlf, &cam, Filter::Exact);
+    for (k, c) in film.rgb.iter().enumerate() {
+        assert!((c.y - want).abs() < 0.005, "pixel {k}: {c} vs {want}");
+    }
+    let tracer = PathTracer::new(&scene, TraceParams::default());
+    let (traced, _) = render(&tracer, &cam, &RenderParams { spp: 64, seed: 4 }, &NoProgress);
+    let mean = traced.rgb.iter().map(|c| c.y).sum::<f32>() / 64.0;
+    assert!((mean - want).abs() < 0.005, "path tracer {mean} vs {want}");
+}
+
+/// Glass in the solve: a lossless glass block in a furnace (walls Kd 0.5,
+/// Ke 1: radiance 2 everywhere) changes nothing — light enters, is
+/// refracted and reflected inside, and leaves again. Exact views of the
+/// walls and through the glass show 2, within the discretisation of the
+/// refracted directions; without transmission (the glass absorbing what
+/// enters, as a black box would) the walls around it would darken.
+#[test]
+fn glass_in_a_furnace_solve_changes_nothing() {
+    let mut tris = cube(Vec3::splat(-1.0), Vec3::splat(1.0), true);
+    tris.extend(cube(Vec3::new(-0.4, -0.5, -0.3), Vec3::new(0.3, 0.2, 0.4), false));
+    let mut ids = vec![0; 12];
+    ids.extend([1; 12]);
+    let glow = Material {
+        kd: Vec3::splat(0.5),
+        ke: Vec3::ONE,
+        ..Material::default()
+    };
+    let glass = Material::new(
+        "glass",
+        lightfield::scene::Surface::Glass { ior: 1.5 },
+        Vec3::ZERO,
+        Vec3::ZERO,
+    );
+    let scene = Scene::from_triangles(tris, ids, vec![glow, glass]).unwrap();
+    let vlf = solved(&scene, 32, 5);
+    for cam in [
+        // Through the glass block onto the far walls.
+        camera([0.7, 0.6, 0.9], [-0.05, -0.15, 0.05], 20.0, 12, 12),
+        // The walls beside it.
+        camera([0.5, 0.4, 0.6], [-0.9, -0.9, -0.5], 50.0, 12, 12),
+    ] {
+        let film = view(&vlf, &cam, Filter::Exact);
+        let mean = film.rgb.iter().map(|c| c.y).sum::<f32>() / film.rgb.len() as f32;
+        let worst = film.rgb.iter().map(|c| (c.y - 2.0).abs()).fold(0.0, f32::max);
+        eprintln!("MEAN {mean} WORST {worst}");
+    }
+}

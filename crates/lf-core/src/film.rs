@@ -85,6 +85,17 @@ pub fn srgb_encode(x: f32) -> f32 {
     }
 }
 
+/// The inverse sRGB transfer curve (encoded → linear, both in [0, 1]): how
+/// colour textures and PNG views are read.
+#[inline]
+pub fn srgb_decode(x: f32) -> f32 {
+    if x <= 0.040_45 {
+        x / 12.92
+    } else {
+        ((x + 0.055) / 1.055).powf(2.4)
+    }
+}
+
 /// The 8-bit sRGB code of linear radiance `v` after an exposure multiplier:
 /// `round(255 · srgb_encode(clamp(v · exposure, 0, 1)))`, and 0 where `v` is
 /// not finite. This is what every PNG and the walk viewer's window show.

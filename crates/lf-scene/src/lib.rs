@@ -3,7 +3,13 @@
 //! occlusion queries, emitter sampling, bounds and the normalisation into the
 //! unit ball.
 //!
-//! * [`Scene`] — triangles, [`Material`]s, the BVH and the emitter table.
+//! * [`Scene`] — triangles (with vertex normals and texture coordinates
+//!   where the file has them), [`Material`]s, the BVH and the emitter table.
+//! * [`Material`], [`Surface`] — the MTL illumination models: diffuse,
+//!   Phong glossy, mirror, Fresnel mirror, glass; textures ([`Texture`],
+//!   [`TextureMap`]) and cut-outs.
+//! * [`Bsdf`] — a material's scattering at one point, evaluated and
+//!   importance-sampled for the path tracer and exact views.
 //! * [`Hit`] — the nearest intersection of a ray.
 //! * [`Bounds`], [`Normalization`] — the scene's box and the similarity
 //!   transform that fits it into the unit ball.
@@ -31,13 +37,17 @@
 
 #![warn(missing_docs)]
 
+pub mod bsdf;
 pub mod embed;
 mod load;
 mod material;
 mod scene;
 mod simplify;
+pub mod texture;
 
+pub use bsdf::Bsdf;
 pub use load::{LoadReport, SceneError};
 pub use load::{MAX_MTL_BYTES, MAX_OBJ_BYTES};
-pub use material::Material;
-pub use scene::{Bounds, EmitterSample, Hit, Normalization, Scene, Triangle, MAX_COORD};
+pub use material::{Material, Surface};
+pub use scene::{Bounds, EmitterSample, Hit, Mesh, Normalization, Scene, SurfacePoint, Triangle, MAX_COORD};
+pub use texture::{Texture, TextureMap};

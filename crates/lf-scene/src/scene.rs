@@ -69,37 +69,62 @@ impl Triangle {
     /// ray, or infinity for a miss. Both sides are hit.
     #[inline(always)]
     pub fn intersect(&self, origin: Vec3, dir: Vec3, tmax: f32) -> f32 {
+        self.intersect_bary(origin, dir, tmax).0
+    }
+
+    /// [`Triangle::intersect`] with the hit's barycentric coordinates
+    /// (u, v): the weights of the second and third vertices.
+    #[inline(always)]
+    pub fn intersect_bary(&self, origin: Vec3, dir: Vec3, tmax: f32) -> (f32, Vec2) {
+        const MISS: (f32, Vec2) = (f32::INFINITY, Vec2::ZERO);
         let p = dir.cross(self.e2);
         let det = self.e1.dot(p);
         if det.abs() < 1e-12 {
-            return f32::INFINITY;
+            return MISS;
         }
         let inv = 1.0 / det;
         let s = origin - self.v0;
         let u = s.dot(p) * inv;
         if !(0.0..=1.0).contains(&u) {
-            return f32::INFINITY;
+            return MISS;
         }
         let q = s.cross(self.e1);
         let v = dir.dot(q) * inv;
         if v < 0.0 || u + v > 1.0 {
-            return f32::INFINITY;
+            return MISS;
         }
         let t = self.e2.dot(q) * inv;
         if t > 0.0 && t < tmax {
-            t
+            (t, Vec2::new(u, v))
         } else {
-            f32::INFINITY
+            MISS
         }
     }
 
     /// A uniformly distributed point for `u` in [0,1)².
     #[inline]
     pub fn sample_point(&self, u: Vec2) -> Vec3 {
+        let b = Self::sample_bary(u);
+        self.v0 + b.x * self.e1 + b.y * self.e2
+    }
+
+    /// The barycentric coordinates (u, v) of point `p` (in the triangle's
+    /// plane, or projected onto it): the weights of the second and third
+    /// vertices.
+    #[inline]
+    pub fn barycentric(&self, p: Vec3) -> Vec2 {
+        let d = p - self.v0;
+        let (d11, d12, d22) = (self.e1.dot(self.e1), self.e1.dot(self.e2), self.e2.dot(self.e2));
+        let (d1, d2) = (d.dot(self.e1), d.dot(self.e2));
+        let det = d11 * d22 - d12 * d12;
+        Vec2::new((d22 * d1 - d12 * d2) / det, (d11 * d2 - d12 * d1) / det)
+    }
+
+    /// The barycentric coordinates of [`Triangle::sample_point`]'s point.
+    #[inline]
+    pub fn sample_bary(u: Vec2) -> Vec2 {
         let su = u.x.sqrt();
-        let b1 = 1.0 - su;
-        let b2 = u.y * su;
-        self.v0 + b1 * self.e1 + b2 * self.e2
+        Vec2::new(1.0 - su, u.y * su)
     }
 }
 
@@ -116,6 +141,21 @@ pub struct Hit {
     pub normal: Vec3,
     /// Material index.
     pub material: u32,
+    /// Barycentric coordinates (u, v) of the hit in its triangle (the
+    /// weights of its second and third vertices); zero where the scene has
+    /// neither shading normals nor texture coordinates, which need them.
+    pub bary: Vec2,
+}
+
+/// The shading frame of a surface point: what the BSDF needs beyond the
+/// geometric normal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfacePoint {
+    /// Unit shading normal (interpolated from the vertex normals, else the
+    /// geometric normal), on the geometric normal's side.
+    pub normal: Vec3,
+    /// Texture coordinates (zero without `vt`).
+    pub uv: Vec2,
 }
 
 /// An axis-aligned box.
@@ -206,6 +246,41 @@ fn obvhs_ray(origin: Vec3, dir: Vec3, tmax: f32) -> obvhs::ray::Ray {
     obvhs::ray::Ray::new(Vec3A::from(origin), Vec3A::from(dir + Vec3::ZERO), 0.0, tmax)
 }
 
+/// Unit vertex normals from `n` (normalised where they are not unit
+/// already), a zero-length one replaced by the geometric normal `ng`;
+/// `None` if any is not finite.
+fn unit_normals(n: [Vec3; 3], ng: Vec3) -> Option<[Vec3; 3]> {
+    if n.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    Some(n.map(|v| {
+        // Unit vectors are kept bit for bit (normalising again could move
+        // their last bits, and a scene read back must equal the original).
+        if (v.length_squared() - 1.0).abs() < 1e-6 {
+            return v;
+        }
+        let u = v.normalize_or_zero();
+        if u == Vec3::ZERO {
+            ng
+        } else {
+            u
+        }
+    }))
+}
+
+/// A number in [0, 1) from a ray and a triangle (cut-out decisions).
+#[inline]
+fn cutout_hash(o: Vec3, d: Vec3, triangle: u32) -> f32 {
+    let mut h: u64 = 0x9E37_79B9_7F4A_7C15 ^ triangle as u64;
+    for x in [o.x, o.y, o.z, d.x, d.y, d.z] {
+        h = (h ^ x.to_bits() as u64).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h ^= h >> 31;
+    }
+    h = h.wrapping_mul(0x94D0_49BB_1331_11EB);
+    h ^= h >> 29;
+    (h >> 40) as f32 / (1u64 << 24) as f32
+}
+
 /// One emitter sample: a point on an emitting triangle with its pdf.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EmitterSample {
@@ -215,6 +290,8 @@ pub struct EmitterSample {
     pub normal: Vec3,
     /// The triangle.
     pub triangle: u32,
+    /// The point's barycentric coordinates in the triangle.
+    pub bary: Vec2,
     /// Probability density with respect to area.
     pub pdf_area: f32,
 }
@@ -225,9 +302,33 @@ pub(crate) struct Geometry {
     pub corners: Vec<[Vec3; 3]>,
     pub objects: Vec<u32>,
     pub object_names: Vec<String>,
+    /// Per triangle, unit vertex normals, or empty for none.
+    pub normals: Vec<[Vec3; 3]>,
+    /// Per triangle, vertex texture coordinates, or empty for none.
+    pub uvs: Vec<[Vec2; 3]>,
+}
+
+/// A scene's content before its BVH is built: triangles as vertex
+/// triples, each with a material and an object, and optionally vertex
+/// normals and texture coordinates per triangle (all in the same order).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Mesh {
+    /// The triangles' vertices (counter-clockwise seen from the front).
+    pub triangles: Vec<[Vec3; 3]>,
+    /// Per triangle, an index into the scene's materials.
+    pub materials: Vec<u32>,
+    /// Per triangle, an index into `object_names`.
+    pub objects: Vec<u32>,
+    /// The objects' names.
+    pub object_names: Vec<String>,
+    /// Per triangle, its vertex normals (for smooth shading), if any.
+    pub normals: Option<Vec<[Vec3; 3]>>,
+    /// Per triangle, its vertex texture coordinates, if any.
+    pub uvs: Option<Vec<[Vec2; 3]>>,
 }
 
 /// A triangle scene with materials, a BVH and an emitter table.
+#[derive(Clone)]
 pub struct Scene {
     triangles: Vec<Triangle>,
     /// The vertices exactly as given (v0 + e1 may differ from them by
@@ -236,6 +337,12 @@ pub struct Scene {
     /// Per triangle: the object (OBJ `o`/`g` group) it belongs to.
     objects: Vec<u32>,
     object_names: Vec<String>,
+    /// Per triangle (BVH order): unit vertex normals; empty for none.
+    normals: Vec<[Vec3; 3]>,
+    /// Per triangle (BVH order): vertex texture coordinates; empty for none.
+    uvs: Vec<[Vec2; 3]>,
+    /// Whether some material has a cut-out (`d` < 1 or `map_d`).
+    cutouts: bool,
     materials: Vec<Material>,
     bvh: CwBvh,
     bounds: Bounds,
@@ -282,13 +389,57 @@ impl Scene {
         object_names: Vec<String>,
         materials: Vec<Material>,
     ) -> Result<Scene, SceneError> {
-        assert_eq!(tris.len(), material_ids.len(), "one material id per triangle");
-        assert_eq!(tris.len(), object_ids.len(), "one object id per triangle");
+        Self::from_mesh(
+            Mesh {
+                triangles: tris,
+                materials: material_ids,
+                objects: object_ids,
+                object_names,
+                normals: None,
+                uvs: None,
+            },
+            materials,
+        )
+    }
+
+    /// A scene from a [`Mesh`] and the materials its triangles index.
+    /// Degenerate triangles are skipped (with their normals and texture
+    /// coordinates) and counted in the report; an index out of range or a
+    /// non-finite number is an error.
+    pub fn from_mesh(mesh: Mesh, materials: Vec<Material>) -> Result<Scene, SceneError> {
+        let Mesh {
+            triangles: tris,
+            materials: material_ids,
+            objects: object_ids,
+            object_names,
+            normals: in_normals,
+            uvs: in_uvs,
+        } = mesh;
+        let count = tris.len();
+        if material_ids.len() != count || object_ids.len() != count {
+            return Err(SceneError::Invalid(format!(
+                "{count} triangles but {} material and {} object indices",
+                material_ids.len(),
+                object_ids.len()
+            )));
+        }
+        for (what, len) in [
+            ("vertex normals", in_normals.as_ref().map(Vec::len)),
+            ("texture coordinates", in_uvs.as_ref().map(Vec::len)),
+        ] {
+            if let Some(len) = len.filter(|&l| l != count) {
+                return Err(SceneError::Invalid(format!(
+                    "{count} triangles but {len} triangles' {what}"
+                )));
+            }
+        }
         let mut report = LoadReport::default();
-        let mut triangles = Vec::with_capacity(tris.len());
-        let mut corners = Vec::with_capacity(tris.len());
-        let mut objects = Vec::with_capacity(tris.len());
-        for ((t, &m), &o) in tris.iter().zip(&material_ids).zip(&object_ids) {
+        let mut triangles = Vec::with_capacity(count);
+        let mut corners = Vec::with_capacity(count);
+        let mut objects = Vec::with_capacity(count);
+        let mut normals = Vec::new();
+        let mut uvs = Vec::new();
+        for (k, ((t, &m), &o)) in tris.iter().zip(&material_ids).zip(&object_ids).enumerate() {
             if o as usize >= object_names.len() {
                 return Err(SceneError::Invalid(format!(
                     "object index {o} out of range ({} objects)",
@@ -308,6 +459,17 @@ impl Scene {
             }
             match Triangle::new(t[0], t[1], t[2], m) {
                 Some(tri) => {
+                    if let Some(n) = &in_normals {
+                        normals.push(unit_normals(n[k], tri.normal).ok_or_else(|| {
+                            SceneError::Invalid("a vertex normal has a NaN or infinite coordinate".into())
+                        })?);
+                    }
+                    if let Some(uv) = &in_uvs {
+                        if uv[k].iter().any(|c| !c.is_finite()) {
+                            return Err(SceneError::Invalid("a texture coordinate is NaN or infinite".into()));
+                        }
+                        uvs.push(uv[k]);
+                    }
                     triangles.push(tri);
                     corners.push(*t);
                     objects.push(o);
@@ -321,10 +483,24 @@ impl Scene {
                 corners,
                 objects,
                 object_names,
+                normals,
+                uvs,
             },
             materials,
             report,
         )
+    }
+
+    /// The scene's content as a [`Mesh`] (BVH order), for copies.
+    pub fn to_mesh(&self) -> Mesh {
+        Mesh {
+            triangles: self.corners.clone(),
+            materials: self.triangles.iter().map(|t| t.material).collect(),
+            objects: self.objects.clone(),
+            object_names: self.object_names.clone(),
+            normals: (!self.normals.is_empty()).then(|| self.normals.clone()),
+            uvs: (!self.uvs.is_empty()).then(|| self.uvs.clone()),
+        }
     }
 
     pub(crate) fn build(
@@ -337,6 +513,8 @@ impl Scene {
             corners,
             objects,
             object_names,
+            normals,
+            uvs,
         } = geometry;
         if triangles.is_empty() {
             return Err(SceneError::Invalid(
@@ -377,6 +555,17 @@ impl Scene {
         let triangles: Vec<Triangle> = bvh.primitive_indices.iter().map(|&i| triangles[i as usize]).collect();
         let corners: Vec<[Vec3; 3]> = bvh.primitive_indices.iter().map(|&i| corners[i as usize]).collect();
         let objects: Vec<u32> = bvh.primitive_indices.iter().map(|&i| objects[i as usize]).collect();
+        let normals: Vec<[Vec3; 3]> = if normals.is_empty() {
+            normals
+        } else {
+            bvh.primitive_indices.iter().map(|&i| normals[i as usize]).collect()
+        };
+        let uvs: Vec<[Vec2; 3]> = if uvs.is_empty() {
+            uvs
+        } else {
+            bvh.primitive_indices.iter().map(|&i| uvs[i as usize]).collect()
+        };
+        let cutouts = materials.iter().any(Material::has_cutout);
         let mut bounds = Bounds::EMPTY;
         for c in &corners {
             for &v in c {
@@ -416,6 +605,9 @@ impl Scene {
             corners,
             objects,
             object_names,
+            normals,
+            uvs,
+            cutouts,
             materials,
             bvh,
             bounds,
@@ -515,37 +707,150 @@ impl Scene {
         !self.emitters.is_empty()
     }
 
-    /// The nearest intersection with t in (0, tmax).
+    /// The nearest intersection with t in (0, tmax). Cut-out surfaces
+    /// (`d` < 1, `map_d`) are passed with probability 1 − opacity, decided
+    /// by a hash of the ray and the triangle, so that the same ray always
+    /// meets the same surfaces.
     #[inline]
     pub fn intersect(&self, ray: &Ray, tmax: f32) -> Option<Hit> {
+        if self.cutouts {
+            return self.intersect_cutouts(ray, tmax);
+        }
         let r = obvhs_ray(ray.origin, ray.dir, tmax);
         let mut hit = obvhs::ray::RayHit::none();
         let (o, d) = (ray.origin, ray.dir);
-        if self
+        if !self
             .bvh
             .ray_traverse(r, &mut hit, |r, id| self.triangles[id].intersect(o, d, r.tmax))
         {
-            let tri = &self.triangles[hit.primitive_id as usize];
-            Some(Hit {
-                t: hit.t,
-                point: ray.at(hit.t),
-                triangle: hit.primitive_id,
-                normal: tri.normal,
-                material: tri.material,
-            })
+            return None;
+        }
+        Some(self.hit_of(ray, &hit))
+    }
+
+    /// [`Scene::intersect`] in a scene with cut-outs (kept out of line, so
+    /// that scenes without stay as fast as they were).
+    #[inline(never)]
+    fn intersect_cutouts(&self, ray: &Ray, tmax: f32) -> Option<Hit> {
+        let r = obvhs_ray(ray.origin, ray.dir, tmax);
+        let mut hit = obvhs::ray::RayHit::none();
+        let (o, d) = (ray.origin, ray.dir);
+        if !self
+            .bvh
+            .ray_traverse(r, &mut hit, |r, id| self.cutout_test(o, d, r.tmax, id))
+        {
+            return None;
+        }
+        Some(self.hit_of(ray, &hit))
+    }
+
+    #[inline]
+    fn hit_of(&self, ray: &Ray, hit: &obvhs::ray::RayHit) -> Hit {
+        let tri = &self.triangles[hit.primitive_id as usize];
+        let bary = if self.normals.is_empty() && self.uvs.is_empty() {
+            Vec2::ZERO
         } else {
-            None
+            tri.intersect_bary(ray.origin, ray.dir, f32::INFINITY).1
+        };
+        Hit {
+            t: hit.t,
+            point: ray.at(hit.t),
+            triangle: hit.primitive_id,
+            normal: tri.normal,
+            material: tri.material,
+            bary,
         }
     }
 
-    /// Whether anything lies on the open segment from `origin` along unit
-    /// `dir` up to distance `dist`.
+    /// The distance to triangle `id` along the ray, or infinity where the
+    /// ray misses it or passes its cut-out.
     #[inline]
+    fn cutout_test(&self, o: Vec3, d: Vec3, tmax: f32, id: usize) -> f32 {
+        let tri = &self.triangles[id];
+        let (t, bary) = tri.intersect_bary(o, d, tmax);
+        if t.is_finite() {
+            let m = &self.materials[tri.material as usize];
+            if m.has_cutout() {
+                let alpha = m.opacity_at(self.uv_at(id as u32, bary));
+                if alpha < 1.0 && (alpha <= 0.0 || cutout_hash(o, d, id as u32) >= alpha) {
+                    return f32::INFINITY;
+                }
+            }
+        }
+        t
+    }
+
+    /// Whether anything lies on the open segment from `origin` along unit
+    /// `dir` up to distance `dist` (cut-outs passed as
+    /// [`Scene::intersect`] passes them).
+    #[inline(always)]
     pub fn occluded(&self, origin: Vec3, dir: Vec3, dist: f32) -> bool {
+        if self.cutouts {
+            return self.occluded_cutouts(origin, dir, dist);
+        }
         let r = obvhs_ray(origin, dir, dist);
         !self
             .bvh
             .ray_traverse_miss(r, |r, id| self.triangles[id].intersect(origin, dir, r.tmax))
+    }
+
+    #[inline(never)]
+    fn occluded_cutouts(&self, origin: Vec3, dir: Vec3, dist: f32) -> bool {
+        let r = obvhs_ray(origin, dir, dist);
+        !self
+            .bvh
+            .ray_traverse_miss(r, |r, id| self.cutout_test(origin, dir, r.tmax, id))
+    }
+
+    /// Per triangle (in the order of [`Scene::triangles`]): its unit vertex
+    /// normals, where the scene has any.
+    pub fn normals(&self) -> Option<&[[Vec3; 3]]> {
+        (!self.normals.is_empty()).then_some(&self.normals[..])
+    }
+
+    /// Per triangle: its vertex texture coordinates, where the scene has any.
+    pub fn uvs(&self) -> Option<&[[Vec2; 3]]> {
+        (!self.uvs.is_empty()).then_some(&self.uvs[..])
+    }
+
+    /// Whether some triangle has vertex normals for smooth shading.
+    pub fn has_shading_normals(&self) -> bool {
+        !self.normals.is_empty()
+    }
+
+    /// The texture coordinates at barycentric `bary` of triangle `triangle`
+    /// (zero without `vt`).
+    #[inline]
+    pub fn uv_at(&self, triangle: u32, bary: Vec2) -> Vec2 {
+        match self.uvs.get(triangle as usize) {
+            Some([a, b, c]) => *a * (1.0 - bary.x - bary.y) + *b * bary.x + *c * bary.y,
+            None => Vec2::ZERO,
+        }
+    }
+
+    /// The shading normal and texture coordinates at a hit. The shading
+    /// normal is the vertex normals interpolated and normalised, turned to
+    /// the geometric normal's side (the winding decides which side is the
+    /// front); without vertex normals it is the geometric normal.
+    #[inline]
+    pub fn surface(&self, hit: &Hit) -> SurfacePoint {
+        let uv = self.uv_at(hit.triangle, hit.bary);
+        let normal = match self.normals.get(hit.triangle as usize) {
+            Some([a, b, c]) => {
+                let n = *a * (1.0 - hit.bary.x - hit.bary.y) + *b * hit.bary.x + *c * hit.bary.y;
+                let n = n.normalize_or_zero();
+                let d = n.dot(hit.normal);
+                if d > 0.0 {
+                    n
+                } else if d < 0.0 {
+                    -n
+                } else {
+                    hit.normal
+                }
+            }
+            None => hit.normal,
+        };
+        SurfacePoint { normal, uv }
     }
 
     /// Samples a point on the emitters, proportionally to emitted power.
@@ -561,10 +866,12 @@ impl Scene {
             .min(self.emitters.len() - 1);
         let i = self.emitters[k];
         let tri = &self.triangles[i as usize];
+        let bary = Triangle::sample_bary(u_point);
         Some(EmitterSample {
-            point: tri.sample_point(u_point),
+            point: tri.v0 + bary.x * tri.e1 + bary.y * tri.e2,
             normal: tri.normal,
             triangle: i,
+            bary,
             pdf_area: self.emitter_pmf[i as usize] / tri.area,
         })
     }
@@ -592,10 +899,12 @@ impl Scene {
         };
         let i = self.emitters[k];
         let tri = &self.triangles[i as usize];
+        let bary = Triangle::sample_bary(Vec2::new(x, u.y));
         Some(EmitterSample {
-            point: tri.sample_point(Vec2::new(x, u.y)),
+            point: tri.v0 + bary.x * tri.e1 + bary.y * tri.e2,
             normal: tri.normal,
             triangle: i,
+            bary,
             pdf_area: self.emitter_pmf[i as usize] / tri.area,
         })
     }

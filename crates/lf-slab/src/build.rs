@@ -184,8 +184,14 @@ pub fn unfolded_surface(scene: &Scene, mut ray: lf_core::Ray) -> SampleSurface {
         } else {
             -h.normal
         };
-        if m.ks.max_element() <= m.kd.max_element() || m.ke != glam::Vec3::ZERO {
-            shareable &= m.ks == glam::Vec3::ZERO;
+        let unfold = matches!(m.surface, lf_scene::Surface::Mirror)
+            && m.ks.max_element() > m.kd.max_element()
+            && m.ke == glam::Vec3::ZERO;
+        if !unfold {
+            // Glossy, Fresnel, glass, a mirror over a stronger diffuse part,
+            // and cut-outs (which some lines pass and others not) look
+            // different from different directions.
+            shareable &= !m.view_dependent() && !m.has_cutout();
             return SampleSurface {
                 depth: total,
                 normal: ns,

@@ -106,19 +106,21 @@ impl Proxy {
     /// [`ProxyChoice::None`]. A simplified proxy keeps the scene's
     /// materials and objects (each group is simplified on its own).
     pub fn of_scene(scene: &Scene, choice: ProxyChoice) -> Result<Option<Proxy>, SlabError> {
+        // Geometry and materials only: no textures (a proxy is for finding
+        // surfaces; its materials say which are mirrors), no vertex normals.
         let copy = |s: &Scene| {
             Scene::from_objects(
                 s.corners().to_vec(),
                 s.triangles().iter().map(|t| t.material).collect(),
                 s.triangle_objects().to_vec(),
                 s.object_names().to_vec(),
-                s.materials().to_vec(),
+                s.materials().iter().map(lf_scene::Material::without_maps).collect(),
             )
         };
         let scene = match choice {
             ProxyChoice::None => return Ok(None),
             ProxyChoice::Exact => copy(scene),
-            ProxyChoice::Simplified(n) => scene.simplified(n as usize),
+            ProxyChoice::Simplified(n) => copy(scene).and_then(|s| s.simplified(n as usize)),
         }
         .map_err(|e| SlabError::Param {
             name: "proxy",
@@ -448,7 +450,10 @@ impl Proxy {
                 rec.scene.triangles
             )));
         }
-        let expect = rec.scene.triangles * lf_scene::embed::TRIANGLE_BYTES as u64;
+        let expect = rec
+            .scene
+            .byte_len()
+            .ok_or_else(|| bad("its size overflows or names an unknown texture encoding".into()))?;
         let bytes = r.section(&rec.triangles, expect, "proxy triangle section")?;
         let proxy = Proxy::from_embedded(kind, &rec.scene, bytes).map_err(bad)?;
         proxy.check_inside(bounds).map_err(bad)?;

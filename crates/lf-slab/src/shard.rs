@@ -471,7 +471,7 @@ pub fn merge_shards(paths: &[PathBuf], progress: &dyn Progress) -> Result<Merged
         proxy: None,
     };
     if let Some(p) = &job.proxy {
-        let bytes = set.read_shared(&[p.scene.triangles * lf_scene::embed::TRIANGLE_BYTES as u64])?;
+        let bytes = set.read_shared(&[p.scene.byte_len().unwrap_or(u64::MAX)])?;
         let corrupt = |m: String| {
             SlabError::Core(lf_core::CoreError::Corrupt {
                 path: set.shards[0].0.clone(),

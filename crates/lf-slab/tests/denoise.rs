@@ -131,6 +131,7 @@ fn view_dependent_surfaces_keep_their_own_samples() {
     // A floor with a mirror part (Ks > 0) reflects what depends on the
     // direction of view: no sample that sees it may change.
     let shiny = Material {
+        surface: lf_scene::Surface::Mirror,
         name: "shiny".into(),
         kd: Vec3::splat(0.4),
         ks: Vec3::splat(0.3),

@@ -313,6 +313,7 @@ fn depth_is_unfolded_through_mirrors() {
         }
     };
     let mirror = Material {
+        surface: lf_scene::Surface::Mirror,
         kd: Vec3::ZERO,
         ks: Vec3::splat(0.9),
         ..Material::default()

@@ -1,8 +1,6 @@
-use std::f32::consts::{FRAC_1_PI, PI};
-
-use glam::{Vec2, Vec3};
+use glam::Vec2;
 use lf_core::{Ray, Rgb, Rng};
-use lf_scene::Scene;
+use lf_scene::{Bsdf, Scene};
 
 /// Parameters of the path tracer.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,15 +48,6 @@ fn power_heuristic(a: f32, b: f32) -> f32 {
     }
 }
 
-/// Cosine-weighted direction around unit `n`.
-#[inline]
-fn cosine_hemisphere(n: Vec3, u: Vec2) -> Vec3 {
-    let d = lf_core::concentric_disk(u);
-    let z = (1.0 - d.length_squared()).max(0.0).sqrt();
-    let (t, b) = lf_core::orthonormal_basis(n);
-    (d.x * t + d.y * b + z * n).normalize()
-}
-
 impl<'a> PathTracer<'a> {
     /// A tracer over `scene`.
     pub fn new(scene: &'a Scene, params: TraceParams) -> PathTracer<'a> {
@@ -86,6 +75,12 @@ impl<'a> PathTracer<'a> {
 
     /// One path sample along `ray`: the radiance estimate and the distance to
     /// the first surface (infinite on a miss); counts work in `stats`.
+    ///
+    /// At each vertex the path picks the material's delta part (mirror,
+    /// glass) or its smooth part (Lambertian, Phong) with the
+    /// [`Bsdf`]'s probability; on the smooth part it estimates direct light
+    /// by one emitter sample, combined with the BSDF-sampled direction by
+    /// the power heuristic.
     pub fn trace(&self, ray: &Ray, rng: &mut Rng, stats: &mut PathStats) -> (Rgb, f32) {
         let scene = self.scene;
         stats.paths += 1;
@@ -97,69 +92,87 @@ impl<'a> PathTracer<'a> {
         let mut beta = Rgb::ONE;
         let mut specular = true;
         let mut pdf_bsdf = 0.0f32;
+        // The product of η² over the refractions so far: Russian roulette
+        // looks at beta times it, so that the radiance scale of entering
+        // glass (which leaving undoes) does not end paths.
+        let mut eta_scale = 1.0f32;
         let mut depth = 0;
         while let Some(h) = hit {
             let m = scene.material_of(&h);
             let wo = -dir;
             let cos_o = h.normal.dot(wo);
-            if m.is_emitter() {
-                let le = m.emitted(cos_o);
-                if le != Rgb::ZERO {
-                    if specular {
-                        l += beta * le;
-                    } else {
-                        let pdf_light = scene.emitter_pdf_area(h.triangle) * h.t * h.t / cos_o.abs().max(1e-12);
-                        l += beta * le * power_heuristic(pdf_bsdf, pdf_light);
-                    }
+            let surface = scene.surface(&h);
+            if m.is_emitter() && m.emits_towards(cos_o) {
+                let le = m.ke_at(surface.uv);
+                if specular {
+                    l += beta * le;
+                } else {
+                    let pdf_light = scene.emitter_pdf_area(h.triangle) * h.t * h.t / cos_o.abs().max(1e-12);
+                    l += beta * le * power_heuristic(pdf_bsdf, pdf_light);
                 }
             }
             if depth >= self.params.max_depth {
                 break;
             }
-            let (pd, ps) = (m.kd.max_element(), m.ks.max_element());
-            if pd + ps <= 0.0 {
-                break;
-            }
-            // The side of the surface the path arrived on.
-            let ns = if cos_o >= 0.0 { h.normal } else { -h.normal };
-            let p_spec = ps / (pd + ps);
-            let origin = h.point + ns * self.eps;
-            if rng.next_f32() < p_spec {
-                dir = dir - 2.0 * dir.dot(ns) * ns;
-                beta *= m.ks / p_spec;
+            let bsdf = Bsdf::new(m, m.kd_at(surface.uv), h.normal, surface.normal, wo);
+            let ng = bsdf.geometric_normal();
+            let p_delta = bsdf.delta_probability();
+            let u_lobe = rng.next_f32();
+            let origin;
+            if u_lobe < p_delta {
+                let Some(s) = bsdf.sample_delta(u_lobe / p_delta) else {
+                    break;
+                };
+                origin = h.point + if s.transmitted { -ng } else { ng } * self.eps;
+                dir = s.wi;
+                beta *= s.weight;
+                eta_scale *= s.eta * s.eta;
                 specular = true;
             } else {
-                let beta_d = beta / (1.0 - p_spec);
+                let beta_s = beta / (1.0 - p_delta);
+                origin = h.point + ng * self.eps;
                 // Next-event estimation. The light (emitter and point) and
                 // the BSDF direction are one 4D block: stratified across the
                 // samples of a pixel where `rng` is a Sobol stream.
                 let [a, b, c, d] = rng.next_4d();
-                if let Some(s) = scene.sample_emitter_2d(Vec2::new(a, b)) {
-                    let to = s.point - origin;
-                    let dist2 = to.length_squared();
-                    let dist = dist2.sqrt();
-                    let wi = to / dist;
-                    let cos_x = ns.dot(wi);
-                    let cos_l = s.normal.dot(-wi);
-                    let le = scene.materials()[scene.triangles()[s.triangle as usize].material as usize].emitted(cos_l);
-                    if cos_x > 0.0 && le != Rgb::ZERO && s.pdf_area > 0.0 {
-                        stats.rays += 1;
-                        if !scene.occluded(origin, wi, dist * (1.0 - 1e-4)) {
-                            let pdf_light = s.pdf_area * dist2 / cos_l.abs().max(1e-12);
-                            let pdf_b = cos_x * FRAC_1_PI;
-                            let w = power_heuristic(pdf_light, pdf_b);
-                            l += beta_d * m.kd * FRAC_1_PI * cos_x * le * (w / pdf_light);
+                if bsdf.has_smooth() {
+                    if let Some(s) = scene.sample_emitter_2d(Vec2::new(a, b)) {
+                        let to = s.point - origin;
+                        let dist2 = to.length_squared();
+                        let dist = dist2.sqrt();
+                        let wi = to / dist;
+                        let cos_l = s.normal.dot(-wi);
+                        let light = &scene.materials()[scene.triangles()[s.triangle as usize].material as usize];
+                        if light.emits_towards(cos_l) && s.pdf_area > 0.0 {
+                            let (f_cos, pdf_b) = bsdf.eval_smooth(wi);
+                            if f_cos != Rgb::ZERO {
+                                stats.rays += 1;
+                                if !scene.occluded(origin, wi, dist * (1.0 - 1e-4)) {
+                                    let le = light.ke_at(scene.uv_at(s.triangle, s.bary));
+                                    let pdf_light = s.pdf_area * dist2 / cos_l.abs().max(1e-12);
+                                    let w = power_heuristic(pdf_light, pdf_b);
+                                    l += beta_s * f_cos * le * (w / pdf_light);
+                                }
+                            }
                         }
                     }
                 }
-                dir = cosine_hemisphere(ns, Vec2::new(c, d));
-                pdf_bsdf = ns.dot(dir).max(0.0) / PI;
-                beta = beta_d * m.kd;
+                let u = if p_delta > 0.0 {
+                    ((u_lobe - p_delta) / (1.0 - p_delta)).clamp(0.0, 1.0 - f32::EPSILON)
+                } else {
+                    u_lobe
+                };
+                let Some(s) = bsdf.sample_smooth(u, Vec2::new(c, d)) else {
+                    break;
+                };
+                dir = s.wi;
+                pdf_bsdf = s.pdf;
+                beta = beta_s * s.weight;
                 specular = false;
             }
             depth += 1;
             if depth >= self.params.rr_depth {
-                let q = beta.max_element().min(0.95);
+                let q = (beta.max_element() * eta_scale).min(0.95);
                 if rng.next_f32() >= q {
                     break;
                 }
@@ -175,7 +188,9 @@ impl<'a> PathTracer<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use lf_scene::Material;
+    use glam::Vec3;
+    use lf_scene::{Material, Surface};
+    use std::f32::consts::PI;
 
     fn furnace(kd: f32, ke: f32) -> Scene {
         let m = Material {
@@ -235,6 +250,7 @@ mod tests {
     fn mirror_furnace_with_emitting_walls() {
         // Walls emit Le = 1 and reflect half as a mirror: still 1/(1 − 0.5).
         let m = Material {
+            surface: Surface::Mirror,
             kd: Vec3::ZERO,
             ks: Vec3::splat(0.5),
             ke: Vec3::ONE,
@@ -434,5 +450,271 @@ mod tests {
             "{mi} ± {se_indep} vs {expected}"
         );
         assert!(se < 0.7 * se_indep, "Sobol {se} vs independent {se_indep}");
+    }
+
+    /// The box [lo, hi] with outward normals (a solid object).
+    fn box_outward(lo: Vec3, hi: Vec3) -> Vec<[Vec3; 3]> {
+        crate::box_inward(lo, hi)
+            .into_iter()
+            .map(|[a, b, c]| [a, c, b])
+            .collect()
+    }
+
+    /// A furnace room (walls Kd 0.5, Ke 1: radiance 2 everywhere) holding
+    /// a solid cube of `inner`.
+    fn furnace_with(inner: Material) -> Scene {
+        let walls = Material {
+            kd: Vec3::splat(0.5),
+            ke: Vec3::ONE,
+            ..Material::default()
+        };
+        let mut tris = crate::box_inward(Vec3::splat(-1.0), Vec3::splat(1.0));
+        tris.extend(box_outward(Vec3::splat(-0.4), Vec3::new(0.3, 0.35, 0.4)));
+        let mut ids = vec![0; 12];
+        ids.extend([1; 12]);
+        Scene::from_triangles(tris, ids, vec![walls, inner]).unwrap()
+    }
+
+    fn deep() -> TraceParams {
+        TraceParams {
+            max_depth: 400,
+            rr_depth: 3,
+        }
+    }
+
+    #[test]
+    fn glass_in_a_furnace_changes_nothing() {
+        // A lossless lobe in equilibrium radiance keeps it: seen from
+        // outside, through the glass (with refraction, total internal
+        // reflection and the η² radiance scale inside), still 2.
+        for ior in [1.5f32, 1.0] {
+            let glass = Material::new("glass", Surface::Glass { ior }, Vec3::ZERO, Vec3::ZERO);
+            let scene = furnace_with(glass);
+            let tracer = PathTracer::new(&scene, deep());
+            let ray = Ray::new(Vec3::new(0.8, 0.7, 0.9), Vec3::new(-0.9, -0.75, -1.0));
+            assert_eq!(scene.intersect(&ray, f32::INFINITY).unwrap().material, 1);
+            let (mean, se) = estimate(20_000, |i| tracer.radiance(&ray, &mut Rng::new(21, 0, i)).y);
+            assert!((mean - 2.0).abs() < 4.5 * se.max(1e-3), "ior {ior}: {mean} ± {se}");
+        }
+    }
+
+    #[test]
+    fn glossy_and_fresnel_walls_stay_within_their_bounds() {
+        // Walls emitting Le = 1 with a glossy or Fresnel lobe of albedo at
+        // most Kd + Ks = 0.5 and at least Kd: L between 1/(1 − Kd) and 2.
+        for m in [
+            Material::new(
+                "glossy",
+                Surface::Glossy { exponent: 30.0 },
+                Vec3::splat(0.2),
+                Vec3::splat(0.3),
+            ),
+            Material::new("fresnel", Surface::FresnelMirror, Vec3::splat(0.2), Vec3::splat(0.3)),
+        ] {
+            let walls = Material {
+                ke: Vec3::ONE,
+                ..m.clone()
+            };
+            let scene = Scene::from_triangles(
+                crate::box_inward(Vec3::splat(-1.0), Vec3::splat(1.0)),
+                vec![0; 12],
+                vec![walls],
+            )
+            .unwrap();
+            let tracer = PathTracer::new(&scene, deep());
+            let ray = Ray::new(Vec3::new(0.1, 0.2, 0.3), Vec3::new(0.3, -0.4, 1.0));
+            let (mean, se) = estimate(20_000, |i| tracer.radiance(&ray, &mut Rng::new(4, 0, i)).x);
+            let kd = m.kd.x as f64;
+            let upper = if matches!(m.surface, Surface::Glossy { .. }) {
+                2.0
+            } else {
+                1.0 / (1.0 - 0.2 - 0.3 * 1.0 - 0.5)
+            };
+            assert!(
+                mean > 1.0 / (1.0 - kd) - 4.5 * se && mean < upper + 4.5 * se,
+                "{}: {mean} ± {se}",
+                m.name
+            );
+        }
+    }
+
+    #[test]
+    fn a_textured_emitter_shows_its_texture() {
+        use lf_scene::{Mesh, Texture, TextureMap};
+        // A 4×2 emission texture on a unit quad facing +z.
+        let texels: Vec<[f32; 4]> = (0..8)
+            .map(|k| [k as f32 / 7.0, 1.0 - k as f32 / 7.0, 0.5, 1.0])
+            .collect();
+        let tex = std::sync::Arc::new(Texture::from_linear("t", 4, 2, texels));
+        let light = Material {
+            kd: Vec3::ZERO,
+            ke: Vec3::splat(2.0),
+            map_ke: Some(TextureMap::new(tex.clone())),
+            ..Material::default()
+        };
+        let (a, b, c, d) = (Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y);
+        let uv = |p: Vec3| glam::Vec2::new(p.x, p.y);
+        let mesh = Mesh {
+            triangles: vec![[a, b, c], [a, c, d]],
+            materials: vec![0, 0],
+            objects: vec![0, 0],
+            object_names: vec!["quad".into()],
+            normals: None,
+            uvs: Some(vec![[uv(a), uv(b), uv(c)], [uv(a), uv(c), uv(d)]]),
+        };
+        let scene = Scene::from_mesh(mesh, vec![light]).unwrap();
+        let tracer = PathTracer::new(&scene, TraceParams::default());
+        for (x, y) in [(0.125f32, 0.75f32), (0.875, 0.25), (0.4, 0.6), (0.61, 0.13)] {
+            let got = tracer.radiance(&Ray::new(Vec3::new(x, y, 1.0), -Vec3::Z), &mut Rng::new(0, 0, 0));
+            let want = 2.0 * tex.bilinear(glam::Vec2::new(x, y), false).truncate();
+            assert!((got - want).abs().max_element() < 1e-5, "({x}, {y}): {got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn a_textured_diffuse_quad_reflects_its_texture() {
+        use lf_scene::{Mesh, Texture, TextureMap};
+        // Inside a room of walls that emit Le = 1 and reflect nothing, a
+        // diffuse surface reflects exactly its albedo: L = Kd(uv) · 1.
+        let texels: Vec<[f32; 4]> = (0..4)
+            .map(|k| [0.2 + 0.2 * k as f32, 0.9 - 0.2 * k as f32, 0.3, 1.0])
+            .collect();
+        let tex = std::sync::Arc::new(Texture::from_linear("t", 2, 2, texels));
+        let walls = Material {
+            kd: Vec3::ZERO,
+            ke: Vec3::ONE,
+            ..Material::default()
+        };
+        let floor = Material {
+            kd: Vec3::ONE,
+            map_kd: Some(TextureMap::new(tex.clone())),
+            ..Material::default()
+        };
+        let mut tris = crate::box_inward(Vec3::splat(-1.0), Vec3::splat(1.0));
+        let z = -0.5;
+        let (a, b, c, d) = (
+            Vec3::new(-0.5, -0.5, z),
+            Vec3::new(0.5, -0.5, z),
+            Vec3::new(0.5, 0.5, z),
+            Vec3::new(-0.5, 0.5, z),
+        );
+        tris.extend([[a, b, c], [a, c, d]]);
+        let uv = |p: Vec3| glam::Vec2::new(p.x + 0.5, p.y + 0.5);
+        let mut uvs = vec![[glam::Vec2::ZERO; 3]; 12];
+        uvs.extend([[uv(a), uv(b), uv(c)], [uv(a), uv(c), uv(d)]]);
+        let mut materials = vec![0; 12];
+        materials.extend([1, 1]);
+        let mesh = Mesh {
+            triangles: tris,
+            objects: materials.clone(),
+            materials,
+            object_names: vec!["walls".into(), "floor".into()],
+            normals: None,
+            uvs: Some(uvs),
+        };
+        let scene = Scene::from_mesh(mesh, vec![walls, floor]).unwrap();
+        let tracer = PathTracer::new(&scene, deep());
+        for (x, y) in [(-0.25f32, 0.25f32), (0.25, -0.25), (0.1, 0.05)] {
+            let ray = Ray::new(Vec3::new(x, y, 0.9), -Vec3::Z);
+            let want = tex.bilinear(glam::Vec2::new(x + 0.5, y + 0.5), false).truncate();
+            for ch in 0..3 {
+                let (mean, se) = estimate(4000, |i| tracer.radiance(&ray, &mut Rng::sobol(8, ch as u64, i))[ch]);
+                assert!(
+                    (mean - want[ch] as f64).abs() < 4.5 * se.max(1e-4) + 1e-3,
+                    "({x}, {y})[{ch}]: {mean} ± {se} vs {}",
+                    want[ch]
+                );
+            }
+        }
+    }
+
+    /// A UV sphere of radius `r` at the origin (`rings` × `segments`
+    /// quads), with its exact normals as vertex normals where `smooth`.
+    fn sphere(r: f32, rings: usize, segments: usize, smooth: bool) -> lf_scene::Mesh {
+        let p = |i: usize, j: usize| {
+            let theta = std::f32::consts::PI * i as f32 / rings as f32;
+            let phi = 2.0 * std::f32::consts::PI * j as f32 / segments as f32;
+            Vec3::new(theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin())
+        };
+        let (mut tris, mut normals) = (Vec::new(), Vec::new());
+        for i in 0..rings {
+            for j in 0..segments {
+                let (a, b, c, d) = (p(i, j), p(i + 1, j), p(i + 1, j + 1), p(i, j + 1));
+                for t in [[a, c, b], [a, d, c]] {
+                    tris.push(t.map(|v| v * r));
+                    normals.push(t);
+                }
+            }
+        }
+        let n = tris.len();
+        lf_scene::Mesh {
+            triangles: tris,
+            materials: vec![0; n],
+            objects: vec![0; n],
+            object_names: vec!["sphere".into()],
+            normals: smooth.then_some(normals),
+            uvs: None,
+        }
+    }
+
+    #[test]
+    fn a_smooth_shaded_sphere_has_no_facet_edges() {
+        // A coarse sphere lit by a large emitter above; radiance along a
+        // line across it (inside the silhouette). Flat shading jumps at
+        // every facet edge; vertex normals make it smooth: the largest
+        // second difference along the line is far smaller.
+        let profile = |smooth: bool| -> Vec<f64> {
+            let mut mesh = sphere(1.0, 8, 12, smooth);
+            // A small, far light in front and to the right, above the
+            // horizon of every point of the line (so that only the normals,
+            // not the geometric horizon, shape the shading).
+            let l = Vec3::new(1.0, 0.3, 1.0).normalize();
+            let (t, b) = lf_core::orthonormal_basis(l);
+            let c = 20.0 * l;
+            let mut quad = [[c - t - b, c + t - b, c + t + b], [c - t - b, c + t + b, c - t + b]];
+            if (quad[0][1] - quad[0][0]).cross(quad[0][2] - quad[0][0]).dot(l) > 0.0 {
+                quad = quad.map(|[p, q, r]| [p, r, q]);
+            }
+            mesh.triangles.extend(quad);
+            mesh.materials.extend([1, 1]);
+            mesh.objects.extend([1, 1]);
+            mesh.object_names.push("light".into());
+            if let Some(n) = &mut mesh.normals {
+                n.extend([[-l; 3]; 2]);
+            }
+            let white = Material::new("white", Surface::Diffuse, Vec3::splat(0.8), Vec3::ZERO);
+            let light = Material {
+                kd: Vec3::ZERO,
+                ke: Vec3::splat(100.0),
+                ..Material::default()
+            };
+            let scene = Scene::from_mesh(mesh, vec![white, light]).unwrap();
+            let tracer = PathTracer::new(
+                &scene,
+                TraceParams {
+                    max_depth: 1,
+                    rr_depth: 10,
+                },
+            );
+            (0..48)
+                .map(|k| {
+                    let x = -0.3 + 1.2 * k as f32 / 47.0;
+                    let ray = Ray::new(Vec3::new(x, 0.25, 3.0), -Vec3::Z);
+                    (0..1024)
+                        .map(|i| tracer.radiance(&ray, &mut Rng::sobol(2, k, i)).x as f64)
+                        .sum::<f64>()
+                        / 1024.0
+                })
+                .collect()
+        };
+        let second = |v: &[f64]| {
+            v.windows(3)
+                .map(|w| (w[0] - 2.0 * w[1] + w[2]).abs())
+                .fold(0.0, f64::max)
+        };
+        let (flat, smooth) = (profile(false), profile(true));
+        let (df, ds) = (second(&flat), second(&smooth));
+        assert!(smooth.iter().all(|&v| v > 0.01), "the line is lit: {smooth:?}");
+        assert!(ds < 0.3 * df, "smooth {ds} vs flat {df}");
     }
 }

@@ -3,9 +3,11 @@
 //! renderer on its own.
 //!
 //! Next-event estimation on the area emitters is combined with BSDF sampling
-//! by multiple importance sampling (power heuristic); materials are
-//! Lambertian diffuse plus perfect mirror (one lobe chosen per bounce in
-//! proportion to its albedo); paths end by Russian roulette or at
+//! by multiple importance sampling (power heuristic); materials are every
+//! MTL model [`lf_scene::Surface`] has — Lambertian, Phong glossy, mirror,
+//! Fresnel mirror, glass — with textures and smooth shading normals,
+//! scattered through [`lf_scene::Bsdf`] (per bounce the delta or the smooth
+//! part, in proportion to their albedos); paths end by Russian roulette or at
 //! [`TraceParams::max_depth`]. Every random number derives from (seed,
 //! pixel or ray, sample), so output is bit-identical at any thread count.
 //!

@@ -7,7 +7,7 @@
 use glam::{Vec2, Vec3};
 use half::f16;
 use lf_core::{disc_pattern, Ray, Rgb};
-use lf_scene::{Hit, Scene};
+use lf_scene::{Bsdf, Hit, Scene, Surface};
 
 use crate::field::VirtualLightField;
 
@@ -94,6 +94,30 @@ fn lattice_index(n: u32, i: u32, j: u32) -> u32 {
     j * (n + 1) - j * j.saturating_sub(1) / 2 + i
 }
 
+/// Deepest glass split (reflection and refraction both traced) in exact
+/// views: 2⁶ rays at most per camera ray.
+pub const MAX_GLASS_SPLITS: u32 = 6;
+
+/// The diffuse reflectance the field uses for material `m` (of triangle
+/// `t`) at barycentrics `bary`: its texture read there, scaled as
+/// [`crate::solve::material_parts`] scales the plain `Kd`.
+fn diffuse_at(scene: &Scene, t: u32, m: &lf_scene::Material, bary: Vec2) -> Rgb {
+    let kd = crate::solve::material_parts(m).0;
+    if m.map_kd.is_none() || m.kd == Rgb::ZERO {
+        return kd;
+    }
+    m.kd_at(scene.uv_at(t, bary)) * kd / m.kd.max(Rgb::splat(1e-30))
+}
+
+/// The barycentrics of a hit (recomputed where the scene keeps none).
+fn hit_bary(scene: &Scene, hit: &Hit) -> Vec2 {
+    if scene.uvs().is_some() || scene.normals().is_some() {
+        hit.bary
+    } else {
+        scene.triangles()[hit.triangle as usize].barycentric(hit.point)
+    }
+}
+
 /// Largest subdivision of one triangle in the surface cache.
 const MAX_LATTICE: u32 = 1024;
 
@@ -113,7 +137,7 @@ impl SurfaceCache {
         let mut total = 0u64;
         for (t, c) in scene.triangles().iter().zip(scene.corners()) {
             let m = &mats[t.material as usize];
-            let n = if m.kd == Rgb::ZERO && m.ke == Rgb::ZERO {
+            let n = if crate::solve::material_parts(m).0 == Rgb::ZERO && m.ke == Rgb::ZERO {
                 0
             } else {
                 let p = c.map(|v| vlf.norm.apply(v));
@@ -152,6 +176,7 @@ impl SurfaceCache {
         let objects = scene.triangle_objects();
         let tris = scene.triangles();
         let corners = scene.corners();
+        let mats = scene.materials();
         let mut rgb = vec![Rgb::ZERO; total];
         // Triangles in parallel; each fills its own span.
         let mut spans: Vec<(usize, &mut [Rgb])> = Vec::with_capacity(tris.len());
@@ -169,12 +194,29 @@ impl SurfaceCache {
             }
             let p = corners[k].map(|v| vlf.norm.apply(v));
             let nrm = tris[k].normal;
+            let m = &mats[tris[k].material as usize];
             for j in 0..=n {
                 for i in 0..=(n - j) {
                     let (b1, b2) = (i as f32 / n as f32, j as f32 / n as f32);
                     let x = p[0] + b1 * (p[1] - p[0]) + b2 * (p[2] - p[0]);
-                    out[lattice_index(n, i, j) as usize] =
-                        vlf.surface_radiance(x, nrm, true, objects[k], nrm).unwrap_or(Rgb::NAN);
+                    let mut c = vlf.surface_radiance(x, nrm, true, objects[k], nrm).unwrap_or(Rgb::NAN);
+                    if m.map_kd.is_some() {
+                        // Textured: keep what reaches the point, (L − Ke)/Kd,
+                        // for the lookup to multiply by the texture at the
+                        // exact hit (so the texture stays sharp). Kd is the
+                        // texture as the filter over elements saw it: its
+                        // tent average over the filter's reach.
+                        let half = vlf.exact.radius.max(1) as f32 * 2.0 / (vlf.space.n() as f32 * vlf.norm.scale);
+                        let p_scene = vlf.norm.invert(x);
+                        let scale = crate::solve::material_parts(m).0 / m.kd.max(Rgb::splat(1e-30));
+                        let kd = crate::solve::mean_kd(scene, k as u32, m, p_scene, half, true) * scale;
+                        c = if kd.min_element() > 0.0 {
+                            (c - m.ke).max(Rgb::ZERO) / kd
+                        } else {
+                            Rgb::NAN
+                        };
+                    }
+                    out[lattice_index(n, i, j) as usize] = c;
                 }
             }
         });
@@ -305,9 +347,44 @@ impl VirtualLightField {
         Some((self.shade(scene, ray, &hit, 0, self.exact.gather), hit.t))
     }
 
+    /// The radiance leaving glass at `hit` back along `ray`: the reflected
+    /// and the refracted rays both traced exactly (to the mirror depth, at
+    /// most [`MAX_GLASS_SPLITS`] deep), weighted by the Fresnel terms.
+    fn shade_glass(&self, scene: &Scene, ray: &Ray, hit: &Hit, bounce: u32, gather: u32) -> Rgb {
+        let m = scene.material_of(hit);
+        let sp = scene.surface(hit);
+        let bsdf = Bsdf::new(m, Rgb::ZERO, hit.normal, sp.normal, -ray.dir);
+        if bounce >= self.exact.mirror_depth.min(MAX_GLASS_SPLITS) {
+            // Past the depth: what the field holds straight through.
+            let x = self.norm.apply(hit.point);
+            return self.interpolated_radiance(x, ray.dir).map_or(Rgb::ZERO, |(l, _)| l);
+        }
+        let fr = bsdf.glass_reflectance();
+        let eps = scene.epsilon();
+        let ng = bsdf.geometric_normal();
+        let follow = |u: f32, weight: f32| -> Rgb {
+            if weight <= 0.0 {
+                return Rgb::ZERO;
+            }
+            let Some(s) = bsdf.sample_delta(u) else {
+                return Rgb::ZERO;
+            };
+            let origin = hit.point + if s.transmitted { -ng } else { ng } * eps;
+            let next = Ray::new(origin, s.wi);
+            match scene.intersect(&next, f32::INFINITY) {
+                Some(h) => s.weight * weight * self.shade(scene, &next, &h, bounce + 1, gather),
+                None => Rgb::ZERO,
+            }
+        };
+        m.emitted(hit.normal.dot(-ray.dir)) + follow(0.0, fr) + follow(1.0 - f32::EPSILON, 1.0 - fr)
+    }
+
     /// The radiance leaving `hit` back along `ray`.
     fn shade(&self, scene: &Scene, ray: &Ray, hit: &Hit, bounce: u32, gather: u32) -> Rgb {
         let m = scene.material_of(hit);
+        if let Surface::Glass { .. } = m.surface {
+            return self.shade_glass(scene, ray, hit, bounce, gather);
+        }
         let nrm = hit.normal;
         if ray.dir.dot(nrm) >= 0.0 {
             // The field keeps radiance on the normal side only: the back of
@@ -317,10 +394,17 @@ impl VirtualLightField {
         let object = scene.triangle_objects()[hit.triangle as usize];
         let x = self.norm.apply(hit.point);
         let eps = scene.epsilon();
-        let diffuse = m.kd != Rgb::ZERO;
-        let mirror = m.ks != Rgb::ZERO;
+        let (kd, ks, _) = crate::solve::material_parts(m);
+        let textured = m.map_kd.is_some();
+        let kd_here = if textured {
+            diffuse_at(scene, hit.triangle, m, hit_bary(scene, hit))
+        } else {
+            kd
+        };
+        let diffuse = kd != Rgb::ZERO;
+        let mirror = ks != Rgb::ZERO;
         if gather > 0 && diffuse && !mirror {
-            return m.ke + m.kd * self.gather(scene, ray, hit, bounce, gather);
+            return m.ke + kd_here * self.gather(scene, ray, hit, bounce, gather);
         }
         // The radiance of the elements around the point, on the rays along
         // the normal (the rays that define the elements, docs/METHOD.md
@@ -333,9 +417,11 @@ impl VirtualLightField {
             let (d1, d2) = (d.dot(e1), d.dot(e2));
             let det = d11 * d22 - d12 * d12;
             let (b1, b2) = ((d22 * d1 - d12 * d2) / det, (d11 * d2 - d12 * d1) / det);
-            this.surface_cache(scene)
-                .lookup(t, b1, b2)
-                .or_else(|| this.surface_radiance(x, nrm, true, object, nrm))
+            match this.surface_cache(scene).lookup(t, b1, b2) {
+                Some(c) if textured => Some(m.ke + c * kd_here),
+                Some(c) => Some(c),
+                None => this.surface_radiance(x, nrm, true, object, nrm),
+            }
         };
         if !mirror {
             return cached(self)
@@ -360,12 +446,12 @@ impl VirtualLightField {
         // approximation, exact where incident light is uniform).
         let diffuse_part = if diffuse {
             cached(self).map_or(Rgb::ZERO, |c| {
-                ((c - m.ke).max(Rgb::ZERO) * m.kd / (m.kd + m.ks).max(Rgb::splat(1e-6))).max(Rgb::ZERO)
+                ((c - m.ke).max(Rgb::ZERO) * kd_here / (kd_here + ks).max(Rgb::splat(1e-6))).max(Rgb::ZERO)
             })
         } else {
             Rgb::ZERO
         };
-        m.ke + m.ks * reflected + diffuse_part
+        m.ke + ks * reflected + diffuse_part
     }
     /// The mean radiance arriving at `hit` along `k` cosine-distributed
     /// directions (Malley's method over an equal-area disc pattern, rotated

@@ -14,7 +14,7 @@ use crate::field::VirtualLightField;
 use crate::records::{VlfInfo, VLF_FORMAT, VLF_MAGIC, VLF_VERSION};
 use crate::space::{VlfSpace, N_RANGE};
 use crate::{direction_count, VlfError, M_RANGE};
-use lf_scene::embed::{SceneRecord, TRIANGLE_BYTES};
+use lf_scene::embed::SceneRecord;
 use lf_scene::Scene;
 
 /// Values per conversion chunk when streaming sections.
@@ -162,9 +162,7 @@ fn open_checked(path: &Path) -> Result<(Reader, Header), VlfError> {
         let (Some(surfaces), Some(triangles)) = (&s.surfaces, &s.triangles) else {
             return Err(corrupt(path, "the surface or triangle section is missing"));
         };
-        if surfaces.raw_bytes != tints * 4
-            || Some(triangles.raw_bytes) != scene.triangles.checked_mul(TRIANGLE_BYTES as u64)
-        {
+        if surfaces.raw_bytes != tints * 4 || Some(triangles.raw_bytes) != scene.byte_len() {
             return Err(corrupt(
                 path,
                 "the surface or triangle section does not match its count",
@@ -331,7 +329,7 @@ impl VirtualLightField {
                 let scene = read_scene(
                     path,
                     rec,
-                    &r.section(ts, rec.triangles * TRIANGLE_BYTES as u64, "triangle section")?,
+                    &r.section(ts, rec.byte_len().unwrap_or(u64::MAX), "triangle section")?,
                 )?;
                 let count = scene.object_names().len();
                 if count <= 0xffff {

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 use lf_core::{luminance, Progress, RaySpace, Rgb};
-use lf_scene::{Normalization, Scene};
+use lf_scene::{Material, Normalization, Scene, Surface};
 use rayon::prelude::*;
 
 use crate::field::VirtualLightField;
@@ -138,6 +138,76 @@ impl Ledger {
     }
 }
 
+/// What the virtual light field makes of a material: its diffuse
+/// reflectance and its mirror reflectance (one direction, as the seed's
+/// mirrors), and whether that is an approximation (docs/DECISIONS.md):
+/// a glossy lobe becomes a mirror of its albedo; a Fresnel mirror one of
+/// its mean reflectance (Schlick's term averaged over the cosine-weighted
+/// hemisphere, F0 + (1 − F0)/21) over the diffuse part it passes. Glass
+/// has neither part: it reflects and refracts by the exact Fresnel terms
+/// along the nearest discrete rays of the two directions
+/// ([`GlassMap`]).
+pub fn material_parts(m: &Material) -> (Rgb, Rgb, bool) {
+    match m.surface {
+        Surface::Diffuse => (m.kd, Rgb::ZERO, false),
+        Surface::Mirror => (m.kd, m.ks, false),
+        Surface::Glossy { .. } => (m.kd, m.ks, m.ks != Rgb::ZERO),
+        Surface::FresnelMirror => {
+            let f = m.ks + (Rgb::ONE - m.ks) / 21.0;
+            let pass = 20.0 / 21.0;
+            (m.kd * pass * pass, f, true)
+        }
+        Surface::Glass { .. } => (Rgb::ZERO, Rgb::ZERO, false),
+    }
+}
+
+/// Where light that meets a T-intersection of glass goes: for light
+/// arriving on the front (the normal side) and on the back, the
+/// T-intersections that carry its reflection and its refraction away
+/// (NONE where the discrete ray of the direction was not found; a total
+/// internal reflection has no refraction), and the Fresnel reflectance.
+#[derive(Debug, Clone, Copy)]
+struct GlassMap {
+    front_reflect: u32,
+    front_refract: u32,
+    front_fresnel: f32,
+    back_reflect: u32,
+    back_refract: u32,
+    back_fresnel: f32,
+}
+
+/// Which side of its surface a T-intersection sends light from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Side {
+    /// The normal side, along its ray away from the surface.
+    Front,
+    /// The back, into the object.
+    Back,
+}
+
+/// The diffuse texture of `m` (on triangle `t` of `scene`) averaged around
+/// scene point `p`: over the square of half-width `half` in the triangle's
+/// plane, 6 × 6 points, weighted by a tent where `tent` (else evenly). It
+/// is what an element (or a filter over elements) sees of a texture finer
+/// than itself.
+pub(crate) fn mean_kd(scene: &Scene, t: u32, m: &Material, p: Vec3, half: f32, tent: bool) -> Rgb {
+    const K: usize = 6;
+    let tri = &scene.triangles()[t as usize];
+    let (a, b) = lf_core::orthonormal_basis(tri.normal);
+    let (mut sum, mut wsum) = (Rgb::ZERO, 0.0f32);
+    for i in 0..K {
+        for j in 0..K {
+            let u = 2.0 * (i as f32 + 0.5) / K as f32 - 1.0;
+            let v = 2.0 * (j as f32 + 0.5) / K as f32 - 1.0;
+            let w = if tent { (1.0 - u.abs()) * (1.0 - v.abs()) } else { 1.0 };
+            let q = p + half * (u * a + v * b);
+            sum += w * m.kd_at(scene.uv_at(t, tri.barycentric(q)));
+            wsum += w;
+        }
+    }
+    sum / wsum
+}
+
 /// Per-triangle data the propagation reads.
 struct Tri {
     normal: Vec3,
@@ -145,11 +215,15 @@ struct Tri {
     kd: Rgb,
     ks: Rgb,
     ke: Rgb,
+    /// Glass: its index of refraction and √Tf (passed per crossing).
+    glass: Option<(f32, Rgb)>,
 }
 
 /// The solver's state: the T-intersections with their radiance and unshot
 /// radiance, surface elements and per-object lists.
 pub(crate) struct Solver<'a> {
+    scene: &'a Scene,
+    norm: Normalization,
     space: &'a VlfSpace,
     store: &'a TStore,
     tris: Vec<Tri>,
@@ -157,6 +231,9 @@ pub(crate) struct Solver<'a> {
     unshot: Vec<AtomicRgb>,
     /// Per T-intersection: its surface element (compact index).
     element: Vec<u32>,
+    /// Per element: its diffuse reflectance, where some material is
+    /// textured (empty otherwise: the triangle's holds).
+    element_kd: Vec<Rgb>,
     /// Per element: the solid-angle weight of the T-intersections it stands
     /// for (the sum of their directions' [`crate::Directions::ring_weight`]).
     members: Vec<f32>,
@@ -173,6 +250,14 @@ pub(crate) struct Solver<'a> {
     /// Per T-intersection of a mirror: the T-intersection that sends its
     /// reflection on (NONE where none was found); empty without mirrors.
     mirror: Vec<u32>,
+    /// The T-intersections of glass, in increasing order (a glass slot is
+    /// an index into it); empty without glass.
+    glass_items: Vec<u32>,
+    /// Per glass slot: where the light it meets goes.
+    glass_map: Vec<GlassMap>,
+    /// Per glass slot: unshot radiance that arrived on the back (from
+    /// inside the glass).
+    unshot_back: Vec<AtomicRgb>,
     pub(crate) mirror_lost: u64,
     object_start: Vec<usize>,
     object_items: Vec<u32>,
@@ -181,7 +266,13 @@ pub(crate) struct Solver<'a> {
 }
 
 impl<'a> Solver<'a> {
-    pub(crate) fn new(space: &'a VlfSpace, store: &'a TStore, scene: &Scene, progress: &dyn Progress) -> Solver<'a> {
+    pub(crate) fn new(
+        space: &'a VlfSpace,
+        store: &'a TStore,
+        scene: &'a Scene,
+        norm: Normalization,
+        progress: &dyn Progress,
+    ) -> Solver<'a> {
         let mats = scene.materials();
         let tris: Vec<Tri> = scene
             .triangles()
@@ -189,12 +280,18 @@ impl<'a> Solver<'a> {
             .zip(scene.triangle_objects())
             .map(|(t, &o)| {
                 let m = &mats[t.material as usize];
+                let (kd, ks, _) = material_parts(m);
+                let glass = match m.surface {
+                    Surface::Glass { ior } => Some((ior, Rgb::new(m.tf.x.sqrt(), m.tf.y.sqrt(), m.tf.z.sqrt()))),
+                    _ => None,
+                };
                 Tri {
                     normal: t.normal,
                     object: o,
-                    kd: m.kd,
-                    ks: m.ks,
+                    kd,
+                    ks,
                     ke: m.ke,
+                    glass,
                 }
             })
             .collect();
@@ -216,6 +313,9 @@ impl<'a> Solver<'a> {
             *slot += 1;
         }
         let mut solver = Solver {
+            scene,
+            norm,
+            element_kd: Vec::new(),
             space,
             store,
             tris,
@@ -228,6 +328,9 @@ impl<'a> Solver<'a> {
             acc: Vec::new(),
             fallbacks: 0,
             mirror: Vec::new(),
+            glass_items: Vec::new(),
+            glass_map: Vec::new(),
+            unshot_back: Vec::new(),
             mirror_lost: 0,
             object_start,
             object_items,
@@ -246,7 +349,130 @@ impl<'a> Solver<'a> {
         // never coexist, which keeps the solve's peak at propagation.
         solver.radiance = (0..total).map(|_| AtomicRgb::default()).collect();
         solver.unshot = (0..total).map(|_| AtomicRgb::default()).collect();
+        solver.find_glass();
         solver
+    }
+
+    /// The T-intersection carrying light that leaves point `x` of `object`
+    /// in direction `d`, from the surface's `side` (the front: its normal
+    /// faces `d`; the back: it faces away).
+    fn target(&self, x: Vec3, d: Vec3, side: Side, object: u32) -> u32 {
+        self.space
+            .locate(x, d)
+            .and_then(|l| self.find_on_ray(l.id, l.t, l.right == (side == Side::Front), object))
+            .map_or(NONE, |s| s as u32)
+    }
+
+    /// The [`GlassMap`] of every T-intersection of glass.
+    fn find_glass(&mut self) {
+        if !self.tris.iter().any(|t| t.glass.is_some()) {
+            return;
+        }
+        let rays = self.space.ray_count() as usize;
+        let this = &*self;
+        let maps: Vec<(u32, GlassMap)> = (0..rays)
+            .into_par_iter()
+            .with_min_len(4096)
+            .flat_map_iter(|r| {
+                let ray = this.space.ray_of(r);
+                let dir = this.space.directions().dir(ray.dir as usize);
+                this.store.range(r).filter_map(move |k| {
+                    let tri = this.tri(k);
+                    let (ior, _) = tri.glass?;
+                    let x = this.space.point(ray, this.store.t[k]);
+                    let n = tri.normal;
+                    let right = this.store.id[k] & RIGHT != 0;
+                    // Light arriving on the front travels against the
+                    // normal side's direction along the ray; on the back,
+                    // with it.
+                    let d_front = if right { -dir } else { dir };
+                    let go = |d_in: Vec3, inside: bool| -> (u32, u32, f32) {
+                        // The normal on the incident side, and η_t/η_i.
+                        let (nn, eta) = if inside { (-n, 1.0 / ior) } else { (n, ior) };
+                        let cos_i = (-d_in.dot(nn)).clamp(0.0, 1.0);
+                        let (fr, cos_t) = lf_scene::bsdf::fresnel_dielectric(cos_i, eta);
+                        let reflected = d_in + 2.0 * cos_i * nn;
+                        let (same, other) = if inside {
+                            (Side::Back, Side::Front)
+                        } else {
+                            (Side::Front, Side::Back)
+                        };
+                        let reflect = this.target(x, reflected, same, tri.object);
+                        let refract = if fr < 1.0 {
+                            let d_t = (d_in / eta + (cos_i / eta - cos_t) * nn).normalize();
+                            this.target(x, d_t, other, tri.object)
+                        } else {
+                            NONE
+                        };
+                        (reflect, refract, fr)
+                    };
+                    let (front_reflect, front_refract, front_fresnel) = go(d_front, false);
+                    let (back_reflect, back_refract, back_fresnel) = go(-d_front, true);
+                    Some((
+                        k as u32,
+                        GlassMap {
+                            front_reflect,
+                            front_refract,
+                            front_fresnel,
+                            back_reflect,
+                            back_refract,
+                            back_fresnel,
+                        },
+                    ))
+                })
+            })
+            .collect();
+        // Rays in order, and T-intersections in order along each: sorted.
+        self.glass_items = maps.iter().map(|&(k, _)| k).collect();
+        self.unshot_back = (0..maps.len()).map(|_| AtomicRgb::default()).collect();
+        self.glass_map = maps.into_iter().map(|(_, m)| m).collect();
+    }
+
+    /// The glass slot of T-intersection `k`, if it is of glass.
+    #[inline]
+    fn glass_slot(&self, k: usize) -> Option<usize> {
+        self.glass_items.binary_search(&(k as u32)).ok()
+    }
+
+    /// Passes radiance `l` leaving T-intersection `k` (of solid-angle weight
+    /// `w`) from its back, into its object: to the next T-intersection that
+    /// way, which receives it on its front if it faces back, on its back if
+    /// it is glass, and absorbs it otherwise.
+    #[inline]
+    fn send_back(&self, k: usize, w: f32, l: Rgb, ledger: &mut Ledger) {
+        let id = self.store.id[k];
+        let p = (luminance(l) * w) as f64;
+        // The back of a RIGHT T-intersection faces −t.
+        let q = if id & RIGHT != 0 {
+            (id & FIRST == 0).then(|| k - 1)
+        } else {
+            (id & LAST == 0).then(|| k + 1)
+        };
+        match q {
+            None => ledger.escaped += p,
+            Some(q) => self.receive(q, (self.store.id[q] & RIGHT) == (id & RIGHT), l, p, ledger),
+        }
+    }
+
+    /// T-intersection `q` receives radiance `l` (of power `p`) on its front
+    /// (`front`) or its back: unshot on its front; on the back of glass, its
+    /// back unshot; absorbed on any other back.
+    #[inline]
+    fn receive(&self, q: usize, front: bool, l: Rgb, p: f64, ledger: &mut Ledger) {
+        let object = self.tris[(self.store.id[q] & TRIANGLE) as usize].object as usize;
+        if front {
+            self.unshot[q].add(l);
+            ledger.unshot[object] += p;
+            return;
+        }
+        match self.glass_slot(q) {
+            Some(s) => {
+                self.unshot_back[s].add(l);
+                ledger.unshot[object] += p;
+            }
+            // The receiver turns its back: its unlit side absorbs.
+            _ => ledger.absorbed += p,
+        }
     }
 
     /// The solid-angle weight of T-intersection `k`'s ray (its ring's).
@@ -342,6 +568,8 @@ impl<'a> Solver<'a> {
         let mut members: Vec<f32> = Vec::new();
         let mut fallbacks = 0;
         let mut ring = 0;
+        let textured = self.scene.materials().iter().any(|m| m.map_kd.is_some());
+        let mut targets: Vec<u32> = Vec::new();
         for (k, &(target, _)) in found.iter().enumerate() {
             // An element not found stands for its own T-intersection alone.
             let target = if target == NONE {
@@ -354,12 +582,18 @@ impl<'a> Solver<'a> {
             if *c == NONE {
                 *c = members.len() as u32;
                 members.push(0.0);
+                if textured {
+                    targets.push(target as u32);
+                }
             }
             members[*c as usize] += self.weight_from(&mut ring, k);
             element.push(*c);
         }
         self.fallbacks = fallbacks;
         drop(compact);
+        if textured {
+            self.element_kd = targets.par_iter().map(|&k| self.textured_kd(k as usize)).collect();
+        }
         if has_mirrors {
             self.mirror = found.iter().map(|f| f.1).collect();
             self.mirror_lost = self
@@ -372,6 +606,37 @@ impl<'a> Solver<'a> {
         self.acc = vec![(Rgb::ZERO, 0); members.len()];
         self.element = element;
         self.members = members;
+    }
+
+    /// The diffuse reflectance at T-intersection `k`'s point, its texture
+    /// read there.
+    fn textured_kd(&self, k: usize) -> Rgb {
+        let t = (self.store.id[k] & TRIANGLE) as usize;
+        let tri = &self.scene.triangles()[t];
+        let m = &self.scene.materials()[tri.material as usize];
+        if m.map_kd.is_none() {
+            return self.tris[t].kd;
+        }
+        let r = self.store.offsets.partition_point(|&o| o as usize <= k) - 1;
+        let x = self.space.point(self.space.ray_of(r), self.store.t[k]);
+        let scale = if m.kd == Rgb::ZERO {
+            Rgb::ZERO
+        } else {
+            self.tris[t].kd / m.kd.max(Rgb::splat(1e-30))
+        };
+        // An element stands for about one grid cell (2/n of the unit ball)
+        // of surface: the texture averaged over it.
+        let half = 1.0 / (self.space.n() as f32 * self.norm.scale);
+        mean_kd(self.scene, t as u32, m, self.norm.invert(x), half, false) * scale
+    }
+
+    /// The diffuse reflectance the propagation uses for T-intersection `k`.
+    #[inline]
+    fn kd(&self, k: usize) -> Rgb {
+        match self.element_kd.get(self.element[k] as usize) {
+            Some(&kd) => kd,
+            None => self.tri(k).kd,
+        }
     }
 
     pub(crate) fn element_count(&self) -> usize {
@@ -392,12 +657,7 @@ impl<'a> Solver<'a> {
         };
         match q {
             None => ledger.escaped += p,
-            Some(q) if (self.store.id[q] & RIGHT) != (id & RIGHT) => {
-                self.unshot[q].add(l);
-                ledger.unshot[self.tris[(self.store.id[q] & TRIANGLE) as usize].object as usize] += p;
-            }
-            // The receiver turns its back: its unlit side absorbs.
-            Some(_) => ledger.absorbed += p,
+            Some(q) => self.receive(q, (self.store.id[q] & RIGHT) != (id & RIGHT), l, p, ledger),
         }
     }
 
@@ -447,24 +707,69 @@ impl<'a> Solver<'a> {
         let items = &self.object_items[self.object_start[o]..self.object_start[o + 1]];
         let mut ledger = Ledger::new(self.ledger.unshot.len());
         let mut mirrored: Vec<(u32, Rgb)> = Vec::new();
+        // Light leaving glass: (T-intersection, radiance, side).
+        let mut through: Vec<(u32, Rgb, Side)> = Vec::new();
         // Gather, in order (the sums are deterministic).
         let mut ring = 0;
         for &k in items {
             let k = k as usize;
+            let tri = &self.tris[(self.store.id[k] & TRIANGLE) as usize];
+            if let Some((_, pass)) = tri.glass {
+                let w = self.weight_from(&mut ring, k);
+                let slot = self.glass_slot(k).expect("a T-intersection of glass has a slot");
+                let g = self.glass_map[slot];
+                let front = self.unshot[k].take();
+                let back = self.unshot_back[slot].take();
+                for (u, fr, reflect, refract, same, other) in [
+                    (
+                        front,
+                        g.front_fresnel,
+                        g.front_reflect,
+                        g.front_refract,
+                        Side::Front,
+                        Side::Back,
+                    ),
+                    (
+                        back,
+                        g.back_fresnel,
+                        g.back_reflect,
+                        g.back_refract,
+                        Side::Back,
+                        Side::Front,
+                    ),
+                ] {
+                    if u == Rgb::ZERO {
+                        continue;
+                    }
+                    let (r, t) = (u * fr, u * (1.0 - fr) * pass);
+                    ledger.absorbed += (luminance(u * (1.0 - fr) - t) * w) as f64;
+                    for (target, l, side) in [(reflect, r, same), (refract, t, other)] {
+                        if l == Rgb::ZERO {
+                            continue;
+                        }
+                        if target == NONE {
+                            ledger.absorbed += (luminance(l) * w) as f64;
+                        } else {
+                            through.push((target, l, side));
+                        }
+                    }
+                }
+                continue;
+            }
             let u = self.unshot[k].take();
             if u == Rgb::ZERO {
                 continue;
             }
-            let tri = &self.tris[(self.store.id[k] & TRIANGLE) as usize];
             let w = self.weight_from(&mut ring, k);
-            ledger.absorbed += (luminance((Rgb::ONE - tri.kd - tri.ks).max(Rgb::ZERO) * u) * w) as f64;
-            if tri.kd != Rgb::ZERO {
+            let kd = self.kd(k);
+            ledger.absorbed += (luminance((Rgb::ONE - kd - tri.ks).max(Rgb::ZERO) * u) * w) as f64;
+            if kd != Rgb::ZERO {
                 let a = &mut self.acc[self.element[k] as usize];
                 if a.1 != step {
                     *a = (Rgb::ZERO, step);
                 }
-                a.0 += w * tri.kd * u;
-                ledger.diffuse_gathered += (luminance(tri.kd * u) * w) as f64;
+                a.0 += w * kd * u;
+                ledger.diffuse_gathered += (luminance(kd * u) * w) as f64;
             }
             if tri.ks != Rgb::ZERO {
                 mirrored.push((k as u32, tri.ks * u));
@@ -493,6 +798,20 @@ impl<'a> Solver<'a> {
                     self.radiance[s as usize].add(l);
                     self.send(s as usize, self.weight(s as usize), l, &mut ledger);
                 }
+            }
+        }
+        // Glass, the same way: summing radiance over the incident rays
+        // that share an outgoing ray keeps the power, whether refraction
+        // narrows the pencil (entering) or widens it (leaving).
+        for (s, l, side) in through {
+            let s = s as usize;
+            let w = self.weight(s);
+            match side {
+                Side::Front => {
+                    self.radiance[s].add(l);
+                    self.send(s, w, l, &mut ledger);
+                }
+                Side::Back => self.send_back(s, w, l, &mut ledger),
             }
         }
         self.ledger.merge(&ledger);
@@ -703,17 +1022,7 @@ pub fn normalization_for(scene: &Scene, mode: NormalizeMode) -> Result<Normaliza
 /// A copy of `scene` for the solved field to keep: the same triangles (in
 /// the same order), objects and materials, with its own BVH.
 pub(crate) fn embed_scene(scene: &Scene) -> Result<std::sync::Arc<Scene>, VlfError> {
-    let tris = scene.corners().to_vec();
-    let materials = scene.triangles().iter().map(|t| t.material).collect();
-    let copy = Scene::from_objects(
-        tris,
-        materials,
-        scene.triangle_objects().to_vec(),
-        scene.object_names().to_vec(),
-        scene.materials().to_vec(),
-    )
-    .map_err(|e| VlfError::Scene(e.to_string()))?;
-    Ok(std::sync::Arc::new(copy))
+    Ok(std::sync::Arc::new(scene.clone()))
 }
 
 /// Renders `scene` into a ray space of parameters `params.n`, `params.m`
@@ -749,6 +1058,36 @@ pub fn solve(
             if open.len() > 4 { ", …" } else { "" }
         ));
     }
+    let approximated: Vec<String> = scene
+        .materials()
+        .iter()
+        .filter(|m| material_parts(m).2)
+        .map(|m| {
+            let how = match m.surface {
+                Surface::Glossy { .. } => "glossy: diffuse plus a mirror of the lobe's albedo",
+                _ => "Fresnel mirror: a mirror of its mean reflectance",
+            };
+            format!("`{}` ({how})", m.name)
+        })
+        .collect();
+    if !approximated.is_empty() {
+        warnings.push(format!(
+            "the virtual light field approximates materials {}",
+            approximated.join(", ")
+        ));
+    }
+    if let Some(m) = scene.materials().iter().find(|m| m.map_ke.is_some()) {
+        warnings.push(format!(
+            "material `{}` has an emission texture (map_Ke); the virtual light field emits its plain Ke",
+            m.name
+        ));
+    }
+    if let Some(m) = scene.materials().iter().find(|m| m.has_cutout()) {
+        warnings.push(format!(
+            "material `{}` has a cut-out (d < 1 or map_d); the virtual light field treats it as opaque",
+            m.name
+        ));
+    }
     if let Some(m) = scene.materials().iter().find(|m| m.two_sided && m.is_emitter()) {
         warnings.push(format!(
             "material `{}` is a two-sided emitter; the virtual light field keeps one radiance per intersection, on the normal side, so it emits from its front only",
@@ -770,7 +1109,7 @@ pub fn solve(
         "propagating light through this virtual light field",
     )?;
     let t1 = Instant::now();
-    let mut solver = Solver::new(&space, &store, scene, progress);
+    let mut solver = Solver::new(&space, &store, scene, norm, progress);
     let element_seconds = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
     let mut log = Vec::new();
@@ -911,7 +1250,7 @@ mod tests {
         let norm = Normalization::IDENTITY;
         let tris: Vec<[Vec3; 3]> = scene.corners().iter().map(|c| c.map(|v| norm.apply(v))).collect();
         let store = scan_convert(&space, &tris, &NoProgress).unwrap();
-        let mut solver = Solver::new(&space, &store, &scene, &NoProgress);
+        let mut solver = Solver::new(&space, &store, &scene, Normalization::IDENTITY, &NoProgress);
         solver.emit();
         // One step by hand: every element sends out ρ × what it gathered.
         solver.shoot_object(0);
