@@ -3,6 +3,7 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use anyhow::{bail, Result};
 use clap::Args;
@@ -14,7 +15,7 @@ use lf_scene::Scene;
 /// A camera from a file and/or flags (flags override the file).
 #[derive(Args, Clone)]
 pub(crate) struct CameraArgs {
-    /// Camera file (JSON: eye, target, up, vfov_deg, width, height, aperture, focus_distance).
+    /// Camera file (JSON: eye, target, up, vfov_deg, width, height, aperture, focus_distance, shift).
     #[arg(long)]
     pub(crate) camera: Option<PathBuf>,
     /// Eye position, x,y,z (scene units).
@@ -38,6 +39,107 @@ pub(crate) struct CameraArgs {
     /// Distance of the plane in focus, along the view direction (default: eye to target).
     #[arg(long, allow_negative_numbers = true)]
     pub(crate) focus: Option<f32>,
+    /// Principal-point (lens) shift x,y in half-widths and half-heights of the image: an off-axis, sheared frustum (default 0,0).
+    #[arg(long, value_parser = parse_vec2, allow_hyphen_values = true)]
+    pub(crate) shift: Option<[f32; 2]>,
+}
+
+/// Looking Glass quilt options, shared by `lf render`, `lf view` and
+/// `vlf view`.
+#[derive(Args)]
+pub(crate) struct QuiltArgs {
+    /// Write a Looking Glass quilt instead of one view: the display's views, off-axis cameras on a horizontal line over the view cone converging on the camera's focal plane (its focus distance), as one image of cols×rows tiles, view 0 (the leftmost) at the bottom left. PRESET is go (11×6, 4092²), portrait (8×6, 3360²), 16-landscape (7×7, 5999²), 32-landscape (7×7, 8190²) or 65 (8×9, 8192²); the output's name gets the `_qs{cols}x{rows}a{aspect}` suffix the display software reads, where it lacks one.
+    #[arg(long, value_name = "PRESET")]
+    pub(crate) quilt: Option<String>,
+    /// Quilt tiles across (overrides the preset).
+    #[arg(long, requires = "quilt")]
+    pub(crate) cols: Option<u32>,
+    /// Quilt tiles down (overrides the preset).
+    #[arg(long, requires = "quilt")]
+    pub(crate) rows: Option<u32>,
+    /// Width over height of one view as the display shows it (overrides the preset).
+    #[arg(long, requires = "quilt")]
+    pub(crate) aspect: Option<f32>,
+    /// Size of the quilt image WIDTHxHEIGHT (overrides the preset).
+    #[arg(long, value_parser = parse_size, requires = "quilt")]
+    pub(crate) quilt_size: Option<(u32, u32)>,
+    /// Angle the line of cameras spans, seen from the focal plane's centre, degrees [default: 40].
+    #[arg(long, requires = "quilt", allow_negative_numbers = true)]
+    pub(crate) view_cone: Option<f32>,
+}
+
+impl QuiltArgs {
+    /// The layout asked for, checked; `None` without `--quilt`.
+    pub(crate) fn layout(&self) -> Result<Option<lf_core::QuiltLayout>> {
+        let Some(name) = &self.quilt else {
+            return Ok(None);
+        };
+        let mut l = lf_core::QuiltLayout::preset(name).map_err(|m| anyhow::anyhow!("--quilt: {m}"))?;
+        l.cols = self.cols.unwrap_or(l.cols);
+        l.rows = self.rows.unwrap_or(l.rows);
+        l.aspect = self.aspect.unwrap_or(l.aspect);
+        if let Some((w, h)) = self.quilt_size {
+            (l.width, l.height) = (w, h);
+        }
+        l.view_cone_deg = self.view_cone.unwrap_or(l.view_cone_deg);
+        l.validate().map_err(|m| anyhow::anyhow!("--quilt: {m}"))?;
+        Ok(Some(l))
+    }
+}
+
+/// Renders the quilt of `layout` around camera `base` (each view by
+/// `render`) and writes it to `output` with the layout's name suffix;
+/// returns the path written.
+pub(crate) fn write_quilt(
+    ctx: &Ctx,
+    layout: &lf_core::QuiltLayout,
+    base: &lf_core::ResolvedCamera,
+    output: &Path,
+    inputs: &[&Path],
+    exposure: f32,
+    render: &dyn Fn(&Camera) -> lf_core::Film,
+) -> Result<PathBuf> {
+    let path = layout.file_name(output);
+    let out = image_output(ctx, &path, inputs)?;
+    lf_core::check_exposure(exposure)?;
+    let (vw, vh) = layout.view_size();
+    lf_core::check_image_memory(layout.width, layout.height.saturating_add(vh), "this quilt")?;
+    let start = Instant::now();
+    let bar = Bar::new(ctx.quiet);
+    lf_core::Progress::start(&bar, "views", layout.views() as u64);
+    let films: Vec<lf_core::Film> = layout
+        .cameras(base)
+        .iter()
+        .map(|c| {
+            let f = render(&Camera::new(c));
+            lf_core::Progress::advance(&bar, 1);
+            f
+        })
+        .collect();
+    lf_core::Progress::finish(&bar);
+    layout.assemble(&films).write(&out, exposure)?;
+    ctx.note(format!(
+        "quilt of {} views ({}×{} tiles, views {vw}x{vh}, view cone {}°) in {:.1} s -> {}",
+        layout.views(),
+        layout.cols,
+        layout.rows,
+        layout.view_cone_deg,
+        start.elapsed().as_secs_f64(),
+        path.display()
+    ));
+    Ok(path)
+}
+
+pub(crate) fn parse_vec2(s: &str) -> Result<[f32; 2], String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("`{s}` is not two comma-separated numbers (x,y)"))?;
+    match v.as_slice() {
+        [x, y] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y]),
+        _ => Err(format!("`{s}` is not two finite comma-separated numbers (x,y)")),
+    }
 }
 
 pub(crate) fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
@@ -231,6 +333,7 @@ fn camera_flags(args: &CameraArgs) -> CameraSpec {
         height: args.size.map(|s| s.1),
         aperture: args.aperture,
         focus_distance: args.focus,
+        shift: args.shift,
     }
 }
 

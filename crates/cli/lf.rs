@@ -166,8 +166,10 @@ struct RenderArgs {
     /// Render only shard I of N (1 <= I <= N): a band of the image's rows,
     /// balanced by estimated cost, written to the shard file -o; `lf merge`
     /// joins the N shards into the image, identical to the unsharded render.
-    #[arg(long, value_name = "I/N", value_parser = parse_shard)]
+    #[arg(long, value_name = "I/N", value_parser = parse_shard, conflicts_with = "quilt")]
     shard: Option<lf_core::shard::ShardSpec>,
+    #[command(flatten)]
+    quilt: QuiltArgs,
 }
 
 #[derive(Args)]
@@ -287,7 +289,7 @@ struct ViewArgs {
     #[command(flatten)]
     camera: CameraArgs,
     /// Camera path (JSON keyframes) to render as a frame sequence instead of one view.
-    #[arg(long, conflicts_with_all = ["camera", "eye", "target", "up", "fov", "aperture", "focus"])]
+    #[arg(long, conflicts_with_all = ["camera", "eye", "target", "up", "fov", "aperture", "focus", "shift", "quilt"])]
     path: Option<PathBuf>,
     /// Output: an image (.exr linear RGB + Z, or .png 8-bit sRGB); with --path, a directory.
     #[arg(short, long)]
@@ -301,6 +303,8 @@ struct ViewArgs {
     /// Rays per pixel: S×S sub-pixel positions averaged (a box filter, as `lf render` uses), which removes the staircase along edges at S² times the cost.
     #[arg(long, default_value_t = 1)]
     supersample: u32,
+    #[command(flatten)]
+    quilt: QuiltArgs,
 }
 
 #[derive(Args)]
@@ -389,6 +393,24 @@ fn render_shard(ctx: &Ctx, a: &RenderArgs, spec: lf_core::shard::ShardSpec) -> R
 fn render(ctx: &Ctx, a: &RenderArgs) -> Result<()> {
     if let Some(spec) = a.shard {
         return render_shard(ctx, a, spec);
+    }
+    if let Some(layout) = a.quilt.layout()? {
+        let base = resolve_camera_spec(&a.camera)?;
+        let final_path = layout.file_name(&a.output);
+        let probe = image_output(ctx, &final_path, &[&a.scene])?;
+        let scene = load_scene(&a.scene, &[&probe])?;
+        drop(probe);
+        let tracer = PathTracer::new(&scene, a.trace.params());
+        let params = RenderParams {
+            spp: a.spp,
+            seed: a.trace.seed,
+        };
+        let mut inputs: Vec<&Path> = scene.report.files.iter().map(PathBuf::as_path).collect();
+        inputs.extend(a.camera.camera.as_deref());
+        write_quilt(ctx, &layout, &base, &a.output, &inputs, a.exposure, &|cam| {
+            lf_trace::render(&tracer, cam, &params, &lf_core::NoProgress).0
+        })?;
+        return Ok(());
     }
     let out = image_output(ctx, &a.output, &[&a.scene])?;
     lf_core::check_exposure(a.exposure)?;
@@ -821,6 +843,21 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     }
     let mut inputs = vec![a.light_field.as_path()];
     inputs.extend(a.camera.camera.as_deref());
+    if let Some(layout) = a.quilt.layout()? {
+        let base = resolve_camera_spec(&a.camera)?;
+        let field = load_light_field(&a.light_field)?;
+        warn_inside(&field, base.eye);
+        let filter = choose_filter(ctx, &field, a.interp, &a.light_field)?;
+        let opts = ViewOptions {
+            filter,
+            pixel_samples: a.supersample,
+            ..ViewOptions::default()
+        };
+        write_quilt(ctx, &layout, &base, &a.output, &inputs, a.exposure, &|cam| {
+            lf_core::render_field(&field, cam, &opts)
+        })?;
+        return Ok(());
+    }
     let out = image_output(ctx, &a.output, &inputs)?;
     lf_core::check_exposure(a.exposure)?;
     let camera = resolve_camera(&a.camera)?;

@@ -212,7 +212,7 @@ struct ViewArgs {
     #[command(flatten)]
     camera: CameraArgs,
     /// Camera path (JSON keyframes, docs/FORMAT.md) to render as frames instead of one view.
-    #[arg(long, conflicts_with_all = ["camera", "eye", "target", "up", "fov", "aperture", "focus"])]
+    #[arg(long, conflicts_with_all = ["camera", "eye", "target", "up", "fov", "aperture", "focus", "shift", "quilt"])]
     path: Option<PathBuf>,
     /// Output: an image (.exr linear RGB + Z, or .png 8-bit sRGB); with --path, a directory.
     #[arg(short, long)]
@@ -228,6 +228,8 @@ struct ViewArgs {
     /// Rays per pixel: S×S sub-pixel positions averaged (a box filter, as `lf render` uses), which removes the staircase along edges at S² times the cost [default: 4 for an image, 1 for a camera path].
     #[arg(long)]
     supersample: Option<u32>,
+    #[command(flatten)]
+    quilt: QuiltArgs,
 }
 
 #[derive(Args)]
@@ -466,6 +468,20 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     }
     let mut inputs = vec![a.vlf.as_path()];
     inputs.extend(a.camera.camera.as_deref());
+    if let Some(layout) = a.quilt.layout()? {
+        let base = resolve_camera_spec(&a.camera)?;
+        let mut vlf = load_vlf(&a.vlf)?;
+        let filter = choose_filter(ctx, &mut vlf, a.interp, a.exact, &a.vlf)?;
+        let opts = ViewOptions {
+            filter,
+            pixel_samples: supersample,
+            ..ViewOptions::default()
+        };
+        write_quilt(ctx, &layout, &base, &a.output, &inputs, a.exposure, &|cam| {
+            lf_core::render_field(&vlf, cam, &opts)
+        })?;
+        return Ok(());
+    }
     let out = image_output(ctx, &a.output, &inputs)?;
     lf_core::check_exposure(a.exposure)?;
     let camera = resolve_camera(&a.camera)?;

@@ -12,6 +12,9 @@ pub const MAX_CAMERA_FILE: u64 = 16 << 20;
 /// lengths) leaves f32.
 pub const MAX_CAMERA_COORD: f32 = 1e15;
 
+/// Largest accepted principal-point shift, in image half-sizes.
+pub const MAX_SHIFT: f32 = 1000.0;
+
 /// Largest accepted image side, in pixels.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
 
@@ -21,8 +24,9 @@ pub const MAX_IMAGE_SIDE: u32 = 16384;
 ///
 /// The JSON form is the project's camera file:
 /// `{"eye": [x,y,z], "target": [x,y,z], "up": [x,y,z], "vfov_deg": 39.3,
-///   "width": 512, "height": 512, "aperture": 0.0, "focus_distance": 3.0}`
-/// in scene units. Unknown keys are an error, so that a misspelt field is not
+///   "width": 512, "height": 512, "aperture": 0.0, "focus_distance": 3.0,
+///   "shift": [0.0, 0.0]}`
+/// in scene units (`shift` in half-widths and half-heights of the image). Unknown keys are an error, so that a misspelt field is not
 /// silently ignored.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -51,6 +55,12 @@ pub struct CameraSpec {
     /// Distance of the plane in focus, along the view direction.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub focus_distance: Option<f32>,
+    /// Principal-point (lens) shift [x, y], in half-widths and half-heights
+    /// of the image: the frustum is sheared so that the point the view
+    /// centres on moves by that much (x right, y up), as rigs with a
+    /// common focal plane and light-field displays need. Absent: [0, 0].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shift: Option<[f32; 2]>,
 }
 
 impl CameraSpec {
@@ -88,6 +98,7 @@ impl CameraSpec {
             height: over.height.or(self.height),
             aperture: over.aperture.or(self.aperture),
             focus_distance: over.focus_distance.or(self.focus_distance),
+            shift: over.shift.or(self.shift),
         }
     }
 
@@ -177,6 +188,16 @@ impl CameraSpec {
                 message: format!("{focus_distance} must be finite and > 0"),
             });
         }
+        let shift = Vec2::from_array(self.shift.unwrap_or([0.0, 0.0]));
+        if !(shift.is_finite() && shift.abs().max_element() <= MAX_SHIFT) {
+            return Err(CoreError::CameraInvalid {
+                field: "shift",
+                message: format!(
+                    "[{}, {}] must be finite and within ±{MAX_SHIFT} image half-sizes",
+                    shift.x, shift.y
+                ),
+            });
+        }
         Ok(ResolvedCamera {
             eye,
             target,
@@ -186,6 +207,7 @@ impl CameraSpec {
             height,
             aperture,
             focus_distance,
+            shift,
         })
     }
 }
@@ -209,6 +231,8 @@ pub struct ResolvedCamera {
     pub aperture: f32,
     /// Distance of the plane in focus.
     pub focus_distance: f32,
+    /// Principal-point shift, in image half-sizes (x right, y up).
+    pub shift: Vec2,
 }
 
 impl ResolvedCamera {
@@ -223,6 +247,7 @@ impl ResolvedCamera {
             height: Some(self.height),
             aperture: Some(self.aperture),
             focus_distance: Some(self.focus_distance),
+            shift: (self.shift != Vec2::ZERO).then(|| self.shift.to_array()),
         }
     }
 }
@@ -232,8 +257,9 @@ impl ResolvedCamera {
 /// Frame: forward f = normalize(target − eye), right r = normalize(f × up),
 /// true up w = r × f. The pinhole ray through continuous pixel position
 /// (x, y) (pixel centres at +0.5; y down) has direction
-/// f + (2x/width − 1)·h·a·r + (1 − 2y/height)·h·w with h = tan(vfov/2) and
-/// a = width/height.
+/// f + (2x/width − 1 + sx)·h·a·r + (1 − 2y/height + sy)·h·w with
+/// h = tan(vfov/2), a = width/height and (sx, sy) the principal-point
+/// shift.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Camera {
     /// Eye (centre of the lens).
@@ -254,6 +280,8 @@ pub struct Camera {
     pub aperture: f32,
     /// Distance of the plane in focus, along `forward`.
     pub focus_distance: f32,
+    /// Principal-point shift, in image half-sizes (x right, y up).
+    pub shift: Vec2,
 }
 
 impl Camera {
@@ -272,6 +300,7 @@ impl Camera {
             height: c.height,
             aperture: c.aperture,
             focus_distance: c.focus_distance,
+            shift: c.shift,
         }
     }
 
@@ -285,8 +314,8 @@ impl Camera {
     #[inline]
     pub fn pinhole_direction(&self, x: f32, y: f32) -> Vec3 {
         let a = self.width as f32 / self.height as f32;
-        let sx = (2.0 * x / self.width as f32 - 1.0) * self.tan_half_fov * a;
-        let sy = (1.0 - 2.0 * y / self.height as f32) * self.tan_half_fov;
+        let sx = (2.0 * x / self.width as f32 - 1.0 + self.shift.x) * self.tan_half_fov * a;
+        let sy = (1.0 - 2.0 * y / self.height as f32 + self.shift.y) * self.tan_half_fov;
         self.forward + sx * self.right + sy * self.up
     }
 
@@ -326,8 +355,8 @@ impl Camera {
             return None;
         }
         let a = self.width as f32 / self.height as f32;
-        let sx = v.dot(self.right) / z / (self.tan_half_fov * a);
-        let sy = v.dot(self.up) / z / self.tan_half_fov;
+        let sx = v.dot(self.right) / z / (self.tan_half_fov * a) - self.shift.x;
+        let sy = v.dot(self.up) / z / self.tan_half_fov - self.shift.y;
         Some(Vec2::new(
             (sx + 1.0) * 0.5 * self.width as f32,
             (1.0 - sy) * 0.5 * self.height as f32,
@@ -369,6 +398,33 @@ mod tests {
         assert!((d - Vec3::new(-2.0, 1.0, -1.0)).length() < 1e-5, "{d}");
         let p = cam.project(cam.eye + d).unwrap();
         assert!(p.length() < 1e-4, "{p}");
+    }
+
+    #[test]
+    fn a_shifted_camera_shears_its_frustum() {
+        let base = r#"{"eye":[0,0,2],"target":[0,0,0],"vfov_deg":90,"width":8,"height":4"#;
+        let plain = Camera::new(&spec(&format!("{base}}}")).resolve().unwrap());
+        let shifted = Camera::new(&spec(&format!(r#"{base},"shift":[0.5,-1]}}"#)).resolve().unwrap());
+        // The image centre of the shifted camera looks where the plain one's
+        // point half a half-width right and one half-height down looks.
+        let d = shifted.pinhole_direction(4.0, 2.0);
+        let e = plain.pinhole_direction(6.0, 4.0);
+        assert!((d - e).length() < 1e-6, "{d} vs {e}");
+        // Same eye, same orientation: a sheared frustum, not a turned camera.
+        assert_eq!((shifted.eye, shifted.forward), (plain.eye, plain.forward));
+        // Projection inverts it.
+        let p = shifted
+            .project(shifted.eye + shifted.pinhole_direction(1.5, 3.25))
+            .unwrap();
+        assert!((p - Vec2::new(1.5, 3.25)).length() < 1e-4, "{p}");
+        // It survives the camera file and refuses nonsense.
+        let r = spec(&format!(r#"{base},"shift":[0.5,-1]}}"#)).resolve().unwrap();
+        assert_eq!(r.to_spec().resolve().unwrap(), r);
+        let e = spec(&format!(r#"{base},"shift":[1e9,0]}}"#))
+            .resolve()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("shift"), "{e}");
     }
 
     #[test]

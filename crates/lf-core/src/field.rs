@@ -354,6 +354,7 @@ mod tests {
             height: 1,
             aperture: 0.0,
             focus_distance: 1.0,
+            shift: glam::Vec2::ZERO,
         });
         for s in [2, 4] {
             let film = render_field(

@@ -53,6 +53,7 @@ pub mod fsio;
 pub mod memory;
 mod octahedral;
 mod path;
+pub mod quilt;
 mod ray;
 mod rng;
 mod sequence;
@@ -65,7 +66,7 @@ pub use exr::prelude::f16;
 /// `glam::Vec3`), re-exported so that users need not pin it themselves.
 pub use glam;
 
-pub use camera::{Camera, CameraSpec, ResolvedCamera, MAX_CAMERA_COORD, MAX_CAMERA_FILE, MAX_IMAGE_SIDE};
+pub use camera::{Camera, CameraSpec, ResolvedCamera, MAX_CAMERA_COORD, MAX_CAMERA_FILE, MAX_IMAGE_SIDE, MAX_SHIFT};
 pub use error::CoreError;
 pub use exrio::{decode_exr_channels, read_exr_channels, write_exr_channels, ExrChannel, ExrChannels};
 pub use field::{
@@ -79,6 +80,7 @@ pub use film::{
 pub use memory::{available_memory, check_memory};
 pub use octahedral::{oct_decode, oct_encode};
 pub use path::{CameraPath, CameraPathSpec, Keyframe, KeyframeSpec, MAX_FPS, MAX_FRAMES};
+pub use quilt::{QuiltLayout, QUILT_PRESETS};
 pub use ray::{orthonormal_basis, Ray};
 pub use rng::{concentric_disk, Rng, QMC_BLOCKS};
 pub use sequence::{

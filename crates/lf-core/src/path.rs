@@ -39,6 +39,9 @@ pub struct KeyframeSpec {
     /// Distance of the plane in focus.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub focus_distance: Option<f32>,
+    /// Principal-point shift, in image half-sizes (as in a camera file).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shift: Option<[f32; 2]>,
 }
 
 /// A camera path file: `{"fps": 24, "width": 512, "height": 512,
@@ -72,8 +75,8 @@ pub struct Keyframe {
 /// cubic Hermite spline in time whose tangents are the central differences
 /// of the neighbouring keyframes (Catmull–Rom for uneven spacing; one-sided
 /// at the ends), so the motion is C¹ and passes through every keyframe;
-/// `up`, `vfov_deg`, `aperture` and `focus_distance` are interpolated
-/// linearly, so they never overshoot.
+/// `up`, `vfov_deg`, `aperture`, `focus_distance` and `shift` are
+/// interpolated linearly, so they never overshoot.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraPath {
     /// Frames per second.
@@ -137,6 +140,7 @@ impl CameraPathSpec {
                 height: self.height,
                 aperture: k.aperture,
                 focus_distance: k.focus_distance,
+                shift: k.shift,
             }
             .resolve()
             .map_err(|e| match e {
@@ -255,6 +259,7 @@ impl CameraPath {
             height: Some(a.camera.height),
             aperture: Some(lerp(a.camera.aperture, b.camera.aperture)),
             focus_distance: Some(lerp(a.camera.focus_distance, b.camera.focus_distance)),
+            shift: Some(a.camera.shift.lerp(b.camera.shift, x).to_array()),
         }
         .resolve()
     }

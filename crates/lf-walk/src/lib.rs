@@ -133,6 +133,7 @@ impl WalkField<'_> {
             height,
             aperture: 0.0,
             focus_distance: distance,
+            shift: glam::Vec2::ZERO,
         }
     }
 }
