@@ -106,18 +106,15 @@ pub(crate) fn write_quilt(
     lf_core::check_image_memory(layout.width, layout.height.saturating_add(vh), "this quilt")?;
     let start = Instant::now();
     let bar = Bar::new(ctx.quiet);
-    lf_core::Progress::start(&bar, "views", layout.views() as u64);
-    let films: Vec<lf_core::Film> = layout
-        .cameras(base)
-        .iter()
-        .map(|c| {
-            let f = render(&Camera::new(c));
-            lf_core::Progress::advance(&bar, 1);
-            f
-        })
-        .collect();
-    lf_core::Progress::finish(&bar);
-    layout.assemble(&films).write(&out, exposure)?;
+    bar.start("views", layout.views() as u64);
+    // View by view into the quilt: one view in memory beside it.
+    let mut quilt = lf_core::Film::new(layout.width, layout.height);
+    for (i, c) in layout.cameras(base).iter().enumerate() {
+        layout.place(&mut quilt, i as u32, &render(&Camera::new(c)));
+        bar.advance(1);
+    }
+    bar.finish();
+    quilt.write(&out, exposure)?;
     ctx.note(format!(
         "quilt of {} views ({}×{} tiles, views {vw}x{vh}, view cone {}°) in {:.1} s -> {}",
         layout.views(),

@@ -175,19 +175,27 @@ impl QuiltLayout {
     /// the tiles leave (where the size does not divide) are black.
     pub fn assemble(&self, views: &[Film]) -> Film {
         assert_eq!(views.len() as u32, self.views(), "one film per view");
-        let (tw, th) = self.tile_size();
         let mut quilt = Film::new(self.width, self.height);
         for (i, v) in views.iter().enumerate() {
-            let (col, row) = (i as u32 % self.cols, i as u32 / self.cols);
-            let (x0, y0) = (col * tw, self.height - (row + 1) * th);
-            let tile = resample(v, tw, th);
-            for y in 0..th {
-                let src = &tile[(y * tw) as usize..((y + 1) * tw) as usize];
-                let at = ((y0 + y) * self.width + x0) as usize;
-                quilt.rgb[at..at + tw as usize].copy_from_slice(src);
-            }
+            self.place(&mut quilt, i as u32, v);
         }
         quilt
+    }
+
+    /// Resamples view `index`'s film into its tile of `quilt` (a film of
+    /// the quilt's size), so that a quilt can be filled view by view
+    /// without holding every view.
+    pub fn place(&self, quilt: &mut Film, index: u32, view: &Film) {
+        assert!(index < self.views() && quilt.width == self.width && quilt.height == self.height);
+        let (tw, th) = self.tile_size();
+        let (col, row) = (index % self.cols, index / self.cols);
+        let (x0, y0) = (col * tw, self.height - (row + 1) * th);
+        let tile = resample(view, tw, th);
+        for y in 0..th {
+            let src = &tile[(y * tw) as usize..((y + 1) * tw) as usize];
+            let at = ((y0 + y) * self.width + x0) as usize;
+            quilt.rgb[at..at + tw as usize].copy_from_slice(src);
+        }
     }
 }
 
