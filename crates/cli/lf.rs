@@ -52,6 +52,11 @@ enum Command {
     View(ViewArgs),
     /// Render a focal stack: one view per focus distance, through a synthetic aperture.
     Refocus(RefocusArgs),
+    /// Export the sub-aperture views of a light field as an HCI-benchmark view grid (input_CamNNN images, parameters.cfg, depth and disparity PFM).
+    #[command(
+        long_about = "Export the sub-aperture views of a light field in the layout of the HCI 4D Light Field Benchmark:     an odd N×N rig of parallel cameras around the given camera (column j to its right, row i down, one baseline     apart; camera i·N + j written as input_CamNNN), each frustum shifted so that the plane at the camera's focus     distance has zero disparity; parameters.cfg with the benchmark's [intrinsics], [extrinsics] and [meta] keys;     and the centre view's depth (along the optical axis) and disparity (pixels per view step) as PFM.     docs/FORMAT.md gives every convention."
+    )]
+    Export(ExportArgs),
     /// Join the shard files of a sharded `build-slabs`, `render` or `vlf export-slabs` into its output.
     #[command(
         long_about = "Join the shard files of a sharded run (`lf build-slabs --shard I/N`, `lf render --shard I/N`, \
@@ -305,6 +310,39 @@ struct ViewArgs {
     supersample: u32,
     #[command(flatten)]
     quilt: QuiltArgs,
+}
+
+#[derive(Args)]
+#[command(
+    after_help = "Example: a 9×9 grid 0.02 scene units apart around the bundled camera:\n  \
+lf export cornell.lf --views cornell-views/ --camera data/cornell-box.camera.json --grid 9 --baseline 0.02"
+)]
+struct ExportArgs {
+    /// Light field: a directory (from `lf build-slabs`) or a .lfz file (from `lf compress`).
+    light_field: PathBuf,
+    /// Output directory of the view grid.
+    #[arg(long)]
+    views: PathBuf,
+    #[command(flatten)]
+    camera: CameraArgs,
+    /// Cameras per side of the rig (odd).
+    #[arg(long, default_value_t = 9)]
+    grid: u32,
+    /// Distance between neighbouring cameras, scene units [default: 1/500 of the focus distance].
+    #[arg(long, allow_negative_numbers = true)]
+    baseline: Option<f32>,
+    /// Metres per scene unit, for parameters.cfg (millimetres and metres).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    unit_m: f32,
+    /// Image format of the views.
+    #[arg(long, value_enum, default_value_t = StackFormat::Png)]
+    format: StackFormat,
+    /// Reconstruction filter [default: depth where the light field has depth, else quadrilinear].
+    #[arg(long, value_enum)]
+    interp: Option<Interp>,
+    /// Exposure multiplier for PNG output (finite and > 0).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    exposure: f32,
 }
 
 #[derive(Args)]
@@ -973,6 +1011,70 @@ fn walk(ctx: &Ctx, a: &WalkCmd) -> Result<()> {
     common::walk(ctx, &a.walk, shot.as_ref(), &walk_field, filter)
 }
 
+fn export(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
+    let mut inputs = vec![a.light_field.as_path()];
+    inputs.extend(a.camera.camera.as_deref());
+    let out = ctx.output(&a.views, lf_core::views::VIEWS, &inputs)?;
+    let camera = resolve_camera_spec(&a.camera)?;
+    let grid = lf_core::ViewGrid {
+        n: a.grid,
+        baseline: a.baseline.unwrap_or(camera.focus_distance / 500.0),
+        unit_m: a.unit_m,
+    };
+    grid.validate()
+        .map_err(|m| anyhow::anyhow!("--grid/--baseline/--unit-m: {m}"))?;
+    lf_core::check_exposure(a.exposure)?;
+    lf_core::check_image_memory(camera.width, camera.height, "these views")?;
+    let field = load_light_field(&a.light_field)?;
+    let cams = grid.cameras(&camera);
+    if let Some(c) = cams.iter().find(|c| !field.represents_viewpoint(c.eye)) {
+        warn(format!(
+            "a camera of the rig (eye {}) is inside the scene's box: a light field only represents views from outside it",
+            c.eye
+        ));
+    }
+    let filter = choose_filter(ctx, &field, a.interp, &a.light_field)?;
+    let start = Instant::now();
+    let stats = lf_core::export_views(
+        &field,
+        &grid,
+        &camera,
+        &ViewOptions {
+            filter,
+            ..ViewOptions::default()
+        },
+        &lf_core::ViewsOutput {
+            dir: &out,
+            exr: matches!(a.format, StackFormat::Exr),
+            exposure: a.exposure,
+            meta: &lf_core::ViewsMeta {
+                scene: a
+                    .light_field
+                    .file_stem()
+                    .map_or("light field".into(), |s| s.to_string_lossy().to_string()),
+                date: lf_core::views::today(),
+                version: producer(),
+            },
+        },
+        &Bar::new(ctx.quiet),
+    )
+    .with_context(|| format!("writing {}", a.views.display()))?;
+    ctx.note(format!(
+        "{} views of {}x{} ({}×{} rig, baseline {}, disparity {:.2} to {:.2} px per step) in {:.1} s -> {}",
+        stats.views,
+        camera.width,
+        camera.height,
+        grid.n,
+        grid.n,
+        grid.baseline,
+        stats.disparity.0,
+        stats.disparity.1,
+        start.elapsed().as_secs_f64(),
+        a.views.display()
+    ));
+    Ok(())
+}
+
 fn refocus(ctx: &Ctx, a: &RefocusArgs) -> Result<()> {
     let mut inputs = vec![a.light_field.as_path()];
     inputs.extend(a.camera.camera.as_deref());
@@ -1025,6 +1127,7 @@ fn main() -> ExitCode {
         Command::Info(a) => info(a),
         Command::View(a) => view(ctx, a),
         Command::Refocus(a) => refocus(ctx, a),
+        Command::Export(a) => export(ctx, a),
         Command::Merge(a) => merge(ctx, a),
         Command::Compress(a) => compress(ctx, a),
         Command::Decompress(a) => decompress(ctx, a),

@@ -58,6 +58,7 @@ mod ray;
 mod rng;
 mod sequence;
 pub mod shard;
+pub mod views;
 
 /// The half-precision float of [`ExrChannel::F16`] (the `half` crate's, as
 /// `exr` uses it).
@@ -87,6 +88,7 @@ pub use sequence::{
     focus_sweep, frame_file, render_focal_stack, render_path, SequenceStats, StackEntry, StackOutput, MAX_STACK,
     PREVIEW_FILE, PREVIEW_SIDE, STACK_INDEX,
 };
+pub use views::{export_views, ViewGrid, ViewsMeta, ViewsOutput, ViewsStats};
 
 /// Linear RGB radiance. Linear throughout the code; the sRGB curve is applied
 /// only when writing 8-bit images.

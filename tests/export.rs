@@ -1,8 +1,10 @@
-//! Looking Glass quilts from the command line: the naming convention, the
-//! tile order (view 0, the leftmost, at the bottom left) and off-axis views
-//! converging on the focal plane, checked on a scene whose one bright
-//! marker lies behind the focal plane, so that it moves left to right
-//! across the views; and the principal-point shift of a camera file.
+//! Light fields out, from the command line: Looking Glass quilts (the
+//! naming convention, the tile order — view 0, the leftmost, at the bottom
+//! left — and off-axis views converging on the focal plane) and HCI view
+//! grids (files, parameters, depth and disparity that agree with the
+//! views), checked on a scene whose one bright marker lies behind the focal
+//! plane, so that it moves left to right across the views; and the
+//! principal-point shift of a camera file.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -197,4 +199,153 @@ fn a_camera_file_shift_moves_the_image_not_the_eye() {
         "t.png",
     ]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--shift"));
+}
+
+/// The centroid (x, y) of the bright pixels of a PNG.
+fn centroid(path: &Path) -> (f32, f32) {
+    let img = image::open(path).unwrap().to_rgb8();
+    let (mut sx, mut sy, mut n) = (0.0f32, 0.0f32, 0.0f32);
+    for (x, y, p) in img.enumerate_pixels() {
+        let v = p.0[1] as f32;
+        if v > 64.0 {
+            sx += (x as f32 + 0.5) * v;
+            sy += (y as f32 + 0.5) * v;
+            n += v;
+        }
+    }
+    assert!(n > 0.0, "{} shows no marker", path.display());
+    (sx / n, sy / n)
+}
+
+/// A PFM's values, rows from the top.
+fn read_pfm(path: &Path) -> (u32, u32, Vec<f32>) {
+    let b = std::fs::read(path).unwrap();
+    let text = String::from_utf8_lossy(&b[..b.len().min(32)]).to_string();
+    let mut lines = text.splitn(4, '\n');
+    assert_eq!(lines.next(), Some("Pf"));
+    let size: Vec<u32> = lines.next().unwrap().split(' ').map(|x| x.parse().unwrap()).collect();
+    assert_eq!(lines.next(), Some("-1"));
+    let head = format!("Pf\n{} {}\n-1\n", size[0], size[1]).len();
+    assert_eq!(b.len(), head + 4 * (size[0] * size[1]) as usize);
+    let v: Vec<f32> = b[head..]
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    let w = size[0] as usize;
+    let rows: Vec<f32> = v.chunks_exact(w).rev().flatten().copied().collect();
+    (size[0], size[1], rows)
+}
+
+#[test]
+fn an_hci_view_grid_agrees_with_its_own_depth_and_disparity() {
+    let d = tempfile::tempdir().unwrap();
+    let (obj, cam) = marker_scene(d.path());
+    let field = d.path().join("m.lf");
+    ok(&lf(&[
+        "build-slabs",
+        obj.to_str().unwrap(),
+        "--slabs",
+        "+z",
+        "--st",
+        "8",
+        "--uv",
+        "64",
+        "--spp",
+        "1",
+        "-q",
+        "-o",
+        field.to_str().unwrap(),
+    ]));
+    let views = d.path().join("views");
+    let (f, c, v) = (field.to_str().unwrap(), cam.to_str().unwrap(), views.to_str().unwrap());
+    ok(&lf(&[
+        "export",
+        f,
+        "--views",
+        v,
+        "--camera",
+        c,
+        "--grid",
+        "3",
+        "--baseline",
+        "0.1",
+        "-q",
+    ]));
+    let names: Vec<String> = std::fs::read_dir(&views)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    assert_eq!(names.len(), 12, "{names:?}");
+    for k in 0..9 {
+        assert!(names.contains(&format!("input_Cam{k:03}.png")), "{names:?}");
+    }
+    // The centre view is the view of the camera itself, bit for bit.
+    let single = d.path().join("centre.png");
+    ok(&lf(&["view", f, "--camera", c, "-q", "-o", single.to_str().unwrap()]));
+    assert_eq!(
+        std::fs::read(&single).unwrap(),
+        std::fs::read(views.join("input_Cam004.png")).unwrap()
+    );
+    // The parameters say the rig: 3×3, 100 mm apart (scene units are metres
+    // by default), focused at the eye–target distance.
+    let cfg = std::fs::read_to_string(views.join("parameters.cfg")).unwrap();
+    let get = |k: &str| -> f64 {
+        let line = cfg
+            .lines()
+            .find(|l| l.starts_with(&format!("{k} =")))
+            .unwrap_or_else(|| panic!("{k}: {cfg}"));
+        line.split('=').nth(1).unwrap().trim().parse().unwrap()
+    };
+    assert_eq!(
+        (
+            get("num_cams_x"),
+            get("num_cams_y"),
+            get("baseline_mm"),
+            get("focus_distance_m")
+        ),
+        (3.0, 3.0, 100.0, 3.0)
+    );
+    // Depth along the axis at the marker: 4 (the marker is at z = −1, the
+    // eye at z = 3); its disparity b·f·(1/4 − 1/3), f in pixels from the
+    // focal length and sensor.
+    let (w, h, depth) = read_pfm(&views.join("gt_depth_lowres.pfm"));
+    let (_, _, disp) = read_pfm(&views.join("gt_disp_lowres.pfm"));
+    assert_eq!((w, h), (64, 64));
+    let (mx, my) = centroid(&views.join("input_Cam004.png"));
+    let at = (my as usize) * 64 + mx as usize;
+    assert!((depth[at] - 4.0).abs() < 0.05, "depth {}", depth[at]);
+    let f_px = get("focal_length_mm") / get("sensor_size_mm") * 64.0;
+    let want = 0.1 * f_px * (1.0 / 4.0 - 1.0 / 3.0);
+    assert!(
+        (disp[at] as f64 - want).abs() < 0.02,
+        "disparity {} vs {want}",
+        disp[at]
+    );
+    // And the views move by it: one camera right moves the marker by −d,
+    // one camera down by −d downwards (it is farther than the focal plane).
+    let (x3, y3) = centroid(&views.join("input_Cam003.png"));
+    let (x5, _) = centroid(&views.join("input_Cam005.png"));
+    let (_, y1) = centroid(&views.join("input_Cam001.png"));
+    let (_, y7) = centroid(&views.join("input_Cam007.png"));
+    assert!(((x5 - x3) as f64 + 2.0 * want).abs() < 0.5, "{x3} → {x5}, d {want}");
+    assert!(
+        ((y7 - y1) as f64 + 2.0 * want).abs() < 0.5 && (y3 - my).abs() < 0.5,
+        "{y1} → {y7}, d {want}"
+    );
+    // Exporting again replaces its own output; an even grid is refused.
+    ok(&lf(&[
+        "export",
+        f,
+        "--views",
+        v,
+        "--camera",
+        c,
+        "--grid",
+        "3",
+        "--baseline",
+        "0.1",
+        "-q",
+    ]));
+    let o = lf(&["export", f, "--views", v, "--camera", c, "--grid", "4", "-q"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("odd"));
 }
