@@ -370,7 +370,7 @@ pub(crate) struct GlobalArgs {
     #[arg(long, global = true, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub(crate) threads: Option<u32>,
     /// Replace an existing output even if it is not a previous output of the same kind (a light field,
-    /// .lfz, .vlf, image, frame or stack directory). Inputs are never replaced.
+    /// .lfz, .vlf, image, frame, stack or view-grid directory). Inputs are never replaced.
     #[arg(long, global = true)]
     pub(crate) force: bool,
 }

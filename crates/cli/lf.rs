@@ -54,7 +54,12 @@ enum Command {
     Refocus(RefocusArgs),
     /// Export the sub-aperture views of a light field as an HCI-benchmark view grid (input_CamNNN images, parameters.cfg, depth and disparity PFM).
     #[command(
-        long_about = "Export the sub-aperture views of a light field in the layout of the HCI 4D Light Field Benchmark:     an odd N×N rig of parallel cameras around the given camera (column j to its right, row i down, one baseline     apart; camera i·N + j written as input_CamNNN), each frustum shifted so that the plane at the camera's focus     distance has zero disparity; parameters.cfg with the benchmark's [intrinsics], [extrinsics] and [meta] keys;     and the centre view's depth (along the optical axis) and disparity (pixels per view step) as PFM.     docs/FORMAT.md gives every convention."
+        long_about = "Export the sub-aperture views of a light field in the layout of the HCI 4D Light Field Benchmark: \
+    an odd N×N rig of parallel cameras around the given camera (column j to its right, row i down, one baseline \
+    apart; camera i·N + j written as input_CamNNN), each frustum shifted so that the plane at the camera's focus \
+    distance has zero disparity; parameters.cfg with the benchmark's [intrinsics], [extrinsics] and [meta] keys; \
+    and the centre view's depth (along the optical axis) and disparity (pixels per view step) as PFM. \
+    docs/FORMAT.md gives every convention."
     )]
     Export(ExportArgs),
     /// Join the shard files of a sharded `build-slabs`, `render` or `vlf export-slabs` into its output.
