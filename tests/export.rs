@@ -37,6 +37,29 @@ fn marker_scene(dir: &Path) -> (PathBuf, PathBuf) {
     (obj, cam)
 }
 
+/// A light field of the +z slab of `obj` (st 8, uv `uv`, 1 path per
+/// sample) beside it.
+fn light_field(obj: &Path, uv: u32) -> PathBuf {
+    let field = obj.with_extension("lf");
+    let uv = uv.to_string();
+    ok(&lf(&[
+        "build-slabs",
+        obj.to_str().unwrap(),
+        "--slabs",
+        "+z",
+        "--st",
+        "8",
+        "--uv",
+        &uv,
+        "--spp",
+        "1",
+        "-q",
+        "-o",
+        field.to_str().unwrap(),
+    ]));
+    field
+}
+
 /// The marker's centroid x in each tile of a 3×2 quilt of 96×64, by view
 /// (tile (col, row from the bottom) holds view row·3 + col).
 fn marker_by_view(quilt: &Path) -> Vec<f32> {
@@ -111,22 +134,7 @@ fn a_quilt_is_named_ordered_and_sheared_as_displays_expect() {
     assert!(((xs[5] - xs[0]) - expected).abs() < 1.5, "{xs:?} vs {expected}");
 
     // The same quilt from a light field of the scene: the same order.
-    let field = d.path().join("m.lf");
-    ok(&lf(&[
-        "build-slabs",
-        obj,
-        "--slabs",
-        "+z",
-        "--st",
-        "8",
-        "--uv",
-        "32",
-        "--spp",
-        "1",
-        "-q",
-        "-o",
-        field.to_str().unwrap(),
-    ]));
+    let field = light_field(Path::new(obj), 32);
     let out = d.path().join("from-field_qs3x2a0.75.png");
     let mut args = vec![
         "view",
@@ -240,22 +248,7 @@ fn read_pfm(path: &Path) -> (u32, u32, Vec<f32>) {
 fn an_hci_view_grid_agrees_with_its_own_depth_and_disparity() {
     let d = tempfile::tempdir().unwrap();
     let (obj, cam) = marker_scene(d.path());
-    let field = d.path().join("m.lf");
-    ok(&lf(&[
-        "build-slabs",
-        obj.to_str().unwrap(),
-        "--slabs",
-        "+z",
-        "--st",
-        "8",
-        "--uv",
-        "64",
-        "--spp",
-        "1",
-        "-q",
-        "-o",
-        field.to_str().unwrap(),
-    ]));
+    let field = light_field(&obj, 64);
     let views = d.path().join("views");
     let (f, c, v) = (field.to_str().unwrap(), cam.to_str().unwrap(), views.to_str().unwrap());
     ok(&lf(&[

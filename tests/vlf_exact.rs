@@ -406,6 +406,16 @@ fn version_two_files_open_with_the_lookups_only() {
     );
 }
 
+/// A clear glass material of index `ior`.
+fn glass(ior: f32) -> Material {
+    Material::new(
+        "glass",
+        lightfield::scene::Surface::Glass { ior },
+        Vec3::ZERO,
+        Vec3::ZERO,
+    )
+}
+
 /// Glass in exact views: a glass slab (Ni 1.5) in front of an emitter of
 /// radiance 1 seen head-on passes (1 − R)/(1 + R) of it, R = 0.04 the
 /// normal-incidence Fresnel reflectance (both faces and the reflections
@@ -427,12 +437,7 @@ fn exact_views_see_through_glass_by_the_fresnel_equations() {
         ke: Vec3::ONE,
         ..Material::default()
     };
-    let glass = Material::new(
-        "glass",
-        lightfield::scene::Surface::Glass { ior: 1.5 },
-        Vec3::ZERO,
-        Vec3::ZERO,
-    );
+    let glass = glass(1.5);
     let scene = Scene::from_triangles(tris, ids, vec![light, glass]).unwrap();
     let vlf = solved(&scene, 24, 4);
     assert!(
@@ -469,12 +474,7 @@ fn glass_in_a_furnace_solve_changes_nothing() {
         ke: Vec3::ONE,
         ..Material::default()
     };
-    let glass = Material::new(
-        "glass",
-        lightfield::scene::Surface::Glass { ior: 1.5 },
-        Vec3::ZERO,
-        Vec3::ZERO,
-    );
+    let glass = glass(1.5);
     let scene = Scene::from_triangles(tris, ids, vec![glow, glass]).unwrap();
     let vlf = solved(&scene, 32, 5);
     for cam in [
