@@ -251,7 +251,7 @@ fn an_hci_view_grid_agrees_with_its_own_depth_and_disparity() {
     let field = light_field(&obj, 64);
     let views = d.path().join("views");
     let (f, c, v) = (field.to_str().unwrap(), cam.to_str().unwrap(), views.to_str().unwrap());
-    ok(&lf(&[
+    let export = [
         "export",
         f,
         "--views",
@@ -263,7 +263,8 @@ fn an_hci_view_grid_agrees_with_its_own_depth_and_disparity() {
         "--baseline",
         "0.1",
         "-q",
-    ]));
+    ];
+    ok(&lf(&export));
     let names: Vec<String> = std::fs::read_dir(&views)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
@@ -326,19 +327,7 @@ fn an_hci_view_grid_agrees_with_its_own_depth_and_disparity() {
         "{y1} → {y7}, d {want}"
     );
     // Exporting again replaces its own output; an even grid is refused.
-    ok(&lf(&[
-        "export",
-        f,
-        "--views",
-        v,
-        "--camera",
-        c,
-        "--grid",
-        "3",
-        "--baseline",
-        "0.1",
-        "-q",
-    ]));
+    ok(&lf(&export));
     let o = lf(&["export", f, "--views", v, "--camera", c, "--grid", "4", "-q"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("odd"));
 }

@@ -499,40 +499,58 @@ mod tests {
     }
 
     #[test]
-    fn glossy_and_fresnel_walls_stay_within_their_bounds() {
-        // Walls emitting Le = 1 with a glossy or Fresnel lobe of albedo at
-        // most Kd + Ks = 0.5 and at least Kd: L between 1/(1 − Kd) and 2.
-        for m in [
-            Material::new(
-                "glossy",
-                Surface::Glossy { exponent: 30.0 },
-                Vec3::splat(0.2),
-                Vec3::splat(0.3),
+    fn glossy_and_fresnel_surfaces_reflect_their_albedo_of_uniform_light() {
+        // A flat patch inside a room whose walls emit Le = 1 and reflect
+        // nothing: it reflects exactly its directional albedo. Phong at
+        // normal incidence: Kd + Ks (the lobe is centred on the normal).
+        // Fresnel mirror at θ: F(θ) + Kd·g(θ)·20/21, g(θ) = 1 − (1 − cos θ)⁵,
+        // F = Ks + (1 − Ks)(1 − cos θ)⁵, 20/21 = ∫ g cos/π over the hemisphere.
+        let walls = Material {
+            kd: Vec3::ZERO,
+            ke: Vec3::ONE,
+            ..Material::default()
+        };
+        let (kd, ks) = (0.2f32, 0.3f32);
+        for (m, dir) in [
+            (
+                Material::new(
+                    "glossy",
+                    Surface::Glossy { exponent: 30.0 },
+                    Vec3::splat(kd),
+                    Vec3::splat(ks),
+                ),
+                -Vec3::Z,
             ),
-            Material::new("fresnel", Surface::FresnelMirror, Vec3::splat(0.2), Vec3::splat(0.3)),
+            (
+                Material::new("fresnel", Surface::FresnelMirror, Vec3::splat(kd), Vec3::splat(ks)),
+                Vec3::new(0.8, 0.0, -0.6),
+            ),
         ] {
-            let walls = Material {
-                ke: Vec3::ONE,
-                ..m.clone()
-            };
-            let scene = Scene::from_triangles(
-                crate::box_inward(Vec3::splat(-1.0), Vec3::splat(1.0)),
-                vec![0; 12],
-                vec![walls],
-            )
-            .unwrap();
+            let mut tris = crate::box_inward(Vec3::splat(-1.0), Vec3::splat(1.0));
+            let z = -0.5;
+            let (a, b, c, d) = (
+                Vec3::new(-0.5, -0.5, z),
+                Vec3::new(0.5, -0.5, z),
+                Vec3::new(0.5, 0.5, z),
+                Vec3::new(-0.5, 0.5, z),
+            );
+            tris.extend([[a, b, c], [a, c, d]]);
+            let mut ids = vec![0; 12];
+            ids.extend([1, 1]);
+            let scene = Scene::from_triangles(tris, ids, vec![walls.clone(), m.clone()]).unwrap();
             let tracer = PathTracer::new(&scene, deep());
-            let ray = Ray::new(Vec3::new(0.1, 0.2, 0.3), Vec3::new(0.3, -0.4, 1.0));
-            let (mean, se) = estimate(20_000, |i| tracer.radiance(&ray, &mut Rng::new(4, 0, i)).x);
-            let kd = m.kd.x as f64;
-            let upper = if matches!(m.surface, Surface::Glossy { .. }) {
-                2.0
+            let ray = Ray::new(Vec3::new(0.0, 0.0, z) - 0.4 * dir.normalize(), dir);
+            let cos = -dir.normalize().z;
+            let want = if matches!(m.surface, Surface::Glossy { .. }) {
+                (kd + ks) as f64
             } else {
-                1.0 / (1.0 - 0.2 - 0.3 * 1.0 - 0.5)
+                let x = (1.0 - cos as f64).powi(5);
+                ks as f64 + (1.0 - ks as f64) * x + kd as f64 * (1.0 - x) * 20.0 / 21.0
             };
+            let (mean, se) = estimate(20_000, |i| tracer.radiance(&ray, &mut Rng::new(4, 0, i)).x);
             assert!(
-                mean > 1.0 / (1.0 - kd) - 4.5 * se && mean < upper + 4.5 * se,
-                "{}: {mean} ± {se}",
+                (mean - want).abs() < 4.5 * se.max(1e-4),
+                "{}: {mean} ± {se} vs {want}",
                 m.name
             );
         }
