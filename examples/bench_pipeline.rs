@@ -177,7 +177,7 @@ fn main() {
     // about 1, 4 and 16 st samples (area π r² = k cells), focused on the
     // scene centre, front camera.
     let g = &lf.slabs[SlabId::parse("+z").unwrap().index()].geometry;
-    let cell = 2.0 * g.st_half.x / g.m as f32;
+    let cell = 2.0 * g.st_half.x / g.m.x as f32;
     let to_focus = view_cam.eye.z - g.center.z;
     let st_to_focus = g.st_distance;
     for k in [1.0f32, 4.0, 16.0] {

@@ -376,7 +376,7 @@ fn damaged_light_fields_are_errors_not_panics() {
     let v = copy("version.lf");
     let text = std::fs::read_to_string(v.join("manifest.json"))
         .unwrap()
-        .replace("\"version\": 4", "\"version\": 99");
+        .replace("\"version\": 5", "\"version\": 99");
     std::fs::write(v.join("manifest.json"), text).unwrap();
     let e = fails(&["info", s(&v)]);
     assert!(e.contains("version 99"), "{e}");

@@ -335,9 +335,16 @@ fn camera_flags(args: &CameraArgs) -> CameraSpec {
 }
 
 pub(crate) fn resolve_camera_spec(args: &CameraArgs) -> Result<lf_core::ResolvedCamera> {
-    let base = match &args.camera {
-        Some(p) => CameraSpec::from_file(p)?,
-        None => CameraSpec::default(),
+    resolve_camera_or(args, None)
+}
+
+/// The camera of the flags over `--camera`, or where there is none over
+/// `home` (an imported light field's centre camera), or over nothing.
+pub(crate) fn resolve_camera_or(args: &CameraArgs, home: Option<&CameraSpec>) -> Result<lf_core::ResolvedCamera> {
+    let base = match (&args.camera, home) {
+        (Some(p), _) => CameraSpec::from_file(p)?,
+        (None, Some(h)) => h.clone(),
+        (None, None) => CameraSpec::default(),
     };
     let spec = base.overridden_by(&camera_flags(args));
     if spec.eye.is_none() && args.camera.is_none() {
@@ -509,12 +516,16 @@ pub(crate) fn walk(
     shot: Option<&Output>,
     field: &lf_walk::WalkField,
     filter: lf_core::Filter,
+    home: Option<&CameraSpec>,
 ) -> Result<()> {
     let bin = env!("CARGO_BIN_NAME");
-    // Without a camera file the default view (outside the scene, looking at
-    // its centre, 1280x720) is the base that camera flags adjust.
+    // Without a camera file the base that camera flags adjust is `home`
+    // (an imported light field's centre camera) or the default view
+    // (outside the scene, looking at its centre, 1280x720).
     let start = if a.camera.camera.is_some() {
         resolve_camera_spec(&a.camera)?
+    } else if let Some(home) = home {
+        resolve_camera_or(&a.camera, Some(home))?
     } else {
         let base = CameraSpec {
             focus_distance: None,

@@ -62,6 +62,25 @@ enum Command {
     docs/FORMAT.md gives every convention."
     )]
     Export(ExportArgs),
+    /// Import a view grid (HCI benchmark or Stanford archive layout) as a light field.
+    #[command(
+        long_about = "Import a grid of views as a light field of one plane slab: the camera plane as st, the \
+    views' common plane of zero disparity as uv, one sample per pixel of every view. Every command that reads \
+    a light field then works on it: `lf view` (every filter; depth-corrected where depth is known), `lf refocus`, \
+    `lf compress`, `lf walk`, `lf export`.\n\n\
+    HCI 4D Light Field Benchmark layout: parameters.cfg (its [intrinsics] and [extrinsics] keys place the rig, \
+    in metres), input_Cam000 … input_CamNNN as PNG (sRGB) or EXR (linear), row by row from the top-left \
+    camera; depth (metres along the optical axis) or disparity (pixels per view step) from \
+    gt_depth_lowres_CamNNN.pfm or gt_disp_lowres_CamNNN.pfm for every view, else from the centre view's \
+    gt_depth_lowres.pfm or gt_disp_lowres.pfm carried to every view by its disparity.\n\n\
+    Stanford (New) Light Field Archive layout: out_RR_CC_Y_X.png for row RR and column CC of the grid, with the \
+    camera's position (Y, X) in the name; columns run to the cameras' right and rows down. The archive records \
+    no intrinsics, so --fov and --plane-distance place the views (in the unit of the positions), and \
+    --focus D gives every sample the depth of the plane of disparity D (pixels per view step) so that \
+    depth-corrected views and refocusing have a plane to work with.\n\n\
+    docs/FORMAT.md gives every convention and its source."
+    )]
+    Import(ImportArgs),
     /// Join the shard files of a sharded `build-slabs`, `render` or `vlf export-slabs` into its output.
     #[command(
         long_about = "Join the shard files of a sharded run (`lf build-slabs --shard I/N`, `lf render --shard I/N`, \
@@ -319,15 +338,22 @@ struct ViewArgs {
 
 #[derive(Args)]
 #[command(
-    after_help = "Example: a 9×9 grid 0.02 scene units apart around the bundled camera:\n  \
-lf export cornell.lf --views cornell-views/ --camera data/cornell-box.camera.json --grid 9 --baseline 0.02"
+    after_help = "Examples: a 9×9 grid 0.02 scene units apart around the bundled camera, and a quilt for a Looking Glass Portrait:\n  \
+lf export cornell.lf --views cornell-views/ --camera data/cornell-box.camera.json --grid 9 --baseline 0.02\n  \
+lf export cornell.lf --quilt portrait -o cornell.png --camera data/cornell-box.camera.json"
 )]
+#[command(group(clap::ArgGroup::new("what").required(true).args(["views", "quilt"])))]
 struct ExportArgs {
-    /// Light field: a directory (from `lf build-slabs`) or a .lfz file (from `lf compress`).
+    /// Light field: a directory (from `lf build-slabs`, `lf import`) or a .lfz file (from `lf compress`).
     light_field: PathBuf,
     /// Output directory of the view grid.
     #[arg(long)]
-    views: PathBuf,
+    views: Option<PathBuf>,
+    /// Output image of the quilt (with --quilt PRESET).
+    #[arg(short, long, requires = "quilt", conflicts_with = "views")]
+    output: Option<PathBuf>,
+    #[command(flatten)]
+    quilt: QuiltArgs,
     #[command(flatten)]
     camera: CameraArgs,
     /// Cameras per side of the rig (odd).
@@ -348,6 +374,41 @@ struct ExportArgs {
     /// Exposure multiplier for PNG output (finite and > 0).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
+}
+
+#[derive(Args)]
+#[command(
+    after_help = "Examples:\n  lf import boxes/ boxes.lf --camera-out boxes.camera.json\n  \
+lf view boxes.lf --camera boxes.camera.json --interp depth -o boxes.png\n  \
+lf import lego-knights/rectified/ lego.lf --focus 0"
+)]
+struct ImportArgs {
+    /// Directory of views (HCI or Stanford layout).
+    views: PathBuf,
+    /// Output light-field directory.
+    output: PathBuf,
+    /// Layout of the views [default: HCI where parameters.cfg exists, else Stanford].
+    #[arg(long, value_parser = parse_layout)]
+    layout: Option<lf_slab::import::Layout>,
+    /// Ignore the layout's depth and disparity maps.
+    #[arg(long)]
+    no_depth: bool,
+    /// Disparity (pixels per view step) of a plane to take as every sample's depth where no map gives depth; 0 is the plane of zero disparity.
+    #[arg(long, allow_negative_numbers = true)]
+    focus: Option<f32>,
+    /// Stanford: horizontal field of view of the views, degrees (the archive does not record it).
+    #[arg(long, default_value_t = lf_slab::import::DEFAULT_FOV_DEG, allow_negative_numbers = true)]
+    fov: f32,
+    /// Stanford: distance of the plane of zero disparity from the cameras, in the unit of the positions in the names [default: 3 × the rig's larger extent].
+    #[arg(long, allow_negative_numbers = true)]
+    plane_distance: Option<f32>,
+    /// Also write the camera of the grid's centre as a camera file.
+    #[arg(long)]
+    camera_out: Option<PathBuf>,
+}
+
+fn parse_layout(s: &str) -> Result<lf_slab::import::Layout, String> {
+    lf_slab::import::Layout::parse(s)
 }
 
 #[derive(Args)]
@@ -734,15 +795,39 @@ fn info(a: &InfoArgs) -> Result<()> {
     let hb = lf_core::human_bytes;
     outln!(o, "light field   {}", a.light_field.display());
     outln!(o, "format        lf-slabs version {}", i.version);
-    outln!(o, "scene         {}", i.scene);
-    outln!(o, "st × uv       {}² × {}²", i.st, i.uv);
-    outln!(
-        o,
-        "paths/sample  {} (seed {}, max depth {})",
-        i.spp,
-        i.seed,
-        i.max_depth
-    );
+    match &i.import {
+        None => {
+            outln!(o, "scene         {}", i.scene);
+            outln!(o, "st × uv       {}² × {}²", i.st, i.uv);
+            outln!(
+                o,
+                "paths/sample  {} (seed {}, max depth {})",
+                i.spp,
+                i.seed,
+                i.max_depth
+            );
+        }
+        Some(r) => {
+            outln!(
+                o,
+                "imported      {} layout from {} (unit: {})",
+                r.layout,
+                r.source,
+                r.unit
+            );
+            outln!(o, "depth from    {}", r.depth);
+            outln!(
+                o,
+                "centre camera {}",
+                serde_json::to_string(&r.camera).expect("a camera serialises")
+            );
+        }
+    }
+    for (s, g) in i.slabs.iter().zip(&i.grids) {
+        if g[0] != g[1] || g[2] != g[3] || i.import.is_some() {
+            outln!(o, "grid {s:<8} st {}×{} × uv {}×{}", g[0], g[1], g[2], g[3]);
+        }
+    }
     outln!(o, "denoise       {}", i.denoise);
     outln!(
         o,
@@ -831,22 +916,29 @@ fn compress(ctx: &Ctx, a: &CompressArgs) -> Result<()> {
     let field = LightField::load(&a.light_field)?;
     lf_vq::validate(&field, &params)?;
     let scene = LightField::read_manifest(&a.light_field)?.scene;
-    let grid = lf_vq::TileGrid::new(a.tile, field.params.st, field.params.uv);
-    if !grid.divides() {
+    let grids: Vec<lf_vq::TileGrid> = field
+        .slabs
+        .iter()
+        .map(|s| lf_vq::TileGrid::new(a.tile, s.geometry.m, s.geometry.n))
+        .collect();
+    if let Some(g) = grids.iter().find(|g| !g.divides()) {
         warn(format!(
-            "tile {} does not divide st {} × uv {}: edge tiles are padded by repeating their last sample",
+            "tile {} does not divide st {}×{} × uv {}×{}: edge tiles are padded by repeating their last sample",
             a.tile.name(),
-            field.params.st,
-            field.params.uv
+            g.m.x,
+            g.m.y,
+            g.n.x,
+            g.n.y
         ));
     }
+    let tiles: usize = grids.iter().map(lf_vq::TileGrid::len).sum();
     ctx.note(format!(
         "compressing {} slab(s): {} tiles of {} into {} codewords (training on {})",
         field.slabs.len(),
-        grid.len() * field.slabs.len(),
+        tiles,
         a.tile.name(),
         a.codebook,
-        a.train.min(grid.len() * field.slabs.len())
+        a.train.min(tiles)
     ));
     let result = lf_vq::compress(&field, &params, &scene, &Bar::new(ctx.quiet))?;
     drop(field);
@@ -886,8 +978,9 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     }
     let mut inputs = vec![a.light_field.as_path()];
     inputs.extend(a.camera.camera.as_deref());
+    let home = home_camera(&a.light_field);
     if let Some(layout) = a.quilt.layout()? {
-        let base = resolve_camera_spec(&a.camera)?;
+        let base = resolve_camera_or(&a.camera, home.as_ref())?;
         let field = load_light_field(&a.light_field)?;
         warn_inside(&field, base.eye);
         let filter = choose_filter(ctx, &field, a.interp, &a.light_field)?;
@@ -903,7 +996,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     }
     let out = image_output(ctx, &a.output, &inputs)?;
     lf_core::check_exposure(a.exposure)?;
-    let camera = resolve_camera(&a.camera)?;
+    let camera = lf_core::Camera::new(&resolve_camera_or(&a.camera, home.as_ref())?);
     lf_core::check_image_memory(camera.width, camera.height, "this image")?;
     let field = load_light_field(&a.light_field)?;
     warn_inside(&field, camera.eye);
@@ -1013,14 +1106,98 @@ fn walk(ctx: &Ctx, a: &WalkCmd) -> Result<()> {
         label: &label,
         bounds: field.bounds(),
     };
-    common::walk(ctx, &a.walk, shot.as_ref(), &walk_field, filter)
+    let home = home_camera(&a.light_field);
+    common::walk(ctx, &a.walk, shot.as_ref(), &walk_field, filter, home.as_ref())
+}
+
+/// The camera an imported light field records (the centre of its grid),
+/// which commands start from where no --camera is given; `None` for other
+/// light fields and for files that cannot be read (their own load then
+/// says why).
+fn home_camera(path: &Path) -> Option<lf_core::CameraSpec> {
+    if path.is_dir() {
+        LightField::read_manifest(path).ok()?.import.map(|r| r.camera)
+    } else {
+        CompressedLightField::header(path).ok()?.import.map(|r| r.camera)
+    }
+}
+
+fn import(ctx: &Ctx, a: &ImportArgs) -> Result<()> {
+    let out = ctx.output(&a.output, lf_slab::LIGHT_FIELD, &[&a.views])?;
+    let camera_out = match &a.camera_out {
+        Some(p) => Some(ctx.output(p, lf_core::fsio::CAMERA_FILE, &[&a.views, &a.output])?),
+        None => None,
+    };
+    let opts = lf_slab::import::ImportOptions {
+        layout: a.layout,
+        depth: !a.no_depth,
+        focus: a.focus,
+        fov_deg: a.fov,
+        plane_distance: a.plane_distance,
+    };
+    let start = Instant::now();
+    let imported = lf_slab::import::import_views(&a.views, &opts, &Bar::new(ctx.quiet))?;
+    for w in &imported.warnings {
+        warn(w.clone());
+    }
+    let field = &imported.field;
+    let record = field.import.as_ref().expect("an imported light field has its record");
+    let g = &field.slabs[0].geometry;
+    field
+        .save(&out, &a.views.display().to_string())
+        .with_context(|| format!("writing {}", a.output.display()))?;
+    if let Some(c) = &camera_out {
+        let text = serde_json::to_string_pretty(&record.camera).expect("a camera serialises") + "\n";
+        lf_core::fsio::write_atomic(c, |w| {
+            std::io::Write::write_all(w, text.as_bytes()).map_err(|e| e.to_string())
+        })?;
+    }
+    ctx.note(format!(
+        "{} layout: {}×{} views of {}×{}, depth {} ({}), in {:.1} s -> {}",
+        record.layout,
+        g.m.x,
+        g.m.y,
+        g.n.x,
+        g.n.y,
+        record.depth,
+        if field.has_depth() {
+            "depth-corrected views available"
+        } else {
+            "no depth: nearest and quadrilinear views; give --focus for a plane"
+        },
+        start.elapsed().as_secs_f64(),
+        a.output.display()
+    ));
+    if let Some(p) = &a.camera_out {
+        ctx.note(format!("centre camera -> {}", p.display()));
+    }
+    Ok(())
 }
 
 fn export(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
     let mut inputs = vec![a.light_field.as_path()];
     inputs.extend(a.camera.camera.as_deref());
-    let out = ctx.output(&a.views, lf_core::views::VIEWS, &inputs)?;
-    let camera = resolve_camera_spec(&a.camera)?;
+    if let Some(layout) = a.quilt.layout()? {
+        let output = a
+            .output
+            .as_ref()
+            .ok_or_else(|| anyhow::anyhow!("--quilt needs -o/--output, the quilt image to write"))?;
+        let base = resolve_camera_or(&a.camera, home_camera(&a.light_field).as_ref())?;
+        let field = load_light_field(&a.light_field)?;
+        warn_inside(&field, base.eye);
+        let filter = choose_filter(ctx, &field, a.interp, &a.light_field)?;
+        let opts = ViewOptions {
+            filter,
+            ..ViewOptions::default()
+        };
+        write_quilt(ctx, &layout, &base, output, &inputs, a.exposure, &|cam| {
+            lf_core::render_field(&field, cam, &opts)
+        })?;
+        return Ok(());
+    }
+    let views = a.views.as_ref().expect("clap requires --views or --quilt");
+    let out = ctx.output(views, lf_core::views::VIEWS, &inputs)?;
+    let camera = resolve_camera_or(&a.camera, home_camera(&a.light_field).as_ref())?;
     let grid = lf_core::ViewGrid {
         n: a.grid,
         baseline: a.baseline.unwrap_or(camera.focus_distance / 500.0),
@@ -1063,7 +1240,7 @@ fn export(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
         },
         &Bar::new(ctx.quiet),
     )
-    .with_context(|| format!("writing {}", a.views.display()))?;
+    .with_context(|| format!("writing {}", views.display()))?;
     ctx.note(format!(
         "{} views of {}x{} ({}×{} rig, baseline {}, disparity {:.2} to {:.2} px per step) in {:.1} s -> {}",
         stats.views,
@@ -1075,7 +1252,7 @@ fn export(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
         stats.disparity.0,
         stats.disparity.1,
         start.elapsed().as_secs_f64(),
-        a.views.display()
+        views.display()
     ));
     Ok(())
 }
@@ -1085,7 +1262,7 @@ fn refocus(ctx: &Ctx, a: &RefocusArgs) -> Result<()> {
     inputs.extend(a.camera.camera.as_deref());
     let out = ctx.output(&a.output, lf_core::fsio::FOCAL_STACK, &inputs)?;
     lf_core::check_exposure(a.exposure)?;
-    let camera = resolve_camera_spec(&a.camera)?;
+    let camera = resolve_camera_or(&a.camera, home_camera(&a.light_field).as_ref())?;
     if camera.aperture <= 0.0 {
         bail!("a focal stack needs a lens: give --aperture R (lens radius, scene units, > 0) or `aperture` in the camera file");
     }
@@ -1133,6 +1310,7 @@ fn main() -> ExitCode {
         Command::View(a) => view(ctx, a),
         Command::Refocus(a) => refocus(ctx, a),
         Command::Export(a) => export(ctx, a),
+        Command::Import(a) => import(ctx, a),
         Command::Merge(a) => merge(ctx, a),
         Command::Compress(a) => compress(ctx, a),
         Command::Decompress(a) => decompress(ctx, a),

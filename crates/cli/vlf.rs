@@ -519,7 +519,7 @@ fn walk(ctx: &Ctx, a: &WalkCmd) -> Result<()> {
         label: &label,
         bounds: vlf.bounds(),
     };
-    common::walk(ctx, &a.walk, shot.as_ref(), &walk_field, filter)
+    common::walk(ctx, &a.walk, shot.as_ref(), &walk_field, filter, None)
 }
 
 fn info(a: &InfoArgs) -> Result<()> {

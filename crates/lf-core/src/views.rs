@@ -229,7 +229,7 @@ pub struct ViewsStats {
 
 /// Renders the rig's views of `field` into the directory `out` in the
 /// HCI layout: `input_CamNNN.png` (or `.exr` where `exr`), the centre
-/// view's depth along the optical axis and disparity as PFM (depth ∞ and
+/// view's depth along the optical axis (metres) and disparity as PFM (depth ∞ and
 /// the disparity of ∞ where the view meets nothing), and
 /// `parameters.cfg`; all written atomically as one directory.
 ///
@@ -300,7 +300,9 @@ pub fn export_views(
                         .iter()
                         .fold((f32::MAX, f32::MIN), |(lo, hi), &d| (lo.min(d), hi.max(d)))
                 };
-                for (name, values) in [(VIEWS_DEPTH, &z), (VIEWS_DISPARITY, &disp)] {
+                // The benchmark's depth maps are in metres.
+                let z_m: Vec<f32> = z.iter().map(|&z| z * grid.unit_m).collect();
+                for (name, values) in [(VIEWS_DEPTH, &z_m), (VIEWS_DISPARITY, &disp)] {
                     let bytes = pfm_bytes(w, h, values);
                     crate::fsio::write_atomic(&Output::new(&dir.join(name), crate::fsio::PART)?, |f| {
                         std::io::Write::write_all(f, &bytes).map_err(|e| e.to_string())

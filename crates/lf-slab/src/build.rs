@@ -306,7 +306,8 @@ fn trace_rows(
     let (m, n) = (params.st, params.uv);
     let per_image = (n as usize) * (n as usize);
     let first_image = rows.start as usize * m as usize;
-    let slab_base = g.id.index() as u64 * params.samples_per_slab();
+    let id = g.kind.box_id().expect("slabs are built around a scene's box");
+    let slab_base = id.index() as u64 * params.samples_per_slab();
     let TracedRows {
         rgb,
         depth,
@@ -429,6 +430,7 @@ pub fn fill_light_field(
             bounds,
             slabs,
             proxy: None,
+            import: None,
         },
         total,
     ))

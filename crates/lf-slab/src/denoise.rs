@@ -181,12 +181,12 @@ pub fn denoise_slab(
         "denoise_slab: arrays do not match the slab's sample count"
     );
     let (m, n) = (g.m, g.n);
-    let per_image = (n as usize) * (n as usize);
+    let per_image = g.uv_count();
     let d = g.st_distance;
-    let st_scale = 2.0 * g.st_half / m as f32;
-    let st_offset = (1.0 / m as f32 - 1.0) * g.st_half;
-    let uv_scale = 2.0 * g.uv_half / n as f32;
-    let uv_offset = (1.0 / n as f32 - 1.0) * g.uv_half;
+    let st_scale = 2.0 * g.st_half / m.as_vec2();
+    let st_offset = (Vec2::ONE / m.as_vec2() - 1.0) * g.st_half;
+    let uv_scale = 2.0 * g.uv_half / n.as_vec2();
+    let uv_offset = (Vec2::ONE / n.as_vec2() - 1.0) * g.uv_half;
     let inv_uv_scale = Vec2::ONE / uv_scale;
     let st_of = |i: u32, j: u32| Vec2::new(i as f32, j as f32) * st_scale + st_offset;
     let tau = g.depth_tolerance();
@@ -194,10 +194,10 @@ pub fn denoise_slab(
     let local = |v: Vec3| Vec3::new(v.dot(g.e1), v.dot(g.e2), v.dot(g.normal));
     let mut point = vec![Vec3::splat(f32::NAN); count];
     point.par_chunks_mut(per_image).enumerate().for_each(|(img, out)| {
-        let st = st_of(img as u32 % m, img as u32 / m).extend(d);
-        for l in 0..n {
-            for k in 0..n {
-                let x = (l * n + k) as usize;
+        let st = st_of(img as u32 % m.x, img as u32 / m.x).extend(d);
+        for l in 0..n.y {
+            for k in 0..n.x {
+                let x = (l * n.x + k) as usize;
                 let s = img * per_image + x;
                 if key[s] != 0 && depth[s].is_finite() {
                     let uv = (Vec2::new(k as f32, l as f32) * uv_scale + uv_offset).extend(0.0);
@@ -220,9 +220,10 @@ pub fn denoise_slab(
     let mut interior = vec![false; count];
     interior.par_chunks_mut(per_image).enumerate().for_each(|(img, out)| {
         let base = img * per_image;
-        for l in 0..n as usize {
-            for k in 0..n as usize {
-                let x = l * n as usize + k;
+        let (nx, ny) = (n.x as usize, n.y as usize);
+        for l in 0..ny {
+            for k in 0..nx {
+                let x = l * nx + k;
                 let s = base + x;
                 if point[s].x.is_nan() {
                     continue;
@@ -231,14 +232,14 @@ pub fn denoise_slab(
                 if k > 0 {
                     ok &= same_surface(s, s - 1);
                 }
-                if k + 1 < n as usize {
+                if k + 1 < nx {
                     ok &= same_surface(s, s + 1);
                 }
                 if l > 0 {
-                    ok &= same_surface(s, s - n as usize);
+                    ok &= same_surface(s, s - nx);
                 }
-                if l + 1 < n as usize {
-                    ok &= same_surface(s, s + n as usize);
+                if l + 1 < ny {
+                    ok &= same_surface(s, s + nx);
                 }
                 out[x] = ok;
             }
@@ -263,10 +264,10 @@ pub fn denoise_slab(
         .par_chunks_mut(per_image)
         .enumerate()
         .map(|(img, out)| {
-            let (i, j) = (img as u32 % m, img as u32 / m);
+            let (i, j) = (img as u32 % m.x, img as u32 / m.x);
             let mut stats = DenoiseStats::default();
-            let (i0, i1) = (i.saturating_sub(radius), (i + radius).min(m - 1));
-            let (j0, j1) = (j.saturating_sub(radius), (j + radius).min(m - 1));
+            let (i0, i1) = (i.saturating_sub(radius), (i + radius).min(m.x - 1));
+            let (j0, j1) = (j.saturating_sub(radius), (j + radius).min(m.y - 1));
             let base_s = img * per_image;
             let own = &cells[base_s..base_s + per_image];
             // Per sample: the factor D/(D − z) of its reprojection (0 where
@@ -288,7 +289,7 @@ pub fn denoise_slab(
             for jj in j0..=j1 {
                 for ii in i0..=i1 {
                     let st = st_of(ii, jj);
-                    let base = (jj as usize * m as usize + ii as usize) * per_image;
+                    let base = (jj as usize * m.x as usize + ii as usize) * per_image;
                     let theirs = &cells[base..base + per_image];
                     for (x, cell) in own.iter().enumerate() {
                         let f = scale[x];
@@ -297,7 +298,7 @@ pub fn denoise_slab(
                         }
                         let Cell { p, id } = *cell;
                         let uv = (st + (p.truncate() - st) * f - uv_offset) * inv_uv_scale;
-                        if !(uv.x > -1.0 && uv.y > -1.0 && uv.x < n as f32 && uv.y < n as f32) {
+                        if !(uv.x > -1.0 && uv.y > -1.0 && uv.x < n.x as f32 && uv.y < n.y as f32) {
                             continue;
                         }
                         let (k0, l0) = (uv.x.floor() as i64, uv.y.floor() as i64);
@@ -311,10 +312,10 @@ pub fn denoise_slab(
                             (1, 1, fu * fv),
                         ] {
                             let (kq, lq) = (k0 + dk, l0 + dl);
-                            if w <= 0.0 || kq < 0 || lq < 0 || kq >= n as i64 || lq >= n as i64 {
+                            if w <= 0.0 || kq < 0 || lq < 0 || kq >= n.x as i64 || lq >= n.y as i64 {
                                 continue;
                             }
-                            let q = (lq as usize) * n as usize + kq as usize;
+                            let q = (lq as usize) * n.x as usize + kq as usize;
                             let c = theirs[q];
                             // Interior, same key, a normal that agrees (so
                             // never the other side of a one-quad wall), on

@@ -1,4 +1,4 @@
-use glam::{Vec2, Vec3};
+use glam::{UVec2, Vec2, Vec3};
 use lf_core::Ray;
 use lf_scene::Bounds;
 
@@ -128,15 +128,42 @@ impl SlabId {
     }
 }
 
-/// The geometry of one light slab: two parallel planes, the uv plane through
-/// the box centre and the st plane [`ST_DISTANCE`] half-extents from it on
-/// its side, with an M×M
-/// grid of sample positions on st and an N×N grid on uv (cell centres).
+/// What placed a slab's planes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SlabKind {
+    /// One of the six slabs around a scene's box ([`SlabGeometry::new`]):
+    /// its planes follow from the box and it blends with its neighbours
+    /// across the 45° borders.
+    Box(SlabId),
+    /// Any pair of parallel planes, given explicitly
+    /// ([`SlabGeometry::plane`]): a camera rig's, with the camera plane as
+    /// st and the plane of zero disparity as uv. It takes every ray that
+    /// looks through it towards the uv side, at full weight.
+    Plane,
+}
+
+impl SlabKind {
+    /// The box slab, if this is one.
+    pub fn box_id(self) -> Option<SlabId> {
+        match self {
+            SlabKind::Box(id) => Some(id),
+            SlabKind::Plane => None,
+        }
+    }
+}
+
+/// The geometry of one light slab: two parallel planes with a grid of
+/// sample positions on each (cell centres), `m.x × m.y` on st and
+/// `n.x × n.y` on uv. Box slabs ([`SlabGeometry::new`]) have the uv plane
+/// through the box centre, the st plane [`ST_DISTANCE`] half-extents from
+/// it on its side, and square grids; plane slabs
+/// ([`SlabGeometry::plane`]) are placed as given.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlabGeometry {
-    /// Which slab.
-    pub id: SlabId,
-    /// Centre of the (padded) scene box; origin of both planes' coordinates.
+    /// What placed the planes.
+    pub kind: SlabKind,
+    /// Centre of the uv rectangle (for a box slab, of the padded scene box);
+    /// origin of both planes' coordinates.
     pub center: Vec3,
     /// In-plane axis of s and u.
     pub e1: Vec3,
@@ -150,10 +177,10 @@ pub struct SlabGeometry {
     pub st_half: Vec2,
     /// Half-size of the uv rectangle along (e1, e2).
     pub uv_half: Vec2,
-    /// st grid resolution M.
-    pub m: u32,
-    /// uv grid resolution N.
-    pub n: u32,
+    /// st grid resolution (columns along e1, rows along e2).
+    pub m: UVec2,
+    /// uv grid resolution (columns along e1, rows along e2).
+    pub n: UVec2,
 }
 
 /// Continuous (s, t, u, v) coordinates of a line in a slab, in grid units:
@@ -198,7 +225,7 @@ impl SlabGeometry {
         let h1 = e1.abs().dot(h);
         let h2 = e2.abs().dot(h);
         SlabGeometry {
-            id,
+            kind: SlabKind::Box(id),
             center: b.center(),
             e1,
             e2,
@@ -206,35 +233,93 @@ impl SlabGeometry {
             st_distance,
             st_half: Vec2::new(h1 + k * (st_distance + ha), h2 + k * (st_distance + ha)),
             uv_half: Vec2::new(h1 + k * ha, h2 + k * ha),
-            m,
-            n,
+            m: UVec2::splat(m),
+            n: UVec2::splat(n),
         }
     }
 
-    /// Number of samples, M²N².
+    /// A slab of two parallel planes placed as given: the uv rectangle
+    /// centred on `center` and spanned by the unit axes `e1`, `e2` (e1 × e2
+    /// is the normal, towards the st side), the st rectangle `st_distance`
+    /// along the normal, half-sizes `st_half`, `uv_half` along (e1, e2), and
+    /// grids of `m` st and `n` uv samples. `None` unless every number is
+    /// finite, the axes are orthonormal, the sizes and the distance positive
+    /// and the grids non-empty.
+    #[allow(clippy::too_many_arguments)]
+    pub fn plane(
+        center: Vec3,
+        e1: Vec3,
+        e2: Vec3,
+        st_distance: f32,
+        st_half: Vec2,
+        uv_half: Vec2,
+        m: UVec2,
+        n: UVec2,
+    ) -> Option<SlabGeometry> {
+        let unit = |v: Vec3| v.is_finite() && (v.length() - 1.0).abs() < 1e-4;
+        let ok = center.is_finite()
+            && unit(e1)
+            && unit(e2)
+            && e1.dot(e2).abs() < 1e-4
+            && st_distance.is_finite()
+            && st_distance > 0.0
+            && st_half.is_finite()
+            && uv_half.is_finite()
+            && st_half.min_element() > 0.0
+            && uv_half.min_element() > 0.0
+            && m.min_element() > 0
+            && n.min_element() > 0;
+        ok.then(|| SlabGeometry {
+            kind: SlabKind::Plane,
+            center,
+            e1,
+            e2,
+            normal: e1.cross(e2).normalize(),
+            st_distance,
+            st_half,
+            uv_half,
+            m,
+            n,
+        })
+    }
+
+    /// Number of st images (grid nodes on st).
+    #[inline]
+    pub fn st_count(&self) -> usize {
+        self.m.x as usize * self.m.y as usize
+    }
+
+    /// Number of samples per st image (grid nodes on uv).
+    #[inline]
+    pub fn uv_count(&self) -> usize {
+        self.n.x as usize * self.n.y as usize
+    }
+
+    /// Number of samples, st nodes × uv nodes.
     pub fn sample_count(&self) -> usize {
-        (self.m as usize).pow(2) * (self.n as usize).pow(2)
+        self.st_count() * self.uv_count()
     }
 
     /// Flat index of sample (i, j, k, l): st image (i, j), uv pixel (k, l).
     #[inline]
     pub fn index(&self, i: u32, j: u32, k: u32, l: u32) -> usize {
-        ((j as usize * self.m as usize + i as usize) * self.n as usize + l as usize) * self.n as usize + k as usize
+        ((j as usize * self.m.x as usize + i as usize) * self.n.y as usize + l as usize) * self.n.x as usize
+            + k as usize
     }
 
     /// The point of the st plane at continuous grid coordinates (s, t).
     #[inline]
     pub fn st_point(&self, s: f32, t: f32) -> Vec3 {
-        let x = ((2.0 * s + 1.0) / self.m as f32 - 1.0) * self.st_half.x;
-        let y = ((2.0 * t + 1.0) / self.m as f32 - 1.0) * self.st_half.y;
+        let x = ((2.0 * s + 1.0) / self.m.x as f32 - 1.0) * self.st_half.x;
+        let y = ((2.0 * t + 1.0) / self.m.y as f32 - 1.0) * self.st_half.y;
         self.center + self.normal * self.st_distance + x * self.e1 + y * self.e2
     }
 
     /// The point of the uv plane at continuous grid coordinates (u, v).
     #[inline]
     pub fn uv_point(&self, u: f32, v: f32) -> Vec3 {
-        let x = ((2.0 * u + 1.0) / self.n as f32 - 1.0) * self.uv_half.x;
-        let y = ((2.0 * v + 1.0) / self.n as f32 - 1.0) * self.uv_half.y;
+        let x = ((2.0 * u + 1.0) / self.n.x as f32 - 1.0) * self.uv_half.x;
+        let y = ((2.0 * v + 1.0) / self.n.y as f32 - 1.0) * self.uv_half.y;
         self.center + x * self.e1 + y * self.e2
     }
 
@@ -262,12 +347,12 @@ impl SlabGeometry {
         let t_uv = -on / dn;
         let p_st = rel + ray.dir * t_st;
         let p_uv = rel + ray.dir * t_uv;
-        let (m, n) = (self.m as f32, self.n as f32);
+        let (m, n) = (self.m.as_vec2(), self.n.as_vec2());
         Some(GridCoords {
-            s: (p_st.dot(self.e1) / self.st_half.x + 1.0) * 0.5 * m - 0.5,
-            t: (p_st.dot(self.e2) / self.st_half.y + 1.0) * 0.5 * m - 0.5,
-            u: (p_uv.dot(self.e1) / self.uv_half.x + 1.0) * 0.5 * n - 0.5,
-            v: (p_uv.dot(self.e2) / self.uv_half.y + 1.0) * 0.5 * n - 0.5,
+            s: (p_st.dot(self.e1) / self.st_half.x + 1.0) * 0.5 * m.x - 0.5,
+            t: (p_st.dot(self.e2) / self.st_half.y + 1.0) * 0.5 * m.y - 0.5,
+            u: (p_uv.dot(self.e1) / self.uv_half.x + 1.0) * 0.5 * n.x - 0.5,
+            v: (p_uv.dot(self.e2) / self.uv_half.y + 1.0) * 0.5 * n.y - 0.5,
             t_st,
         })
     }
@@ -277,17 +362,17 @@ impl SlabGeometry {
     /// the uv plane, for a rectangle of half-size `half` and resolution `res`;
     /// `None` for a line parallel to the planes.
     #[inline]
-    fn plane_coords(&self, origin: Vec3, dir: Vec3, offset: f32, half: Vec2, res: u32) -> Option<Vec2> {
+    fn plane_coords(&self, origin: Vec3, dir: Vec3, offset: f32, half: Vec2, res: UVec2) -> Option<Vec2> {
         let dn = dir.dot(self.normal);
         if dn.abs() < 1e-12 {
             return None;
         }
         let rel = origin - self.center;
         let p = rel + dir * ((offset - rel.dot(self.normal)) / dn);
-        let r = res as f32;
+        let r = res.as_vec2();
         Some(Vec2::new(
-            (p.dot(self.e1) / half.x + 1.0) * 0.5 * r - 0.5,
-            (p.dot(self.e2) / half.y + 1.0) * 0.5 * r - 0.5,
+            (p.dot(self.e1) / half.x + 1.0) * 0.5 * r.x - 0.5,
+            (p.dot(self.e2) / half.y + 1.0) * 0.5 * r.y - 0.5,
         ))
     }
 
@@ -318,13 +403,18 @@ impl SlabGeometry {
         DEPTH_TOLERANCE * self.uv_half.length()
     }
 
-    /// Blend weight of this slab for a viewing direction: 1 well inside its
-    /// angular range, 0 outside, a smooth ramp across the border with the
-    /// neighbouring slabs; weights of all slabs sum to 1 or more.
+    /// Blend weight of this slab for a viewing direction. A box slab: 1
+    /// well inside its angular range, 0 outside, a smooth ramp across the
+    /// border with the neighbouring slabs; weights of all six sum to 1 or
+    /// more. A plane slab: 1 for every direction towards its uv side.
     #[inline]
     pub fn weight(&self, dir: Vec3) -> f32 {
-        let a = self.id.axis as usize;
-        let da = -dir[a] * if self.id.positive { 1.0 } else { -1.0 };
+        let id = match self.kind {
+            SlabKind::Box(id) => id,
+            SlabKind::Plane => return if dir.dot(self.normal) < 0.0 { 1.0 } else { 0.0 },
+        };
+        let a = id.axis as usize;
+        let da = -dir[a] * if id.positive { 1.0 } else { -1.0 };
         if da <= 0.0 {
             return 0.0;
         }
@@ -398,9 +488,9 @@ mod tests {
                     let c = g.coords(&ray).expect("weighted slab must face the ray");
                     let inside = |x: f32, n: u32| x >= -0.5 && x <= n as f32 - 0.5;
                     assert!(
-                        inside(c.s, g.m) && inside(c.t, g.m) && inside(c.u, g.n) && inside(c.v, g.n),
+                        inside(c.s, g.m.x) && inside(c.t, g.m.y) && inside(c.u, g.n.x) && inside(c.v, g.n.y),
                         "slab {:?} has weight {w} but does not contain the line: {c:?}",
-                        g.id
+                        g.kind
                     );
                     covered_weight += w;
                 }

@@ -6,18 +6,20 @@ use lf_core::{ExrChannel, ExrChannels};
 use lf_scene::Bounds;
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::{SlabGeometry, SlabId};
+use crate::geometry::{SlabGeometry, SlabId, SlabKind};
 use crate::proxy::{Proxy, ProxyRecord};
-use crate::{Denoise, LightField, LightSlab, SlabError, SlabParams};
+use crate::{Denoise, LightField, LightSlab, SlabError, SlabParams, MAX_ST, MAX_UV};
 use lf_trace::TraceParams;
 
 /// The `format` field of every manifest.
 pub const FORMAT_NAME: &str = "lf-slabs";
-/// The version this code writes: version 3 with the optional geometry
-/// proxy (`proxy`, the file [`PROXY_FILE`]). Version 3 (without it), 2
-/// (also without the optional `denoise` field and `S` channel) and 1 (also
-/// without `crc32`) are still read.
-pub const FORMAT_VERSION: u32 = 4;
+/// The version this code writes: version 4 with plane slabs (any pair of
+/// parallel planes, `kind`, `st_res`, `uv_res` in a slab's entry) and the
+/// optional `import` record. Version 4 (with the optional geometry proxy,
+/// `proxy`, the file [`PROXY_FILE`]), 3 (without it), 2 (also without the
+/// optional `denoise` field and `S` channel) and 1 (also without `crc32`)
+/// are still read.
+pub const FORMAT_VERSION: u32 = 5;
 /// Name of the geometry proxy's file inside a light-field directory.
 pub const PROXY_FILE: &str = "proxy.bin";
 /// The container format of [`PROXY_FILE`].
@@ -48,8 +50,18 @@ pub const LIGHT_FIELD: lf_core::fsio::OutputKind = lf_core::fsio::OutputKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SlabEntry {
-    /// Slab name: `+x`, `-x`, `+y`, `-y`, `+z` or `-z`.
+    /// Slab name: `+x`, `-x`, `+y`, `-y`, `+z` or `-z` for box slabs;
+    /// `rig`, `rig-2`, `rig-3`, … for plane slabs, in file order.
     pub id: String,
+    /// `plane` for a plane slab (version 5 on); absent for a box slab.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kind: Option<String>,
+    /// A plane slab's st grid, columns along e1 and rows along e2.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub st_res: Option<[u32; 2]>,
+    /// A plane slab's uv grid, columns along e1 and rows along e2.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uv_res: Option<[u32; 2]>,
     /// EXR file name, inside the light-field directory.
     pub file: String,
     /// File size in bytes.
@@ -88,6 +100,94 @@ pub struct ProxyEntry {
     pub triangles: u64,
 }
 
+/// Where an imported light field came from (the manifest's `import`,
+/// version 5 on): written by `lf import`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImportRecord {
+    /// The layout read: `hci` or `stanford`.
+    pub layout: String,
+    /// The directory read, as given.
+    pub source: String,
+    /// Where the per-sample depth came from: `views` (a map per view),
+    /// `centre` (the centre view's map, carried to every view by its
+    /// disparity), `focus:D` (the plane of disparity D), or `none`.
+    pub depth: String,
+    /// What one scene unit is: `m` (the HCI layout is metric) or `gantry`
+    /// (the unit of the positions in Stanford file names).
+    pub unit: String,
+    /// The layout's own description, key by key (for HCI the
+    /// `section.key` pairs of `parameters.cfg`; for Stanford the grid and
+    /// the fitted spacing), as read.
+    pub parameters: std::collections::BTreeMap<String, String>,
+    /// The camera of the grid's centre (a camera file's fields: `eye`,
+    /// `target`, `up`, `vfov_deg`, `width`, `height`, `focus_distance`).
+    pub camera: lf_core::CameraSpec,
+}
+
+/// A plane slab's geometry as files record it (the `.lfz` header keeps
+/// one per plane slab).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaneRecord {
+    /// Centre of the uv rectangle.
+    pub center: [f32; 3],
+    /// In-plane axis of s and u.
+    pub e1: [f32; 3],
+    /// In-plane axis of t and v.
+    pub e2: [f32; 3],
+    /// Distance from the uv plane to the st plane, along e1 × e2.
+    pub st_distance: f32,
+    /// Half-size of the st rectangle.
+    pub st_half: [f32; 2],
+    /// Half-size of the uv rectangle.
+    pub uv_half: [f32; 2],
+    /// st grid (columns, rows).
+    pub st_res: [u32; 2],
+    /// uv grid (columns, rows).
+    pub uv_res: [u32; 2],
+}
+
+impl PlaneRecord {
+    /// The record of a plane slab's geometry.
+    pub fn of(g: &SlabGeometry) -> PlaneRecord {
+        PlaneRecord {
+            center: g.center.to_array(),
+            e1: g.e1.to_array(),
+            e2: g.e2.to_array(),
+            st_distance: g.st_distance,
+            st_half: g.st_half.to_array(),
+            uv_half: g.uv_half.to_array(),
+            st_res: g.m.to_array(),
+            uv_res: g.n.to_array(),
+        }
+    }
+
+    /// The geometry, checked as the manifest's plane slabs are; the error
+    /// says what is wrong.
+    pub fn geometry(&self) -> Result<SlabGeometry, String> {
+        if self.st_res.iter().any(|&x| x == 0 || x > MAX_ST) || self.uv_res.iter().any(|&x| x == 0 || x > MAX_UV) {
+            return Err(format!(
+                "grids st {}×{}, uv {}×{} are outside 1..={MAX_ST} (st) and 1..={MAX_UV} (uv) a side",
+                self.st_res[0], self.st_res[1], self.uv_res[0], self.uv_res[1]
+            ));
+        }
+        SlabGeometry::plane(
+            Vec3::from_array(self.center),
+            Vec3::from_array(self.e1),
+            Vec3::from_array(self.e2),
+            self.st_distance,
+            glam::Vec2::from_array(self.st_half),
+            glam::Vec2::from_array(self.uv_half),
+            glam::UVec2::from_array(self.st_res),
+            glam::UVec2::from_array(self.uv_res),
+        )
+        .ok_or_else(|| {
+            "the planes are not valid (axes e1, e2 orthonormal, sizes and `st_distance` finite and > 0)".to_string()
+        })
+    }
+}
+
 /// The header of [`PROXY_FILE`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -108,19 +208,24 @@ pub struct Manifest {
     pub created_by: String,
     /// The scene file it was built from, as given.
     pub scene: String,
-    /// st grid resolution M.
+    /// st grid resolution M of the box slabs (with plane slabs only: the
+    /// largest side of their st grids).
     pub st: u32,
-    /// uv grid resolution N.
+    /// uv grid resolution N of the box slabs (with plane slabs only: the
+    /// largest side of their uv grids).
     pub uv: u32,
-    /// Paths per sample.
+    /// Paths per sample (1 for an imported light field: one measured
+    /// value per sample).
     pub spp: u32,
-    /// Random seed.
+    /// Random seed (0 for an imported light field).
     pub seed: u64,
-    /// Path tracer's maximum depth.
+    /// Path tracer's maximum depth (0 for an imported light field).
     pub max_depth: u32,
-    /// Path tracer's first Russian-roulette bounce.
+    /// Path tracer's first Russian-roulette bounce (0 for an imported
+    /// light field).
     pub rr_depth: u32,
-    /// Padded scene box the slabs are placed around: minimum corner.
+    /// Padded scene box the slabs are placed around (for plane slabs: a
+    /// box around what the samples see): minimum corner.
     pub box_min: [f32; 3],
     /// Maximum corner.
     pub box_max: [f32; 3],
@@ -133,6 +238,10 @@ pub struct Manifest {
     /// The geometry proxy (version 4 on); absent for none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub proxy: Option<ProxyEntry>,
+    /// Where an imported light field came from (version 5 on); absent for
+    /// one built from a scene.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub import: Option<ImportRecord>,
     /// CRC-32 (IEEE) of the manifest's compact JSON with this field set to
     /// 0 (version 2 on; absent in version 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -191,6 +300,10 @@ pub struct LightFieldInfo {
     pub box_min: [f32; 3],
     /// Padded scene box.
     pub box_max: [f32; 3],
+    /// Each slab's grids, `[st columns, st rows, uv columns, uv rows]`.
+    pub grids: Vec<[u32; 4]>,
+    /// Where an imported light field came from.
+    pub import: Option<ImportRecord>,
 }
 
 fn corrupt(path: &Path, message: impl Into<String>) -> SlabError {
@@ -208,6 +321,33 @@ fn file_name(id: SlabId) -> String {
     )
 }
 
+/// The manifest id of a plane slab, the `k`-th (from 0) of its light field.
+fn plane_name(k: usize) -> String {
+    if k == 0 {
+        "rig".into()
+    } else {
+        format!("rig-{}", k + 1)
+    }
+}
+
+/// The id and file name of each slab, in order: box slabs by their id,
+/// plane slabs `rig`, `rig-2`, … in their order.
+fn slab_names(slabs: &[LightSlab]) -> Vec<(String, String)> {
+    let mut planes = 0;
+    slabs
+        .iter()
+        .map(|s| match s.geometry.kind {
+            SlabKind::Box(id) => (id.name().to_string(), file_name(id)),
+            SlabKind::Plane => {
+                let name = plane_name(planes);
+                planes += 1;
+                let file = format!("slab-{name}.exr");
+                (name, file)
+            }
+        })
+        .collect()
+}
+
 /// Rounds to the precision the files keep (half float), so that a light
 /// field in memory equals the same light field read back from disk.
 #[inline]
@@ -223,25 +363,27 @@ impl LightField {
     /// light field, unless the output was prepared with `force`) is replaced
     /// only once the new one is whole.
     pub fn save(&self, out: &lf_core::fsio::Output, scene_name: &str) -> Result<(), SlabError> {
-        let (m, n) = (self.params.st as usize, self.params.uv as usize);
-        let side = m * n;
+        let names = slab_names(&self.slabs);
         lf_core::fsio::write_dir_atomic(out, |dir| {
             let mut entries = Vec::new();
-            for slab in &self.slabs {
+            for (slab, (id, name)) in self.slabs.iter().zip(names) {
                 let g = &slab.geometry;
-                let mut r = vec![f16::ZERO; side * side];
-                let mut gch = vec![f16::ZERO; side * side];
-                let mut b = vec![f16::ZERO; side * side];
-                let mut z = vec![0.0f32; if slab.depth.is_empty() { 0 } else { side * side }];
-                let mut surf = vec![0u32; if slab.surface.is_empty() { 0 } else { side * side }];
-                for j in 0..m {
-                    for i in 0..m {
-                        for l in 0..n {
-                            for k in 0..n {
+                let (mx, my, nx, ny) = (g.m.x as usize, g.m.y as usize, g.n.x as usize, g.n.y as usize);
+                let (width, height) = (mx * nx, my * ny);
+                let count = width * height;
+                let mut r = vec![f16::ZERO; count];
+                let mut gch = vec![f16::ZERO; count];
+                let mut b = vec![f16::ZERO; count];
+                let mut z = vec![0.0f32; if slab.depth.is_empty() { 0 } else { count }];
+                let mut surf = vec![0u32; if slab.surface.is_empty() { 0 } else { count }];
+                for j in 0..my {
+                    for i in 0..mx {
+                        for l in 0..ny {
+                            for k in 0..nx {
                                 let src = g.index(i as u32, j as u32, k as u32, l as u32);
-                                let x = i * n + k;
-                                let y = (m - 1 - j) * n + (n - 1 - l);
-                                let dst = y * side + x;
+                                let x = i * nx + k;
+                                let y = (my - 1 - j) * ny + (ny - 1 - l);
+                                let dst = y * width + x;
                                 let c = slab.rgb[src];
                                 r[dst] = f16::from_f32(c[0]);
                                 gch[dst] = f16::from_f32(c[1]);
@@ -256,13 +398,12 @@ impl LightField {
                         }
                     }
                 }
-                let name = file_name(g.id);
                 let file = dir.join(&name);
                 lf_core::write_exr_channels(
                     &lf_core::fsio::Output::new(&file, lf_core::fsio::PART)?,
                     ExrChannels {
-                        width: side,
-                        height: side,
+                        width,
+                        height,
                         channels: [
                             ("R".into(), ExrChannel::F16(r)),
                             ("G".into(), ExrChannel::F16(gch)),
@@ -278,8 +419,12 @@ impl LightField {
                     path: file.clone(),
                     message: e.to_string(),
                 })?;
+                let plane = g.kind == SlabKind::Plane;
                 entries.push(SlabEntry {
-                    id: g.id.name().into(),
+                    id,
+                    kind: plane.then(|| "plane".to_string()),
+                    st_res: plane.then(|| g.m.to_array()),
+                    uv_res: plane.then(|| g.n.to_array()),
                     file: name,
                     bytes: bytes.len() as u64,
                     crc32: crc32fast::hash(&bytes),
@@ -334,6 +479,7 @@ impl LightField {
                 slabs: entries,
                 denoise: (self.params.denoise != Denoise::None).then(|| self.params.denoise.to_string()),
                 proxy,
+                import: self.import.clone(),
                 crc32: None,
             };
             manifest.crc32 = Some(manifest.checksum());
@@ -421,15 +567,37 @@ impl LightField {
                 ));
             }
         }
+        if manifest.version < 5 {
+            if manifest.import.is_some() {
+                return Err(corrupt(
+                    &mpath,
+                    format!("field `import`: not part of format version {}", manifest.version),
+                ));
+            }
+            if let Some(e) = manifest
+                .slabs
+                .iter()
+                .find(|e| e.kind.is_some() || e.st_res.is_some() || e.uv_res.is_some())
+            {
+                return Err(corrupt(
+                    &mpath,
+                    format!(
+                        "slab {}: fields `kind`, `st_res`, `uv_res` are not part of format version {}",
+                        e.id, manifest.version
+                    ),
+                ));
+            }
+        }
         let field = |e: SlabError| match e {
             SlabError::Param { name, message } => corrupt(&mpath, format!("field `{name}`: {message}")),
             e => corrupt(&mpath, e.to_string()),
         };
-        manifest
-            .params()
-            .map_err(|e| corrupt(&mpath, e))?
-            .validate()
-            .map_err(field)?;
+        let params = manifest.params().map_err(|e| corrupt(&mpath, e))?;
+        if !params.slabs.is_empty() || manifest.slabs.is_empty() {
+            // Box slabs are placed by these parameters; plane slabs carry
+            // their own grids.
+            params.validate().map_err(field)?;
+        }
         let (lo, hi) = (Vec3::from_array(manifest.box_min), Vec3::from_array(manifest.box_max));
         let extent = (hi - lo).max_element();
         if !(lo.is_finite() && hi.is_finite() && hi.cmpgt(lo).all() && extent.is_finite() && extent < 1e15) {
@@ -438,44 +606,37 @@ impl LightField {
                 "fields `box_min`, `box_max`: the scene box is empty, not finite, or too large",
             ));
         }
-        let bounds = Bounds { min: lo, max: hi };
-        for entry in &manifest.slabs {
-            let id = SlabId::parse(&entry.id).expect("ids checked by params()");
-            let g = SlabGeometry::new(id, bounds, manifest.st, manifest.uv);
-            let stored = [
-                (Vec3::from_array(entry.center), g.center),
-                (Vec3::from_array(entry.e1), g.e1),
-                (Vec3::from_array(entry.e2), g.e2),
-                (Vec3::from_array(entry.normal), g.normal),
-                (
-                    Vec3::new(entry.st_distance, entry.st_half[0], entry.st_half[1]),
-                    Vec3::new(g.st_distance, g.st_half.x, g.st_half.y),
-                ),
-                (
-                    Vec3::new(entry.uv_half[0], entry.uv_half[1], 0.0),
-                    Vec3::new(g.uv_half.x, g.uv_half.y, 0.0),
-                ),
-            ];
-            if stored.iter().any(|(a, b)| {
-                (*a - *b).abs().max_element().partial_cmp(&(1e-4 * extent)) != Some(std::cmp::Ordering::Less)
-            }) {
+        let names = {
+            let mut planes = 0;
+            manifest
+                .slabs
+                .iter()
+                .map(|e| match SlabId::parse(&e.id) {
+                    Some(id) if e.kind.is_none() => (e.id.clone(), file_name(id)),
+                    _ => {
+                        let name = plane_name(planes);
+                        planes += 1;
+                        let file = format!("slab-{name}.exr");
+                        (name, file)
+                    }
+                })
+                .collect::<Vec<_>>()
+        };
+        for (entry, (id, file)) in manifest.slabs.iter().zip(names) {
+            manifest.geometry(entry).map_err(|e| corrupt(&mpath, e))?;
+            if entry.id != id {
                 return Err(corrupt(
                     &mpath,
                     format!(
-                        "slab {}: its geometry does not match `box_min`, `box_max`, `st` and `uv`",
+                        "slab {}: a plane slab's `id` is `{id}` (plane slabs are rig, rig-2, … in order)",
                         entry.id
                     ),
                 ));
             }
-            if entry.file != file_name(id) {
+            if entry.file != file {
                 return Err(corrupt(
                     &mpath,
-                    format!(
-                        "slab {}: field `file` is `{}`, expected `{}`",
-                        entry.id,
-                        entry.file,
-                        file_name(id)
-                    ),
+                    format!("slab {}: field `file` is `{}`, expected `{file}`", entry.id, entry.file),
                 ));
             }
             if entry.bytes > MAX_SLAB_FILE {
@@ -498,15 +659,15 @@ impl LightField {
     pub fn load(path: &Path) -> Result<LightField, SlabError> {
         let manifest = Self::read_manifest(path)?;
         let params = manifest.params().map_err(|e| corrupt(path, e))?;
-        lf_core::check_memory(params.memory_bytes(), "loading this light field")?;
+        lf_core::check_memory(manifest.memory_bytes(), "loading this light field")?;
         let bounds = manifest.bounds();
         let proxy = match &manifest.proxy {
             Some(entry) => Some(std::sync::Arc::new(read_proxy(path, entry, &bounds)?)),
             None => None,
         };
         let mut slabs = Vec::new();
-        for (entry, &id) in manifest.slabs.iter().zip(&params.slabs) {
-            let g = SlabGeometry::new(id, bounds, manifest.st, manifest.uv);
+        for entry in &manifest.slabs {
+            let g = manifest.geometry(entry).map_err(|e| corrupt(path, e))?;
             slabs.push(read_slab(&path.join(&entry.file), entry, g)?);
         }
         let mut field = LightField {
@@ -514,6 +675,7 @@ impl LightField {
             bounds,
             slabs,
             proxy: None,
+            import: manifest.import.clone(),
         };
         field.set_proxy(proxy);
         Ok(field)
@@ -540,7 +702,7 @@ impl LightField {
             Some(e) => slab_has_channel(&path.join(&e.file), "Z")?,
             None => false,
         };
-        let samples = params.samples_per_slab() * params.slabs.len() as u64;
+        let samples = m.samples();
         let manifest_bytes = std::fs::metadata(path.join(MANIFEST)).map(|x| x.len()).unwrap_or(0);
         let slab_file_bytes: Vec<u64> = m.slabs.iter().map(|e| e.bytes).collect();
         Ok(LightFieldInfo {
@@ -559,7 +721,14 @@ impl LightField {
             samples,
             total_file_bytes: slab_file_bytes.iter().sum::<u64>() + manifest_bytes + proxy_bytes,
             slab_file_bytes,
-            memory_bytes: params.memory_bytes(),
+            memory_bytes: m.memory_bytes(),
+            grids: m
+                .slabs
+                .iter()
+                .map(|e| m.geometry(e).map(|g| [g.m.x, g.m.y, g.n.x, g.n.y]))
+                .collect::<Result<_, _>>()
+                .map_err(|e| corrupt(path, e))?,
+            import: m.import.clone(),
             raw_rgb24_bytes: samples * 3,
             box_min: m.box_min,
             box_max: m.box_max,
@@ -659,8 +828,7 @@ fn manifest_is_finite(m: &Manifest) -> bool {
 fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSlab, SlabError> {
     use exr::prelude::{read, ReadChannels, ReadLayers, ReadSpecificChannel};
 
-    let (m, n) = (g.m as usize, g.n as usize);
-    let side = m * n;
+    let (mx, my, nx, ny) = (g.m.x as usize, g.m.y as usize, g.n.x as usize, g.n.y as usize);
     check_file(file, entry.bytes, entry.crc32)?;
     let meta = exr::meta::MetaData::read_from_file(file, false)
         .map_err(|e| corrupt(file, format!("not a readable EXR image ({e})")))?;
@@ -669,10 +837,14 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
         .first()
         .ok_or_else(|| corrupt(file, "the EXR file has no layer"))?;
     let (w, h) = (header.layer_size.width(), header.layer_size.height());
-    if (w, h) != (side, side) {
+    if (w, h) != (mx * nx, my * ny) {
         return Err(corrupt(
             file,
-            format!("image is {w}×{h}, expected {side}×{side} (st {m} × uv {n})"),
+            format!(
+                "image is {w}×{h}, expected {}×{} (st {mx}×{my}, uv {nx}×{ny})",
+                mx * nx,
+                my * ny
+            ),
         ));
     }
     let has = |name: &str| header.channels.list.iter().any(|c| c.name.to_string() == name);
@@ -710,8 +882,8 @@ fn read_slab(file: &Path, entry: &SlabEntry, g: SlabGeometry) -> Result<LightSla
                   (r, gr, b, z, id): (f32, f32, f32, f32, u32)| {
                 // Inverse of the mosaic layout of docs/FORMAT.md.
                 let (x, y) = (pos.x(), pos.y());
-                let (i, k) = (x / n, x % n);
-                let (j, l) = (m - 1 - y / n, n - 1 - y % n);
+                let (i, k) = (x / nx, x % nx);
+                let (j, l) = (my - 1 - y / ny, ny - 1 - y % ny);
                 let dst = g.index(i as u32, j as u32, k as u32, l as u32);
                 rgb[dst] = [r, gr, b].map(to_half_precision);
                 depth[dst] = z;
@@ -755,6 +927,16 @@ impl Manifest {
     pub fn params(&self) -> Result<SlabParams, String> {
         let mut slabs = Vec::new();
         for e in &self.slabs {
+            match e.kind.as_deref() {
+                None => {}
+                Some("plane") => continue,
+                Some(k) => {
+                    return Err(format!(
+                        "slab {}: field `kind` is `{k}`, expected `plane` or none",
+                        e.id
+                    ))
+                }
+            }
             let id = SlabId::parse(&e.id).ok_or_else(|| format!("field `slabs`: unknown slab id `{}`", e.id))?;
             if slabs.contains(&id) {
                 return Err(format!("field `slabs`: slab {} listed twice", e.id));
@@ -780,6 +962,88 @@ impl Manifest {
             slabs,
             denoise,
         })
+    }
+}
+
+impl Manifest {
+    /// The geometry of one slab entry, checked: a box slab's against the
+    /// box and resolutions (it must be what [`SlabGeometry::new`] places), a
+    /// plane slab's for sense (finite, orthonormal axes, the normal e1 × e2,
+    /// positive sizes and distance, grids within [`MAX_ST`] and
+    /// [`MAX_UV`] a side).
+    pub fn geometry(&self, entry: &SlabEntry) -> Result<SlabGeometry, String> {
+        let v = Vec3::from_array;
+        let bounds = self.bounds();
+        let extent = (bounds.max - bounds.min).max_element();
+        if entry.kind.as_deref() == Some("plane") {
+            let (Some(st), Some(uv)) = (entry.st_res, entry.uv_res) else {
+                return Err(format!("slab {}: a plane slab needs `st_res` and `uv_res`", entry.id));
+            };
+            let g = PlaneRecord {
+                center: entry.center,
+                e1: entry.e1,
+                e2: entry.e2,
+                st_distance: entry.st_distance,
+                st_half: entry.st_half,
+                uv_half: entry.uv_half,
+                st_res: st,
+                uv_res: uv,
+            }
+            .geometry()
+            .map_err(|e| format!("slab {}: {e}", entry.id))?;
+            if (g.normal - v(entry.normal)).length() > 1e-3 {
+                return Err(format!("slab {}: field `normal` is not e1 × e2", entry.id));
+            }
+            return Ok(g);
+        }
+        if entry.st_res.is_some() || entry.uv_res.is_some() {
+            return Err(format!(
+                "slab {}: `st_res` and `uv_res` belong to plane slabs (a box slab has `st` × `uv`)",
+                entry.id
+            ));
+        }
+        let id = SlabId::parse(&entry.id).ok_or_else(|| format!("field `slabs`: unknown slab id `{}`", entry.id))?;
+        let g = SlabGeometry::new(id, bounds, self.st, self.uv);
+        let stored = [
+            (v(entry.center), g.center),
+            (v(entry.e1), g.e1),
+            (v(entry.e2), g.e2),
+            (v(entry.normal), g.normal),
+            (
+                Vec3::new(entry.st_distance, entry.st_half[0], entry.st_half[1]),
+                Vec3::new(g.st_distance, g.st_half.x, g.st_half.y),
+            ),
+            (
+                Vec3::new(entry.uv_half[0], entry.uv_half[1], 0.0),
+                Vec3::new(g.uv_half.x, g.uv_half.y, 0.0),
+            ),
+        ];
+        if stored
+            .iter()
+            .any(|(a, b)| (*a - *b).abs().max_element().partial_cmp(&(1e-4 * extent)) != Some(std::cmp::Ordering::Less))
+        {
+            return Err(format!(
+                "slab {}: its geometry does not match `box_min`, `box_max`, `st` and `uv`",
+                entry.id
+            ));
+        }
+        Ok(g)
+    }
+
+    /// Samples in all slabs together.
+    pub fn samples(&self) -> u64 {
+        self.slabs
+            .iter()
+            .map(|e| match (e.st_res, e.uv_res) {
+                (Some(st), Some(uv)) => st.iter().chain(&uv).map(|&x| x as u64).product(),
+                _ => (self.st as u64 * self.uv as u64).pow(2),
+            })
+            .sum()
+    }
+
+    /// Memory the light field needs once loaded, in bytes.
+    pub fn memory_bytes(&self) -> u64 {
+        self.samples() * crate::BYTES_PER_SAMPLE
     }
 }
 
@@ -898,5 +1162,104 @@ mod tests {
         });
         let e = LightField::load(&path).unwrap_err().to_string();
         assert!(e.contains("field `denoise`"), "{e}");
+        // Plane slabs and the import record are version 5's.
+        rewrite(&|m| {
+            m.version = 4;
+            m.denoise = None;
+            m.slabs[0].kind = Some("plane".into());
+        });
+        let e = LightField::load(&path).unwrap_err().to_string();
+        assert!(e.contains("`kind`") && e.contains("version 4"), "{e}");
+        // Version 4 as it was written is read.
+        rewrite(&|m| m.slabs[0].kind = None);
+        assert_eq!(LightField::load(&path).unwrap().slabs, built.slabs);
+    }
+
+    /// A hand-written rig: one plane slab of 3×2 cameras and 5×4 pixels,
+    /// tilted, saved and loaded back; its manifest's geometry is checked.
+    #[test]
+    fn plane_slabs_round_trip_and_their_geometry_is_checked() {
+        let e1 = Vec3::new(0.6, 0.8, 0.0);
+        let e2 = Vec3::new(0.0, 0.0, 1.0);
+        let g = SlabGeometry::plane(
+            Vec3::new(1.0, 2.0, 3.0),
+            e1,
+            e2,
+            4.0,
+            glam::Vec2::new(0.3, 0.2),
+            glam::Vec2::new(1.0, 0.8),
+            glam::UVec2::new(3, 2),
+            glam::UVec2::new(5, 4),
+        )
+        .unwrap();
+        let n = g.sample_count();
+        let field = LightField {
+            params: SlabParams {
+                st: 3,
+                uv: 5,
+                spp: 1,
+                slabs: Vec::new(),
+                denoise: Denoise::None,
+                ..SlabParams::default()
+            },
+            bounds: Bounds {
+                min: Vec3::splat(-1.0),
+                max: Vec3::splat(1.0),
+            },
+            slabs: vec![LightSlab {
+                geometry: g,
+                rgb: (0..n).map(|i| [i as f32 / 8.0, 0.5, 0.25]).collect(),
+                depth: (0..n).map(|i| 1.0 + i as f32 / 64.0).collect(),
+                surface: Vec::new(),
+                proxied: None,
+            }],
+            proxy: None,
+            import: None,
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rig.lf");
+        field
+            .save(&lf_core::fsio::Output::new(&path, LIGHT_FIELD).unwrap(), "rig")
+            .unwrap();
+        assert_eq!(LightField::load(&path).unwrap(), field);
+        let info = LightField::info(&path).unwrap();
+        assert_eq!(
+            (info.slabs.clone(), info.grids.clone()),
+            (vec!["rig".to_string()], vec![[3, 2, 5, 4]])
+        );
+        assert_eq!(info.samples, n as u64);
+        let rewrite = |edit: &dyn Fn(&mut Manifest)| {
+            let mut m: Manifest = serde_json::from_slice(&std::fs::read(path.join(MANIFEST)).unwrap()).unwrap();
+            edit(&mut m);
+            m.crc32 = Some(m.checksum());
+            std::fs::write(path.join(MANIFEST), serde_json::to_string_pretty(&m).unwrap()).unwrap();
+        };
+        for (edit, want) in [
+            (
+                &(|m: &mut Manifest| m.slabs[0].e1 = [1.0, 0.0, 0.5]) as &dyn Fn(&mut Manifest),
+                "not valid",
+            ),
+            (&|m: &mut Manifest| m.slabs[0].normal = [0.0, 0.0, 1.0], "e1 × e2"),
+            (
+                &|m: &mut Manifest| m.slabs[0].uv_res = None,
+                "needs `st_res` and `uv_res`",
+            ),
+            (&|m: &mut Manifest| m.slabs[0].st_res = Some([0, 2]), "outside"),
+            (&|m: &mut Manifest| m.slabs[0].id = "rig-7".into(), "rig, rig-2"),
+            (
+                &|m: &mut Manifest| m.slabs[0].kind = Some("cylinder".into()),
+                "`cylinder`",
+            ),
+        ] {
+            let good = std::fs::read(path.join(MANIFEST)).unwrap();
+            rewrite(edit);
+            let e = LightField::load(&path).unwrap_err().to_string();
+            assert!(e.contains(want) && e.contains("manifest.json"), "wanted {want}: {e}");
+            std::fs::write(path.join(MANIFEST), good).unwrap();
+        }
+        // The image must have the rectangular mosaic's size.
+        rewrite(&|m| m.slabs[0].uv_res = Some([4, 5]));
+        let e = LightField::load(&path).unwrap_err().to_string();
+        assert!(e.contains("expected 12×10"), "{e}");
     }
 }

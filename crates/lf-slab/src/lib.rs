@@ -11,6 +11,9 @@
 //!   surfaces that keep edges in depth-corrected views.
 //! * [`build_light_field`] — rendering the slabs; [`LightField::save`] and
 //!   [`LightField::load`] — the on-disk format (docs/FORMAT.md).
+//! * [`import::import_views`] — light fields from view grids on disk (the
+//!   HCI benchmark's and the Stanford archive's layouts), as one plane slab
+//!   ([`SlabGeometry::plane`]).
 //! * [`Proxy`], [`LightField::keep_proxy_of`] — the geometry proxy (the
 //!   scene kept beside the samples): depth correction casts each ray
 //!   against it, and per-sample depth need not be stored.
@@ -50,6 +53,7 @@
 mod build;
 mod denoise;
 mod geometry;
+pub mod import;
 mod io;
 mod proxy;
 pub mod shard;
@@ -65,11 +69,11 @@ pub use denoise::{
     MAX_DENOISE_RADIUS,
 };
 pub use geometry::{
-    padded_box, GridCoords, SlabGeometry, SlabId, BLEND_SLOPE, BOX_PADDING, DEPTH_TOLERANCE, ST_DISTANCE,
+    padded_box, GridCoords, SlabGeometry, SlabId, SlabKind, BLEND_SLOPE, BOX_PADDING, DEPTH_TOLERANCE, ST_DISTANCE,
 };
 pub use io::{
-    slab_file, to_half_precision, LightFieldInfo, Manifest, ProxyEntry, SlabEntry, FORMAT_NAME, FORMAT_VERSION,
-    LIGHT_FIELD, MANIFEST, PROXY_FILE, PROXY_FORMAT,
+    slab_file, to_half_precision, ImportRecord, LightFieldInfo, Manifest, PlaneRecord, ProxyEntry, SlabEntry,
+    FORMAT_NAME, FORMAT_VERSION, LIGHT_FIELD, MANIFEST, PROXY_FILE, PROXY_FORMAT,
 };
 pub use proxy::{
     Proxy, ProxyChoice, ProxyRecord, ProxySurfaces, SeenSurface, EDGE_WEIGHT, MAX_PROXY_TRIANGLES, MIN_SIMPLIFIED,
@@ -97,6 +101,15 @@ pub enum SlabError {
     #[error("light field {path}: {message}")]
     Corrupt {
         /// The file at fault.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// An input that is not a light field of ours (a view grid being
+    /// imported) is missing, unreadable or inconsistent.
+    #[error("{path}: {message}")]
+    Input {
+        /// The file or directory at fault.
         path: PathBuf,
         /// What is wrong.
         message: String,

@@ -284,7 +284,7 @@ pub struct ProxySurfaces {
 impl std::fmt::Debug for ProxySurfaces {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ProxySurfaces")
-            .field("slab", &self.geometry.id)
+            .field("slab", &self.geometry.kind)
             .field("images_computed", &self.computed())
             .finish()
     }
@@ -300,7 +300,7 @@ impl PartialEq for ProxySurfaces {
 impl ProxySurfaces {
     /// The derived surfaces of slab `geometry` (nothing computed yet).
     pub fn new(proxy: Arc<Proxy>, geometry: SlabGeometry) -> ProxySurfaces {
-        let count = (geometry.m as usize).pow(2);
+        let count = geometry.st_count();
         ProxySurfaces {
             proxy,
             geometry,
@@ -328,15 +328,15 @@ impl ProxySurfaces {
     #[inline]
     pub fn image(&self, i: u32, j: u32) -> &[SeenSurface] {
         let g = &self.geometry;
-        self.images[(j * g.m + i) as usize].get_or_init(|| {
-            let n = g.n as usize;
-            let mut out = Vec::with_capacity(n * n);
+        self.images[(j * g.m.x + i) as usize].get_or_init(|| {
+            let (n, rows) = (g.n.x as usize, g.n.y as usize);
+            let mut out = Vec::with_capacity(g.uv_count());
             // The point each line meets and the normal there, to find
             // edges between surfaces of the same kind (a box's top over the
             // floor beyond it).
-            let mut at = Vec::with_capacity(n * n);
-            for l in 0..g.n {
-                for k in 0..g.n {
+            let mut at = Vec::with_capacity(g.uv_count());
+            for l in 0..g.n.y {
+                for k in 0..g.n.x {
                     let line = g.line(i as f32, j as f32, k as f32, l as f32);
                     let s = self.proxy.surface(&line);
                     at.push((line.origin + line.dir * s.depth, s.normal));
@@ -357,13 +357,13 @@ impl ProxySurfaces {
                 let ((pa, na), (pb, _)) = (at[a], at[b]);
                 x.depth().is_finite() && na != glam::Vec3::ZERO && ((pb - pa).dot(na)).abs() > tau
             };
-            let edges: Vec<bool> = (0..n * n)
+            let edges: Vec<bool> = (0..n * rows)
                 .map(|me| {
                     let (k, l) = (me % n, me / n);
                     (k > 0 && differ(me, me - 1))
                         || (k + 1 < n && differ(me, me + 1))
                         || (l > 0 && differ(me, me - n))
-                        || (l + 1 < n && differ(me, me + n))
+                        || (l + 1 < rows && differ(me, me + n))
                 })
                 .collect();
             for (o, e) in out.iter_mut().zip(edges) {
@@ -376,7 +376,7 @@ impl ProxySurfaces {
     /// What sample (i, j, k, l) sees.
     #[inline(always)]
     pub fn at(&self, i: u32, j: u32, k: u32, l: u32) -> SeenSurface {
-        self.image(i, j)[(l * self.geometry.n + k) as usize]
+        self.image(i, j)[(l * self.geometry.n.x + k) as usize]
     }
 
     /// The clamped 2×2 uv block at (k, l) of st image (i, j), in the order
@@ -385,15 +385,15 @@ impl ProxySurfaces {
     pub fn block(&self, i: u32, j: u32, k: u32, l: u32) -> [SeenSurface; 4] {
         let n = self.geometry.n;
         let img = self.image(i, j);
-        let base = (l * n + k) as usize;
-        let dk = usize::from(k + 1 < n);
-        let dl = if l + 1 < n { n as usize } else { 0 };
+        let base = (l * n.x + k) as usize;
+        let dk = usize::from(k + 1 < n.x);
+        let dl = if l + 1 < n.y { n.x as usize } else { 0 };
         [img[base], img[base + dk], img[base + dl], img[base + dl + dk]]
     }
 
     /// Bytes held by the st images computed so far.
     pub fn memory_bytes(&self) -> u64 {
-        (self.computed() * (self.geometry.n as usize).pow(2) * std::mem::size_of::<SeenSurface>()) as u64
+        (self.computed() * self.geometry.uv_count() * std::mem::size_of::<SeenSurface>()) as u64
     }
 }
 

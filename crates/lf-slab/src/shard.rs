@@ -469,6 +469,7 @@ pub fn merge_shards(paths: &[PathBuf], progress: &dyn Progress) -> Result<Merged
         bounds,
         slabs,
         proxy: None,
+        import: None,
     };
     if let Some(p) = &job.proxy {
         let bytes = set.read_shared(&[p.scene.byte_len().unwrap_or(u64::MAX)])?;

@@ -129,14 +129,14 @@ struct Local {
 impl Local {
     #[inline]
     fn new(g: &SlabGeometry, ray: &Ray) -> Local {
-        let (m, n) = (g.m as f32, g.n as f32);
+        let (m, n) = (g.m.as_vec2(), g.n.as_vec2());
         let rel = ray.origin - g.center;
         Local {
             d: g.st_distance,
             st_scale: 2.0 * g.st_half / m,
-            st_offset: (1.0 / m - 1.0) * g.st_half,
+            st_offset: (Vec2::ONE / m - 1.0) * g.st_half,
             uv_scale: 2.0 * g.uv_half / n,
-            uv_offset: (1.0 / n - 1.0) * g.uv_half,
+            uv_offset: (Vec2::ONE / n - 1.0) * g.uv_half,
             inv_uv_scale: n / (2.0 * g.uv_half),
             tau: g.depth_tolerance(),
             inv_dz: 1.0 / ray.dir.dot(g.normal),
@@ -210,7 +210,7 @@ pub trait SlabSamples: Sync {
     #[inline(always)]
     fn rgb_block(&self, i: u32, j: u32, k: u32, l: u32) -> [Rgb; 4] {
         let n = self.geometry().n - 1;
-        let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
+        let (k1, l1) = ((k + 1).min(n.x), (l + 1).min(n.y));
         [
             self.rgb_at(i, j, k, l),
             self.rgb_at(i, j, k1, l),
@@ -223,7 +223,7 @@ pub trait SlabSamples: Sync {
     #[inline(always)]
     fn depth_block(&self, i: u32, j: u32, k: u32, l: u32) -> [f32; 4] {
         let n = self.geometry().n - 1;
-        let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
+        let (k1, l1) = ((k + 1).min(n.x), (l + 1).min(n.y));
         [
             self.depth_at(i, j, k, l),
             self.depth_at(i, j, k1, l),
@@ -255,7 +255,7 @@ pub trait SlabSamples: Sync {
     #[inline(always)]
     fn surface_block(&self, i: u32, j: u32, k: u32, l: u32) -> [u32; 4] {
         let n = self.geometry().n - 1;
-        let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
+        let (k1, l1) = ((k + 1).min(n.x), (l + 1).min(n.y));
         [
             self.surface_at(i, j, k, l),
             self.surface_at(i, j, k1, l),
@@ -268,8 +268,8 @@ pub trait SlabSamples: Sync {
     #[inline]
     fn contains(&self, c: &GridCoords) -> bool {
         let g = self.geometry();
-        let (m, n) = (g.m as f32 - 0.5, g.n as f32 - 0.5);
-        c.s >= -0.5 && c.s <= m && c.t >= -0.5 && c.t <= m && c.u >= -0.5 && c.u <= n && c.v >= -0.5 && c.v <= n
+        let (m, n) = (g.m.as_vec2() - 0.5, g.n.as_vec2() - 0.5);
+        c.s >= -0.5 && c.s <= m.x && c.t >= -0.5 && c.t <= m.y && c.u >= -0.5 && c.u <= n.x && c.v >= -0.5 && c.v <= n.y
     }
 
     /// The stored sample nearest to the coordinates.
@@ -277,10 +277,10 @@ pub trait SlabSamples: Sync {
     fn nearest(&self, c: &GridCoords) -> (u32, u32, u32, u32) {
         let g = self.geometry();
         (
-            nearest_index(c.s, g.m),
-            nearest_index(c.t, g.m),
-            nearest_index(c.u, g.n),
-            nearest_index(c.v, g.n),
+            nearest_index(c.s, g.m.x),
+            nearest_index(c.t, g.m.y),
+            nearest_index(c.u, g.n.x),
+            nearest_index(c.v, g.n.y),
         )
     }
 
@@ -297,8 +297,8 @@ pub trait SlabSamples: Sync {
         if filter == Filter::Nearest {
             return (self.rgb_at(i, j, k, l), depth);
         }
-        let (i0, fs) = lerp_index(c.s, g.m);
-        let (j0, ft) = lerp_index(c.t, g.m);
+        let (i0, fs) = lerp_index(c.s, g.m.x);
+        let (j0, ft) = lerp_index(c.t, g.m.y);
         let uv = Vec2::new(c.u, c.v);
         let mut sum = Rgb::ZERO;
         for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
@@ -389,8 +389,8 @@ pub trait SlabSamples: Sync {
         let g = self.geometry();
         let loc = Local::new(g, ray);
         let p = surface.map(|t| loc.o + loc.dir * t);
-        let (i0, fs) = lerp_index(c.s, g.m);
-        let (j0, ft) = lerp_index(c.t, g.m);
+        let (i0, fs) = lerp_index(c.s, g.m.x);
+        let (j0, ft) = lerp_index(c.t, g.m.y);
         let inv_tau = 1.0 / loc.tau;
         let (mut all, mut all_w) = (Rgb::ZERO, 0.0f32);
         // The 16 candidates: weight (st × uv × depth agreement), radiance,
@@ -420,8 +420,8 @@ pub trait SlabSamples: Sync {
                 let Some(uv) = uv else { continue };
                 // The four bilinear uv weights sum to 1.
                 all_w += w_st;
-                let (k0, fu) = lerp_index(uv.x, g.n);
-                let (l0, fv) = lerp_index(uv.y, g.n);
+                let (k0, fu) = lerp_index(uv.x, g.n.x);
+                let (l0, fv) = lerp_index(uv.y, g.n.y);
                 let rgb = self.rgb_block(i, j, k0, l0);
                 let (depth, ids, edges) = match proxied {
                     Some(p) => {
@@ -455,8 +455,8 @@ pub trait SlabSamples: Sync {
                     };
                     let expected = match (p, nl) {
                         (Some(p), Some(nl)) => {
-                            let node = if q & 1 == 0 { k0 } else { (k0 + 1).min(g.n - 1) };
-                            let nodel = if q & 2 == 0 { l0 } else { (l0 + 1).min(g.n - 1) };
+                            let node = if q & 1 == 0 { k0 } else { (k0 + 1).min(g.n.x - 1) };
+                            let nodel = if q & 2 == 0 { l0 } else { (l0 + 1).min(g.n.y - 1) };
                             let s3 = st.extend(loc.d);
                             let dir = (loc.uv_local(node, nodel).extend(0.0) - s3).normalize();
                             let den = dir.dot(nl);
@@ -566,13 +566,13 @@ pub trait SlabSamples: Sync {
             .filter_map(|p| st_of(p).map(|c| (c - c0).length()))
             .fold(0.0f32, f32::max);
         let count = ((APERTURE_POINTS_PER_CELL * reach * reach).ceil() as usize).clamp(1, MAX_DISC_POINTS);
-        let (m, lim) = (g.m, g.m as f32 - 0.5);
+        let (m, lim) = (g.m, g.m.as_vec2() - 0.5);
         SCRATCH.with_borrow_mut(|scratch| {
             scratch.points.clear();
             let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
             for p in disc_pattern(count) {
                 let Some(c) = st_of(p) else { continue };
-                if c.x < -0.5 || c.y < -0.5 || c.x > lim || c.y > lim {
+                if c.x < -0.5 || c.y < -0.5 || c.x > lim.x || c.y > lim.y {
                     continue;
                 }
                 lo = lo.min(c);
@@ -583,25 +583,26 @@ pub trait SlabSamples: Sync {
                 return None;
             }
             // The st samples whose bilinear support the footprint touches.
-            let (i_lo, j_lo) = (lerp_index(lo.x, m).0, lerp_index(lo.y, m).0);
+            let (i_lo, j_lo) = (lerp_index(lo.x, m.x).0, lerp_index(lo.y, m.y).0);
             let (i_hi, j_hi) = (
-                (lerp_index(hi.x, m).0 + 1).min(m - 1),
-                (lerp_index(hi.y, m).0 + 1).min(m - 1),
+                (lerp_index(hi.x, m.x).0 + 1).min(m.x - 1),
+                (lerp_index(hi.y, m.y).0 + 1).min(m.y - 1),
             );
             let width = (i_hi - i_lo + 1) as usize;
             scratch.weights.clear();
             scratch.weights.resize(width * (j_hi - j_lo + 1) as usize, 0.0);
             let w_point = 1.0 / scratch.points.len() as f32;
             for c in &scratch.points {
-                let (i0, fs) = lerp_index(c.x, m);
-                let (j0, ft) = lerp_index(c.y, m);
+                let (i0, fs) = lerp_index(c.x, m.x);
+                let (j0, ft) = lerp_index(c.y, m.y);
                 let at = (j0 - j_lo) as usize * width + (i0 - i_lo) as usize;
+                // A grid one node wide has no second node (and weight 0
+                // for it) along that axis.
+                let (di, dj) = (usize::from(m.x > 1), if m.y > 1 { width } else { 0 });
                 scratch.weights[at] += w_point * (1.0 - fs) * (1.0 - ft);
-                if m > 1 {
-                    scratch.weights[at + 1] += w_point * fs * (1.0 - ft);
-                    scratch.weights[at + width] += w_point * (1.0 - fs) * ft;
-                    scratch.weights[at + width + 1] += w_point * fs * ft;
-                }
+                scratch.weights[at + di] += w_point * fs * (1.0 - ft);
+                scratch.weights[at + dj] += w_point * (1.0 - fs) * ft;
+                scratch.weights[at + dj + di] += w_point * fs * ft;
             }
             let nearest = filter == Filter::Nearest;
             let mut sum = Rgb::ZERO;
@@ -629,11 +630,11 @@ pub trait SlabSamples: Sync {
 fn sample_uv<S: SlabSamples + ?Sized>(s: &S, i: u32, j: u32, uv: Vec2, nearest: bool, w: f32, sum: &mut Rgb) {
     let g = s.geometry();
     if nearest {
-        *sum += w * s.rgb_at(i, j, nearest_index(uv.x, g.n), nearest_index(uv.y, g.n));
+        *sum += w * s.rgb_at(i, j, nearest_index(uv.x, g.n.x), nearest_index(uv.y, g.n.y));
         return;
     }
-    let (k0, fu) = lerp_index(uv.x, g.n);
-    let (l0, fv) = lerp_index(uv.y, g.n);
+    let (k0, fu) = lerp_index(uv.x, g.n.x);
+    let (l0, fv) = lerp_index(uv.y, g.n.y);
     let rgb = s.rgb_block(i, j, k0, l0);
     let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
     for q in 0..4 {
@@ -666,9 +667,9 @@ fn proxy_point(proxy: &Proxy, ray: &Ray) -> Option<(f32, u32)> {
 /// sees nothing, infinity.
 fn surface_local<S: SlabSamples + ?Sized>(s: &S, loc: &Local, c: &GridCoords) -> Option<f32> {
     let g = s.geometry();
-    let (i0, fs) = lerp_index(c.s, g.m);
-    let (j0, ft) = lerp_index(c.t, g.m);
-    let (k0, l0) = (nearest_index(c.u, g.n), nearest_index(c.v, g.n));
+    let (i0, fs) = lerp_index(c.s, g.m.x);
+    let (j0, ft) = lerp_index(c.t, g.m.y);
+    let (k0, l0) = (nearest_index(c.u, g.n.x), nearest_index(c.v, g.n.y));
     const RUNNING: u8 = 0;
     const DONE: u8 = 1;
     let mut state = [DONE; 4];
@@ -712,7 +713,7 @@ fn surface_local<S: SlabSamples + ?Sized>(s: &S, loc: &Local, c: &GridCoords) ->
             let (tq, p) = loc.at_height(loc.d * (1.0 - d / len));
             t[q] = tq;
             match loc.uv_through(st[q], p) {
-                Some(uv) => kl[q] = (nearest_index(uv.x, g.n), nearest_index(uv.y, g.n)),
+                Some(uv) => kl[q] = (nearest_index(uv.x, g.n.x), nearest_index(uv.y, g.n.y)),
                 None => state[q] = DONE,
             }
         }
@@ -741,8 +742,8 @@ impl LightSlab {
     fn block(&self, i: u32, j: u32, k: u32, l: u32) -> [usize; 4] {
         let g = &self.geometry;
         let base = g.index(i, j, k, l);
-        let dk = usize::from(k + 1 < g.n);
-        let dl = if l + 1 < g.n { g.n as usize } else { 0 };
+        let dk = usize::from(k + 1 < g.n.x);
+        let dl = if l + 1 < g.n.y { g.n.x as usize } else { 0 };
         [base, base + dk, base + dl, base + dl + dk]
     }
 }
@@ -810,20 +811,25 @@ impl SlabSamples for LightSlab {
     }
 }
 
-/// A light field of up to six slabs around one scene: a [`RadianceField`]
-/// (radiance along any viewing ray from outside the scene's box, blended
-/// across slab borders) and a [`RaySpace`] (its samples are the discrete rays).
+/// A light field of up to six slabs around one scene, or of plane slabs
+/// (an imported camera rig's): a [`RadianceField`] (radiance along any
+/// viewing ray from outside the scene's box, blended across slab borders)
+/// and a [`RaySpace`] (its samples are the discrete rays).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LightField {
     /// How it was built.
     pub params: SlabParams,
     /// The box the slabs are placed around (the scene bounds, padded).
     pub bounds: lf_scene::Bounds,
-    /// The slabs present, in [`SlabId::ALL`] order.
+    /// The slabs present: box slabs in [`SlabId::ALL`] order, then plane
+    /// slabs.
     pub slabs: Vec<LightSlab>,
     /// The geometry proxy, where it has one (set with
     /// [`LightField::set_proxy`], which also gives it to every slab).
     pub proxy: Option<Arc<Proxy>>,
+    /// Where an imported light field came from ([`crate::import`]); `None`
+    /// for one built from a scene.
+    pub import: Option<crate::ImportRecord>,
 }
 
 /// Index of one discrete ray of a light field.
@@ -844,7 +850,7 @@ pub struct SlabRay {
 impl LightField {
     /// The slab with the given id, if present.
     pub fn slab(&self, id: SlabId) -> Option<&LightSlab> {
-        self.slabs.iter().find(|s| s.geometry.id == id)
+        self.slabs.iter().find(|s| s.geometry.kind == crate::SlabKind::Box(id))
     }
 
     /// Whether every slab carries per-sample depth (stored, or derived from
@@ -1032,7 +1038,28 @@ mod tests {
             min: Vec3::splat(-1.0),
             max: Vec3::new(1.0, 0.5, 0.8),
         });
-        let g = SlabGeometry::new(id, b, 5, 9);
+        slab_of(SlabGeometry::new(id, b, 5, 9))
+    }
+
+    /// A plane slab with rectangular grids, tilted against every axis.
+    fn plane_slab() -> LightSlab {
+        let e1 = Vec3::new(1.0, 0.2, -0.1).normalize();
+        let e2 = e1.cross(Vec3::new(0.1, -0.3, 1.0)).normalize();
+        let g = SlabGeometry::plane(
+            Vec3::new(0.3, -0.2, 0.5),
+            e1,
+            e2,
+            2.5,
+            glam::Vec2::new(0.4, 0.7),
+            glam::Vec2::new(1.2, 0.8),
+            glam::UVec2::new(3, 5),
+            glam::UVec2::new(7, 4),
+        )
+        .unwrap();
+        slab_of(g)
+    }
+
+    fn slab_of(g: SlabGeometry) -> LightSlab {
         let mut rng = Rng::new(4, 4, 4);
         let rgb = (0..g.sample_count())
             .map(|_| [rng.next_f32(), rng.next_f32(), rng.next_f32()])
@@ -1103,22 +1130,35 @@ mod tests {
     #[test]
     fn quadrilinear_interpolates_linearly_between_nodes() {
         // A field linear in (s, t, u, v) is reproduced exactly between nodes.
-        let mut slab = random_slab(SlabId::ALL[4]);
-        let g = slab.geometry;
-        let f = |s: f32, t: f32, u: f32, v: f32| 0.1 * s + 0.2 * t + 0.03 * u + 0.05 * v;
-        for j in 0..g.m {
-            for i in 0..g.m {
-                for l in 0..g.n {
-                    for k in 0..g.n {
-                        slab.rgb[g.index(i, j, k, l)] = [f(i as f32, j as f32, k as f32, l as f32); 3];
+        // Also on a plane slab of rectangular grids, whose samples are
+        // indexed column-major along e1 within rows along e2.
+        for (mut slab, (s, t, u, v)) in [
+            (random_slab(SlabId::ALL[4]), (1.3, 2.7, 4.4, 6.1)),
+            (plane_slab(), (1.3, 3.6, 5.4, 2.2)),
+        ] {
+            let g = slab.geometry;
+            let f = |s: f32, t: f32, u: f32, v: f32| 0.1 * s + 0.2 * t + 0.03 * u + 0.05 * v;
+            for j in 0..g.m.y {
+                for i in 0..g.m.x {
+                    for l in 0..g.n.y {
+                        for k in 0..g.n.x {
+                            slab.rgb[g.index(i, j, k, l)] = [f(i as f32, j as f32, k as f32, l as f32); 3];
+                        }
                     }
                 }
             }
+            let c = g.coords(&g.line(s, t, u, v)).unwrap();
+            for (a, b) in [(c.s, s), (c.t, t), (c.u, u), (c.v, v)] {
+                assert!((a - b).abs() < 1e-3, "{a} vs {b}");
+            }
+            let (got, _) = slab.reconstruct(&c, Filter::Linear);
+            assert!((got.x - f(s, t, u, v)).abs() < 1e-3, "{} vs {}", got.x, f(s, t, u, v));
+            // A plane slab takes every ray towards its uv side, none away.
+            if g.kind == crate::SlabKind::Plane {
+                assert_eq!(g.weight(-g.normal + 0.9 * g.e1), 1.0);
+                assert_eq!(g.weight(g.normal), 0.0);
+            }
         }
-        let (s, t, u, v) = (1.3, 2.7, 4.4, 6.1);
-        let c = g.coords(&g.line(s, t, u, v)).unwrap();
-        let (got, _) = slab.reconstruct(&c, Filter::Linear);
-        assert!((got.x - f(s, t, u, v)).abs() < 1e-3, "{} vs {}", got.x, f(s, t, u, v));
     }
 
     #[test]
@@ -1136,6 +1176,7 @@ mod tests {
             },
             slabs: vec![slab],
             proxy: None,
+            import: None,
         };
         let r = SlabRay {
             slab: 0,

@@ -28,17 +28,17 @@ fn derived_depth_and_surfaces_equal_the_stored_ones_for_the_exact_proxy() {
     for slab in &lf.slabs {
         let g = slab.geometry;
         let p = slab.proxied.as_ref().unwrap();
-        for j in 0..g.m {
-            for i in 0..g.m {
-                for l in 0..g.n {
-                    for k in 0..g.n {
+        for j in 0..g.m.y {
+            for i in 0..g.m.x {
+                for l in 0..g.n.y {
+                    for k in 0..g.n.x {
                         let idx = g.index(i, j, k, l);
                         let seen = p.at(i, j, k, l);
                         if seen.depth() != slab.depth[idx] || seen.surface() != slab.surface[idx] {
                             if bad < 10 {
                                 eprintln!(
                                     "{:?} ({i},{j},{k},{l}): derived {:?}, stored {} {:#x}",
-                                    g.id, seen, slab.depth[idx], slab.surface[idx]
+                                    g.kind, seen, slab.depth[idx], slab.surface[idx]
                                 );
                             }
                             bad += 1;

@@ -340,7 +340,7 @@ fn depth_is_unfolded_through_mirrors() {
 /// height z (scene units).
 fn footprint(g: &SlabGeometry, z: f32) -> f32 {
     let h = z - g.center.z;
-    2.0 * g.uv_half.x / g.n as f32 * (g.st_distance - h) / g.st_distance
+    2.0 * g.uv_half.x / g.n.x as f32 * (g.st_distance - h) / g.st_distance
 }
 
 /// The light field with only the exact proxy for depth (no stored depth).

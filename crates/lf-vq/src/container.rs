@@ -9,7 +9,7 @@ use lf_core::container::{Codec, Format, Reader, SectionsBuilder};
 use lf_core::fsio::{Output, OutputKind};
 
 use lf_scene::Bounds;
-use lf_slab::{Denoise, Proxy, ProxyRecord, SlabGeometry, SlabId, SlabParams};
+use lf_slab::{Denoise, ImportRecord, PlaneRecord, Proxy, ProxyRecord, SlabGeometry, SlabId, SlabKind, SlabParams};
 use lf_trace::TraceParams;
 use serde::{Deserialize, Serialize};
 
@@ -23,12 +23,13 @@ use crate::{
 pub const LFZ_MAGIC: &[u8; 8] = b"LFZ\0VQ\r\n";
 /// `format` in the header.
 pub const LFZ_FORMAT: &str = "lf-vq";
-/// Version written: version 3 with the optional geometry proxy (header
-/// field `proxy`, its triangles a section). Version 3 (without it) and 2
-/// (also without the header field `denoise` and the per-slab `surface`
-/// sections) are still read; version 1 (no header checksum, no section
-/// codecs) is not.
-pub const LFZ_VERSION: u32 = 4;
+/// Version written: version 4 with plane slabs (a slab's `plane`
+/// geometry) and the optional `import` record. Version 4 (with the optional
+/// geometry proxy, header field `proxy`, its triangles a section), 3
+/// (without it) and 2 (also without the header field `denoise` and the
+/// per-slab `surface` sections) are still read; version 1 (no header
+/// checksum, no section codecs) is not.
+pub const LFZ_VERSION: u32 = 5;
 /// zstd level of every section.
 pub const ZSTD_LEVEL: i32 = 12;
 
@@ -52,8 +53,11 @@ pub use lf_core::container::Section;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LfzSlab {
-    /// `+x` … `-z`.
+    /// `+x` … `-z` for box slabs, `rig`, `rig-2`, … for plane slabs.
     pub id: String,
+    /// A plane slab's geometry (version 5 on); absent for a box slab.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plane: Option<PlaneRecord>,
     /// Codeword index per tile, u16 little-endian.
     pub indices: Section,
     /// Depth codes per sample (12-bit), u16 little-endian, each stored as
@@ -120,6 +124,9 @@ pub struct LfzHeader {
     /// The geometry proxy (version 4 on); absent for none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub proxy: Option<ProxyRecord>,
+    /// Where an imported light field came from (version 5 on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub import: Option<ImportRecord>,
 }
 
 /// A serialised compressed light field and the sizes of its parts.
@@ -245,12 +252,25 @@ impl CompressedLightField {
         let codebook = add(&codebook_raw)?;
         let mut slabs = Vec::new();
         let (mut slab_bytes, mut depth_bytes) = (Vec::new(), 0);
+        let mut planes = 0;
         for s in &self.slabs {
+            let (id, plane) = match s.geometry.kind {
+                SlabKind::Box(id) => (id.name().to_string(), None),
+                SlabKind::Plane => {
+                    planes += 1;
+                    let id = if planes == 1 {
+                        "rig".to_string()
+                    } else {
+                        format!("rig-{planes}")
+                    };
+                    (id, Some(PlaneRecord::of(&s.geometry)))
+                }
+            };
             let indices = add(&u16_bytes(&s.indices))?;
             let depth = if s.depth.is_empty() {
                 None
             } else {
-                let deltas = predict_depth(&s.depth, s.geometry.n as usize);
+                let deltas = predict_depth(&s.depth, s.geometry.n.x as usize);
                 Some(add(&u16_bytes(&deltas))?)
             };
             let surface = if s.surface.is_empty() {
@@ -263,7 +283,8 @@ impl CompressedLightField {
             depth_bytes += db;
             slab_bytes.push(indices.bytes + db);
             slabs.push(LfzSlab {
-                id: s.geometry.id.name().to_string(),
+                id,
+                plane,
                 indices,
                 depth,
                 depth_max: s.depth_max,
@@ -296,6 +317,7 @@ impl CompressedLightField {
             quality: self.quality.clone(),
             denoise: (self.params.denoise != Denoise::None).then(|| self.params.denoise.to_string()),
             proxy,
+            import: self.import.clone(),
         };
         Ok(Encoded {
             bytes: sections.to_bytes(&LFZ, &header)?,
@@ -312,6 +334,12 @@ impl CompressedLightField {
         let enc = self.to_bytes()?;
         enc.save(out)?;
         Ok(enc.total_bytes())
+    }
+
+    /// The header of the `.lfz` file at `path` (its format, version and
+    /// transform checked; the sections are not read).
+    pub fn header(path: &Path) -> Result<LfzHeader, VqError> {
+        Self::read_header(&Reader::open(path, &LFZ)?)
     }
 
     /// The header, with its format, version and transform checked.
@@ -337,6 +365,15 @@ impl CompressedLightField {
                 path,
                 format!(
                     "header fields `denoise` and `surface` are not part of version {}",
+                    h.version
+                ),
+            ));
+        }
+        if h.version < 5 && (h.import.is_some() || h.slabs.iter().any(|s| s.plane.is_some())) {
+            return Err(corrupt(
+                path,
+                format!(
+                    "header fields `import` and `plane` are not part of version {}",
                     h.version
                 ),
             ));
@@ -377,6 +414,7 @@ impl CompressedLightField {
             slabs: h
                 .slabs
                 .iter()
+                .filter(|s| s.plane.is_none())
                 .map(|s| SlabId::parse(&s.id).ok_or_else(|| corrupt(path, format!("unknown slab `{}`", s.id))))
                 .collect::<Result<_, _>>()?,
             denoise: match &h.denoise {
@@ -384,7 +422,29 @@ impl CompressedLightField {
                 Some(d) => Denoise::parse(d).map_err(|e| corrupt(path, format!("header `denoise`: {e}")))?,
             },
         };
-        params.validate().map_err(|e| corrupt(path, e.to_string()))?;
+        if !params.slabs.is_empty() || h.slabs.is_empty() {
+            // Box slabs are placed by these parameters; plane slabs carry
+            // their own grids.
+            params.validate().map_err(|e| corrupt(path, e.to_string()))?;
+        }
+        let (min, max) = (glam::Vec3::from_array(h.box_min), glam::Vec3::from_array(h.box_max));
+        if !(min.is_finite() && max.is_finite() && min.cmplt(max).all()) {
+            return Err(corrupt(path, "the scene box is empty or not finite"));
+        }
+        let bounds = Bounds { min, max };
+        let geometries: Vec<SlabGeometry> = h
+            .slabs
+            .iter()
+            .map(|s| match &s.plane {
+                Some(p) => p.geometry().map_err(|e| corrupt(path, format!("slab {}: {e}", s.id))),
+                None => Ok(SlabGeometry::new(
+                    SlabId::parse(&s.id).expect("box ids checked above"),
+                    bounds,
+                    h.st,
+                    h.uv,
+                )),
+            })
+            .collect::<Result<_, _>>()?;
         let tile = TileShape::parse(&h.tile.name()).map_err(|e| corrupt(path, format!("tile: {e}")))?;
         if h.codebook_size == 0 || h.codebook_size > MAX_CODEBOOK {
             return Err(corrupt(
@@ -395,12 +455,12 @@ impl CompressedLightField {
         let dim = tile.dim();
         // Refuse, before allocating, what the machine cannot hold (a damaged
         // header could claim any grid size).
-        let per_slab = {
-            let g = TileGrid::new(tile, h.st, h.uv);
-            g.len() as u64 * 2 + (h.st as u64 * h.uv as u64).pow(2) * 2
-        };
+        let slab_bytes: u64 = geometries
+            .iter()
+            .map(|g| TileGrid::new(tile, g.m, g.n).len() as u64 * 2 + g.sample_count() as u64 * 2)
+            .sum();
         lf_core::check_memory(
-            per_slab * h.slabs.len() as u64 + (h.codebook_size * dim * 12) as u64,
+            slab_bytes + (h.codebook_size * dim * 12) as u64,
             "this compressed light field",
         )?;
         let cb = r.section(&h.codebook, (h.codebook_size * dim * 4) as u64, "codebook")?;
@@ -417,15 +477,9 @@ impl CompressedLightField {
         }
         let codebook = Codebook { dim, words };
         let decoded = Self::decode_codebook(&codebook, tile);
-        let (min, max) = (glam::Vec3::from_array(h.box_min), glam::Vec3::from_array(h.box_max));
-        if !(min.is_finite() && max.is_finite() && min.cmplt(max).all()) {
-            return Err(corrupt(path, "the scene box is empty or not finite"));
-        }
-        let bounds = Bounds { min, max };
         let mut slabs = Vec::new();
-        for (s, &id) in h.slabs.iter().zip(&params.slabs) {
-            let geometry = SlabGeometry::new(id, bounds, h.st, h.uv);
-            let grid = TileGrid::new(tile, h.st, h.uv);
+        for (s, &geometry) in h.slabs.iter().zip(&geometries) {
+            let grid = TileGrid::new(tile, geometry.m, geometry.n);
             let raw = r.section(&s.indices, grid.len() as u64 * 2, &format!("indices of slab {}", s.id))?;
             let indices: Vec<u16> = raw.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
             if let Some(bad) = indices.iter().find(|&&x| x as usize >= h.codebook_size) {
@@ -446,7 +500,7 @@ impl CompressedLightField {
                         &format!("depth of slab {}", s.id),
                     )?;
                     let residuals: Vec<u16> = raw.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
-                    let out = unpredict_depth(&residuals, h.uv as usize);
+                    let out = unpredict_depth(&residuals, geometry.n.x as usize);
                     if out.iter().any(|&c| c > DEPTH_INFINITY) {
                         return Err(corrupt(path, format!("slab {}: a depth code is out of range", s.id)));
                     }
@@ -495,6 +549,7 @@ impl CompressedLightField {
             scene: h.scene,
             quality: h.quality,
             proxy: None,
+            import: h.import,
         };
         field.set_proxy(proxy);
         Ok(field)
@@ -512,7 +567,7 @@ impl CompressedLightField {
             scene: f.scene.clone(),
             st: f.params.st,
             uv: f.params.uv,
-            slabs: f.params.slabs.iter().map(|s| s.name().to_string()).collect(),
+            slabs: h_slab_names(&f),
             denoise: f.params.denoise.to_string(),
             tile: f.tile.name(),
             codebook_size: f.codebook.len(),
@@ -532,4 +587,23 @@ impl CompressedLightField {
     pub fn is_lfz(path: &Path) -> bool {
         lf_core::container::is_format(path, &LFZ)
     }
+}
+
+/// The ids of a compressed light field's slabs, as its header names them.
+fn h_slab_names(f: &CompressedLightField) -> Vec<String> {
+    let mut planes = 0;
+    f.slabs
+        .iter()
+        .map(|s| match s.geometry.kind {
+            SlabKind::Box(id) => id.name().to_string(),
+            SlabKind::Plane => {
+                planes += 1;
+                if planes == 1 {
+                    "rig".to_string()
+                } else {
+                    format!("rig-{planes}")
+                }
+            }
+        })
+        .collect()
 }

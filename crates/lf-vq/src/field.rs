@@ -104,7 +104,7 @@ impl SlabSamples for CompressedSlab {
             Some(p) if self.surface.is_empty() => p.block(i, j, k, l).map(|s| s.surface()),
             _ => {
                 let n = self.geometry.n - 1;
-                let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
+                let (k1, l1) = ((k + 1).min(n.x), (l + 1).min(n.y));
                 [
                     self.surface_at(i, j, k, l),
                     self.surface_at(i, j, k1, l),
@@ -120,7 +120,7 @@ impl SlabSamples for CompressedSlab {
             Some(p) if self.depth.is_empty() => p.block(i, j, k, l).map(|s| s.depth()),
             _ => {
                 let n = self.geometry.n - 1;
-                let (k1, l1) = ((k + 1).min(n), (l + 1).min(n));
+                let (k1, l1) = ((k + 1).min(n.x), (l + 1).min(n.y));
                 [
                     self.depth_at(i, j, k, l),
                     self.depth_at(i, j, k1, l),
@@ -173,7 +173,7 @@ pub struct CompressedLightField {
     pub tile: TileShape,
     /// The codebook in the training space.
     pub codebook: Codebook,
-    /// Slabs, in [`lf_slab::SlabId::ALL`] order.
+    /// Slabs, in the raw light field's order.
     pub slabs: Vec<CompressedSlab>,
     /// Scene it was built from.
     pub scene: String,
@@ -182,6 +182,9 @@ pub struct CompressedLightField {
     /// The geometry proxy, where it has one (set with
     /// [`CompressedLightField::set_proxy`]).
     pub proxy: Option<Arc<Proxy>>,
+    /// Where an imported light field came from; `None` for one built from
+    /// a scene.
+    pub import: Option<lf_slab::ImportRecord>,
 }
 
 impl CompressedLightField {
@@ -231,10 +234,10 @@ impl CompressedLightField {
                 let g = s.geometry;
                 let mut rgb = vec![[0.0f32; 3]; g.sample_count()];
                 let mut depth = vec![0.0f32; if s.depth.is_empty() { 0 } else { g.sample_count() }];
-                for j in 0..g.m {
-                    for i in 0..g.m {
-                        for l in 0..g.n {
-                            for k in 0..g.n {
+                for j in 0..g.m.y {
+                    for i in 0..g.m.x {
+                        for l in 0..g.n.y {
+                            for k in 0..g.n.x {
                                 let idx = g.index(i, j, k, l);
                                 rgb[idx] = s.rgb_at(i, j, k, l).to_array();
                                 if let Some(d) = depth.get_mut(idx) {
@@ -258,6 +261,7 @@ impl CompressedLightField {
             bounds: self.bounds,
             slabs,
             proxy: None,
+            import: self.import.clone(),
         };
         field.set_proxy(self.proxy.clone());
         field

@@ -262,22 +262,22 @@ pub struct TileGrid {
     pub shape: TileShape,
     /// Tiles along s, t, u, v.
     pub counts: [u32; 4],
-    /// Grid resolution (M, N).
-    pub m: u32,
-    /// uv resolution N.
-    pub n: u32,
+    /// st resolution (columns, rows).
+    pub m: glam::UVec2,
+    /// uv resolution (columns, rows).
+    pub n: glam::UVec2,
 }
 
 impl TileGrid {
-    /// The tiling of an M×M × N×N slab.
-    pub fn new(shape: TileShape, m: u32, n: u32) -> TileGrid {
+    /// The tiling of a slab of `m` st and `n` uv samples (columns, rows).
+    pub fn new(shape: TileShape, m: glam::UVec2, n: glam::UVec2) -> TileGrid {
         TileGrid {
             shape,
             counts: [
-                m.div_ceil(shape.s),
-                m.div_ceil(shape.t),
-                n.div_ceil(shape.u),
-                n.div_ceil(shape.v),
+                m.x.div_ceil(shape.s),
+                m.y.div_ceil(shape.t),
+                n.x.div_ceil(shape.u),
+                n.y.div_ceil(shape.v),
             ],
             m,
             n,
@@ -296,10 +296,10 @@ impl TileGrid {
 
     /// Whether the tiles cover the grid exactly (no padding).
     pub fn divides(&self) -> bool {
-        self.m % self.shape.s == 0
-            && self.m % self.shape.t == 0
-            && self.n % self.shape.u == 0
-            && self.n % self.shape.v == 0
+        self.m.x % self.shape.s == 0
+            && self.m.y % self.shape.t == 0
+            && self.n.x % self.shape.u == 0
+            && self.n.y % self.shape.v == 0
     }
 
     /// The tile holding sample (i, j, k, l), and the sample's place in it.
@@ -337,10 +337,10 @@ impl TileGrid {
                 (0..sh.u).flat_map(move |dk| {
                     (0..sh.v).map(move |dl| {
                         (
-                            (ti * sh.s + di).min(self.m - 1),
-                            (tj * sh.t + dj).min(self.m - 1),
-                            (tk * sh.u + dk).min(self.n - 1),
-                            (tl * sh.v + dl).min(self.n - 1),
+                            (ti * sh.s + di).min(self.m.x - 1),
+                            (tj * sh.t + dj).min(self.m.y - 1),
+                            (tk * sh.u + dk).min(self.n.x - 1),
+                            (tl * sh.v + dl).min(self.n.y - 1),
                         )
                     })
                 })
@@ -572,6 +572,7 @@ pub fn compress(
         scene: scene.to_string(),
         quality: None,
         proxy: None,
+        import: field.import.clone(),
     };
     compressed.set_proxy(if params.keep_depth { field.proxy.clone() } else { None });
     // Distortion of the decoded samples, on radiance clamped to [0, 1].
@@ -579,13 +580,13 @@ pub fn compress(
     let mut count = 0u64;
     for (raw, vq) in field.slabs.iter().zip(&compressed.slabs) {
         let g = raw.geometry;
-        let part: f64 = (0..g.m * g.m)
+        let part: f64 = (0..g.m.x * g.m.y)
             .into_par_iter()
             .map(|ij| {
-                let (i, j) = (ij % g.m, ij / g.m);
+                let (i, j) = (ij % g.m.x, ij / g.m.x);
                 let mut s = 0.0f64;
-                for l in 0..g.n {
-                    for k in 0..g.n {
+                for l in 0..g.n.y {
+                    for k in 0..g.n.x {
                         let d = raw.rgb_at(i, j, k, l).clamp(glam::Vec3::ZERO, glam::Vec3::ONE)
                             - vq.rgb_at(i, j, k, l).clamp(glam::Vec3::ZERO, glam::Vec3::ONE);
                         s += d.length_squared() as f64;

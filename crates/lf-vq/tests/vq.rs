@@ -14,7 +14,7 @@ fn patterned(patterns: usize, seed: u64) -> LightField {
         max: Vec3::splat(1.0),
     });
     let g = SlabGeometry::new(SlabId::ALL[4], bounds, 4, 8);
-    let grid = TileGrid::new(TileShape::default(), 4, 8);
+    let grid = TileGrid::new(TileShape::default(), glam::UVec2::splat(4), glam::UVec2::splat(8));
     let mut rng = Rng::new(seed, 0, 0);
     let pats: Vec<Vec<[f32; 3]>> = (0..patterns)
         .map(|_| {
@@ -52,6 +52,7 @@ fn patterned(patterns: usize, seed: u64) -> LightField {
             proxied: None,
         }],
         proxy: None,
+        import: None,
     }
 }
 
@@ -198,10 +199,10 @@ fn damaged_files_and_bad_parameters_are_errors() {
     flipped[last] ^= 0x40;
     expect(&flipped, "checksum");
     // The header is checksummed: an edit that keeps it valid JSON is found.
-    let key = b"\"version\": 4";
+    let key = b"\"version\": 5";
     let at = good.windows(key.len()).position(|w| w == key).unwrap();
     let mut b = good.clone();
-    b[at + key.len() - 1] = b'5';
+    b[at + key.len() - 1] = b'6';
     expect(&b, "header fails its checksum");
     // With the checksum made right, the version itself is refused.
     let n = u64::from_le_bytes(good[8..16].try_into().unwrap()) as usize;
@@ -210,7 +211,7 @@ fn damaged_files_and_bad_parameters_are_errors() {
         b[16..20].copy_from_slice(&crc);
     };
     recrc(&mut b);
-    expect(&b, "version 5");
+    expect(&b, "version 6");
     // Version 2 is read, but has no packed surfaces (nor denoising).
     b[at + key.len() - 1] = b'2';
     recrc(&mut b);
@@ -220,7 +221,7 @@ fn damaged_files_and_bad_parameters_are_errors() {
     // Parameters.
     let e = compress(&field, &params(100_000), "test", &NoProgress).unwrap_err();
     assert!(matches!(e, VqError::Param { name: "codebook", .. }), "{e}");
-    let tiles = TileGrid::new(TileShape::default(), 4, 16).len();
+    let tiles = TileGrid::new(TileShape::default(), glam::UVec2::splat(4), glam::UVec2::splat(16)).len();
     let e = compress(
         &field,
         &VqParams {
