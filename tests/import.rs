@@ -602,6 +602,16 @@ fn stanford_grids_import_with_their_positions_and_a_focus_plane() {
         "-q",
         "--force",
     ]));
+    // A camera 3 units (of a 7-unit step) off the grid is said.
+    let moved = std::fs::read_dir(&st)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.file_name().unwrap().to_str().unwrap().starts_with("out_02_03_"))
+        .unwrap();
+    std::fs::rename(&moved, st.join("out_02_03_114.000000_32.000000.png")).unwrap();
+    let o = lf(&["import", s(&st), s(&dir.path().join("moved.lf"))]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && err.contains("off a regular grid"), "{err}");
 }
 
 /// The error of `lf import` on `views`, which must name `file`.

@@ -583,22 +583,25 @@ fn stanford_grid(
             "the positions in the file names do not change across the grid, so its spacing is unknown",
         ));
     }
-    // How far the cameras lie from the fitted regular grid.
-    let (x0, y0) = {
-        let n = views.len() as f64;
-        let (sx, sy) = views.iter().fold((0.0, 0.0), |(a, b), (k, v)| {
-            (
-                a + v.2 - sx_sign(&views) * bx * k.1 as f64,
-                b + v.1 - sy_sign(&views) * by * k.0 as f64,
-            )
-        });
-        (sx / n, sy / n)
+    // How far the cameras lie from the fitted regular grid (x stepping
+    // with the column and y with the row, each in its own direction).
+    let along = |col: bool| {
+        let pts: Vec<(f64, f64)> = views
+            .iter()
+            .map(|(k, v)| if col { (k.1 as f64, v.2) } else { (k.0 as f64, v.1) })
+            .collect();
+        slope(&pts).signum()
     };
+    let (dx, dy) = (along(true) * bx, along(false) * by);
+    let n = views.len() as f64;
+    let (x0, y0) = views.iter().fold((0.0, 0.0), |(a, b), (k, v)| {
+        (a + (v.2 - dx * k.1 as f64) / n, b + (v.1 - dy * k.0 as f64) / n)
+    });
     let off = views
         .iter()
         .map(|(k, v)| {
-            let ex = v.2 - (x0 + sx_sign(&views) * bx * k.1 as f64);
-            let ey = v.1 - (y0 + sy_sign(&views) * by * k.0 as f64);
+            let ex = v.2 - (x0 + dx * k.1 as f64);
+            let ey = v.1 - (y0 + dy * k.0 as f64);
             (ex / bx).abs().max((ey / by).abs())
         })
         .fold(0.0f64, f64::max);
@@ -649,16 +652,6 @@ fn stanford_grid(
         rig,
         parameters,
     ))
-}
-
-/// Whether x in the names rises (+1) or falls (−1) with the column.
-fn sx_sign(views: &BTreeMap<(u32, u32), (PathBuf, f64, f64)>) -> f64 {
-    slope(&views.iter().map(|(k, v)| (k.1 as f64, v.2)).collect::<Vec<_>>()).signum()
-}
-
-/// Whether y in the names rises (+1) or falls (−1) with the row.
-fn sy_sign(views: &BTreeMap<(u32, u32), (PathBuf, f64, f64)>) -> f64 {
-    slope(&views.iter().map(|(k, v)| (k.0 as f64, v.1)).collect::<Vec<_>>()).signum()
 }
 
 /// The file of HCI view `k`: `input_CamNNN.png`, else `.exr`.
