@@ -25,8 +25,9 @@ use crate::{Denoise, ImportRecord, LightField, LightSlab, SlabError, SlabGeometr
 
 /// The rig's description file of the HCI layout.
 pub const HCI_CONFIG: &str = "parameters.cfg";
-/// Largest accepted depth or disparity file, bytes.
-const MAX_PFM_BYTES: u64 = 1 << 32;
+/// Largest accepted depth or disparity file, bytes: a header and
+/// [`MAX_UV`]² floats.
+const MAX_PFM_BYTES: u64 = 4 * (MAX_UV as u64) * (MAX_UV as u64) + 1024;
 /// Largest accepted `parameters.cfg`, bytes.
 const MAX_CONFIG_BYTES: u64 = 1 << 20;
 
