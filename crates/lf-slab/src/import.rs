@@ -839,8 +839,10 @@ pub fn import_views(dir: &Path, opts: &ImportOptions, progress: &dyn Progress) -
             "the rig's parameters give no valid planes (check the focal length, baseline and focus distance)",
         )
     })?;
+    // The light field, and beside it while it is assembled the decoded
+    // views (12 bytes a pixel) and their axial depth (4).
     lf_core::check_memory(
-        g.sample_count() as u64 * crate::BYTES_PER_SAMPLE,
+        g.sample_count() as u64 * (crate::BYTES_PER_SAMPLE + 16),
         "importing these views",
     )?;
     let (cols, rows) = (grid.cams.x, grid.cams.y);
