@@ -795,6 +795,19 @@ fn warp_centre_depth(rig: &Rig, centre: UVec2, disparity: &[f32]) -> Vec<Vec<f32
 /// Every error names the file at fault: a missing view, a view of another
 /// size, an unreadable image, a configuration without a key it needs, a
 /// PFM with a wrong header or size, a file name that does not parse.
+///
+/// ```no_run
+/// use lf_core::{render_field, Camera, Filter, NoProgress, ViewOptions};
+/// use lf_slab::import::{import_views, ImportOptions};
+///
+/// let imported = import_views(std::path::Path::new("boxes"), &ImportOptions::default(), &NoProgress).unwrap();
+/// let field = imported.field;
+/// // The grid centre's camera, as the import recorded it.
+/// let centre = field.import.as_ref().unwrap().camera.resolve().unwrap();
+/// let opts = ViewOptions { filter: Filter::DepthCorrected, ..ViewOptions::default() };
+/// let view = render_field(&field, &Camera::new(&centre), &opts);
+/// # let _ = view;
+/// ```
 pub fn import_views(dir: &Path, opts: &ImportOptions, progress: &dyn Progress) -> Result<Imported, SlabError> {
     if !dir.is_dir() {
         return Err(bad(dir, "not a directory of views"));
