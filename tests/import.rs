@@ -178,17 +178,7 @@ fn traced_grid(dir: &Path, scene: &Scene, grid: &ViewGrid, c: &ResolvedCamera, s
         .unwrap();
         if per_view || k == (grid.n * grid.n / 2) as usize {
             let (w, h) = (cam.width, cam.height);
-            let z: Vec<f32> = film
-                .depth
-                .as_ref()
-                .unwrap()
-                .iter()
-                .enumerate()
-                .map(|(p, &t)| {
-                    let d = camera.pinhole_direction((p as u32 % w) as f32 + 0.5, (p as u32 / w) as f32 + 0.5);
-                    t / d.length()
-                })
-                .collect();
+            let z = lightfield::core::views::axial_depth(&camera, &film);
             for &zz in z.iter().filter(|z| z.is_finite()) {
                 let d = grid.disparity(c, zz);
                 disp = (disp.0.min(d), disp.1.max(d));

@@ -191,6 +191,24 @@ pub fn today() -> String {
     format!("{y:04}-{m:02}-{d:02}")
 }
 
+/// A film's depth (the distance along each pixel's central ray) as depth
+/// along the camera's optical axis, the benchmark's convention; +∞ where
+/// the film has none.
+pub fn axial_depth(camera: &Camera, film: &Film) -> Vec<f32> {
+    let w = film.width;
+    match &film.depth {
+        None => vec![f32::INFINITY; film.rgb.len()],
+        Some(depth) => depth
+            .iter()
+            .enumerate()
+            .map(|(p, &t)| {
+                let d = camera.pinhole_direction((p as u32 % w) as f32 + 0.5, (p as u32 / w) as f32 + 0.5);
+                t / d.length()
+            })
+            .collect(),
+    }
+}
+
 /// The bytes of a single-channel PFM of `w × h` values given row by row
 /// from the top: `Pf`, the size, `-1` (little-endian), then the rows from
 /// the bottom, as the benchmark's tools write them.
@@ -273,19 +291,7 @@ pub fn export_views(
             )?;
             if k == centre_index {
                 let (w, h) = (c.width, c.height);
-                let depth = film
-                    .depth
-                    .clone()
-                    .unwrap_or_else(|| vec![f32::INFINITY; (w * h) as usize]);
-                // Distance along the pixel's ray → depth along the axis.
-                let z: Vec<f32> = depth
-                    .iter()
-                    .enumerate()
-                    .map(|(p, &t)| {
-                        let d = cam.pinhole_direction((p as u32 % w) as f32 + 0.5, (p as u32 / w) as f32 + 0.5);
-                        t / d.length()
-                    })
-                    .collect();
+                let z = axial_depth(&cam, &film);
                 let disp: Vec<f32> = z.iter().map(|&z| grid.disparity(c, z)).collect();
                 let finite: Vec<f32> = disp
                     .iter()
