@@ -446,7 +446,10 @@ fn imported_fields_view_compress_and_walk_from_the_command_line() {
     let lfz = dir.path().join("imp.lfz");
     ok(&lf(&["compress", s(&out), "-o", s(&lfz), "--codebook", "64", "-q"]));
     let info = ok(&lf(&["info", s(&lfz)]));
-    assert!(info.contains("rig"), "{info}");
+    assert!(
+        info.contains("imported      hci layout") && info.contains("grid rig      st 5×5 × uv 24×20"),
+        "{info}"
+    );
     ok(&lf(&[
         "view",
         s(&lfz),

@@ -695,8 +695,9 @@ fn info_lfz(a: &InfoArgs) -> Result<()> {
     let hb = lf_core::human_bytes;
     outln!(o, "light field   {}", a.light_field.display());
     outln!(o, "format        lf-vq version {} (vector-quantised)", i.version);
-    outln!(o, "scene         {}", i.scene);
-    outln!(o, "st × uv       {}² × {}²", i.st, i.uv);
+    for line in origin_lines(&i.scene, i.st, i.uv, i.import.as_ref(), &i.slabs, &i.grids) {
+        outln!(o, "{line}");
+    }
     outln!(o, "denoise       {}", i.denoise);
     outln!(o, "slabs         {}", i.slabs.join(" "));
     outln!(o, "tile          {}", i.tile);
@@ -795,38 +796,17 @@ fn info(a: &InfoArgs) -> Result<()> {
     let hb = lf_core::human_bytes;
     outln!(o, "light field   {}", a.light_field.display());
     outln!(o, "format        lf-slabs version {}", i.version);
-    match &i.import {
-        None => {
-            outln!(o, "scene         {}", i.scene);
-            outln!(o, "st × uv       {}² × {}²", i.st, i.uv);
-            outln!(
-                o,
-                "paths/sample  {} (seed {}, max depth {})",
-                i.spp,
-                i.seed,
-                i.max_depth
-            );
-        }
-        Some(r) => {
-            outln!(
-                o,
-                "imported      {} layout from {} (unit: {})",
-                r.layout,
-                r.source,
-                r.unit
-            );
-            outln!(o, "depth from    {}", r.depth);
-            outln!(
-                o,
-                "centre camera {}",
-                serde_json::to_string(&r.camera).expect("a camera serialises")
-            );
-        }
+    for line in origin_lines(&i.scene, i.st, i.uv, i.import.as_ref(), &i.slabs, &i.grids) {
+        outln!(o, "{line}");
     }
-    for (s, g) in i.slabs.iter().zip(&i.grids) {
-        if g[0] != g[1] || g[2] != g[3] || i.import.is_some() {
-            outln!(o, "grid {s:<8} st {}×{} × uv {}×{}", g[0], g[1], g[2], g[3]);
-        }
+    if i.import.is_none() {
+        outln!(
+            o,
+            "paths/sample  {} (seed {}, max depth {})",
+            i.spp,
+            i.seed,
+            i.max_depth
+        );
     }
     outln!(o, "denoise       {}", i.denoise);
     outln!(
@@ -849,6 +829,36 @@ fn info(a: &InfoArgs) -> Result<()> {
     );
     outln!(o, "scene box     {}", show_box(i.box_min, i.box_max));
     o.finish()
+}
+
+/// What `lf info` says of where a light field came from (its scene and
+/// resolutions, or the import and its centre camera) and of each slab's
+/// grids where they are not the square `st` × `uv`.
+fn origin_lines(
+    scene: &str,
+    st: u32,
+    uv: u32,
+    import: Option<&lf_slab::ImportRecord>,
+    slabs: &[String],
+    grids: &[[u32; 4]],
+) -> Vec<String> {
+    let mut out = match import {
+        None => vec![format!("scene         {scene}"), format!("st × uv       {st}² × {uv}²")],
+        Some(r) => vec![
+            format!("imported      {} layout from {} (unit: {})", r.layout, r.source, r.unit),
+            format!("depth from    {}", r.depth),
+            format!(
+                "centre camera {}",
+                serde_json::to_string(&r.camera).expect("a camera serialises")
+            ),
+        ],
+    };
+    for (s, g) in slabs.iter().zip(grids) {
+        if g[0] != g[1] || g[2] != g[3] || import.is_some() {
+            out.push(format!("grid {s:<8} st {}×{} × uv {}×{}", g[0], g[1], g[2], g[3]));
+        }
+    }
+    out
 }
 
 /// What `lf info` says about a light field's depth: its proxy and whether

@@ -194,6 +194,10 @@ pub struct LfzInfo {
     pub memory_bytes: u64,
     /// Distortion and timings recorded by `lf compress`.
     pub quality: Option<Quality>,
+    /// Each slab's grids, `[st columns, st rows, uv columns, uv rows]`.
+    pub grids: Vec<[u32; 4]>,
+    /// Where an imported light field came from.
+    pub import: Option<ImportRecord>,
 }
 
 fn corrupt(path: &Path, message: impl Into<String>) -> VqError {
@@ -580,6 +584,12 @@ impl CompressedLightField {
             ratio_rgb24: raw as f64 / file_bytes.max(1) as f64,
             memory_bytes: f.memory_bytes(),
             quality: f.quality.clone(),
+            grids: f
+                .slabs
+                .iter()
+                .map(|s| [s.geometry.m.x, s.geometry.m.y, s.geometry.n.x, s.geometry.n.y])
+                .collect(),
+            import: f.import.clone(),
         })
     }
 
