@@ -216,6 +216,13 @@ fn material_problems_on_the_command_line_name_file_and_line() {
     assert!(r.status.success(), "{err}");
     assert!(err.contains("m.mtl:3") && err.contains("gone.png"), "{err}");
     assert!(err.contains("m.mtl:4") && err.contains("map_Bump"), "{err}");
+    // Each warning names its file once: the material file's, not the
+    // scene's in front of it.
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("lf: warning: ") && l.contains("m.mtl:3") && !l.contains(".obj")),
+        "{err}"
+    );
     // A texture that is no image: an error with its line, and no output.
     write(d.path(), "bad.png", "\u{89}PNG but not really");
     write(d.path(), "m.mtl", "newmtl a\nKd 0.5 0.5 0.5\nmap_Kd bad.png\n");

@@ -357,8 +357,10 @@ pub(crate) fn resolve_camera_or(args: &CameraArgs, home: Option<&CameraSpec>) ->
 /// replace one of the files it read (its MTLs are known only now).
 pub(crate) fn load_scene(path: &Path, outputs: &[&Output]) -> Result<Scene> {
     let scene = Scene::load(path)?;
+    // Every warning names its file (the scene's, or a material file's and
+    // line).
     for w in &scene.report.warnings {
-        warn(format!("{}: {w}", path.display()));
+        warn(w.clone());
     }
     let files: Vec<&Path> = scene.report.files.iter().map(PathBuf::as_path).collect();
     for out in outputs {

@@ -42,7 +42,8 @@ pub enum SceneError {
 /// What loading noticed: warnings for people, and counts.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LoadReport {
-    /// Human-readable warnings (missing MTL, clamped materials, no emitters…).
+    /// Human-readable warnings (missing MTL, clamped materials, no emitters…),
+    /// each naming its file: the scene's, or a material file's and line.
     pub warnings: Vec<String>,
     /// Degenerate (zero-area) triangles skipped.
     pub degenerate_skipped: usize,
@@ -737,7 +738,8 @@ impl Scene {
                         e => e.to_string(),
                     };
                     mtl_warnings.borrow_mut().push(format!(
-                        "material file {} cannot be read ({why}); its faces use the default grey diffuse material (Kd 0.5)",
+                        "{}: material file {} cannot be read ({why}); its faces use the default grey diffuse material (Kd 0.5)",
+                        path.display(),
                         full.display()
                     ));
                     Err(tobj::LoadError::OpenFileFailed)
@@ -745,6 +747,9 @@ impl Scene {
             }
         });
         report.warnings.extend(mtl_warnings.into_inner());
+        // The material files' warnings name their file and line; the rest,
+        // about the scene as a whole, get the scene's name below.
+        let located = report.warnings.len();
         report.files.extend(mtl_files.into_inner());
         if let Some(e) = mtl_error.into_inner() {
             return Err(e);
@@ -853,10 +858,14 @@ impl Scene {
                 report.degenerate_skipped
             ));
         }
-        Scene::build(geometry, mats, report).map_err(|e| match e {
+        let mut scene = Scene::build(geometry, mats, report).map_err(|e| match e {
             SceneError::Invalid(m) => SceneError::Invalid(format!("{}: {m}", path.display())),
             e => e,
-        })
+        })?;
+        for w in scene.report.warnings.iter_mut().skip(located) {
+            *w = format!("{}: {w}", path.display());
+        }
+        Ok(scene)
     }
 }
 
