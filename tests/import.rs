@@ -47,22 +47,6 @@ fn view(field: &LightField, cam: &ResolvedCamera, filter: Filter) -> Film {
     )
 }
 
-/// Camera k of `grid` moved by (dx, dy) baselines to its right and down,
-/// its frustum shifted to keep the focal plane (ViewGrid::cameras' rule).
-fn between(grid: &ViewGrid, c: &ResolvedCamera, dx: f32, dy: f32) -> ResolvedCamera {
-    let cam = Camera::new(c);
-    let (right, down) = (dx * grid.baseline, dy * grid.baseline);
-    let a = c.width as f32 / c.height as f32;
-    let (f, h) = (c.focus_distance, cam.tan_half_fov);
-    let offset = cam.right * right - cam.up * down;
-    ResolvedCamera {
-        eye: c.eye + offset,
-        target: c.target + offset,
-        shift: c.shift + Vec2::new(-right / (f * h * a), down / (f * h)),
-        ..*c
-    }
-}
-
 fn read_exr_rgb(path: &Path) -> Vec<[f32; 3]> {
     let mut ch = lightfield::core::read_exr_channels(path).unwrap();
     let mut take = |n: &str| match ch.take(n, path).unwrap() {
@@ -289,7 +273,7 @@ fn a_traced_grid_imported_gives_views_between_its_cameras_better_with_depth() {
         (-1.5, 0.5, 0.3, true),
         (2.5, -3.5, 0.0, false),
     ] {
-        let mut cam = between(&grid, &c, dx, dy);
+        let mut cam = grid.camera_at(&c, dx, dy);
         let fwd = (cam.target - cam.eye).normalize();
         cam.eye += fwd * dz;
         cam.target += fwd * dz;
@@ -336,20 +320,26 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// How far (in 8-bit steps) the nearest-sample view of `field` at camera
-/// file `cam` lies from the image `want`, written to `out`.
-fn view_differs_by(field: &Path, cam: &Path, out: &Path, want: &Path) -> u8 {
+/// `lf view` of `field` at camera file `cam` with `interp`, over `out`.
+fn view_cli(field: &Path, cam: &Path, interp: &str, out: &Path) {
     ok(&lf(&[
         "view",
         s(field),
         "--camera",
         s(cam),
         "--interp",
-        "nearest",
+        interp,
         "-o",
         s(out),
         "-q",
+        "--force",
     ]));
+}
+
+/// How far (in 8-bit steps) the nearest-sample view of `field` at camera
+/// file `cam` lies from the image `want`, written to `out`.
+fn view_differs_by(field: &Path, cam: &Path, out: &Path, want: &Path) -> u8 {
+    view_cli(field, cam, "nearest", out);
     let a = image::open(out).unwrap().to_rgb8();
     let b = image::open(want).unwrap().to_rgb8();
     assert_eq!(a.dimensions(), b.dimensions());
@@ -450,18 +440,7 @@ fn imported_fields_view_compress_and_walk_from_the_command_line() {
         info.contains("imported      hci layout") && info.contains("grid rig      st 5×5 × uv 24×20"),
         "{info}"
     );
-    ok(&lf(&[
-        "view",
-        s(&lfz),
-        "--camera",
-        s(&cam),
-        "--interp",
-        "depth",
-        "-o",
-        s(&png),
-        "-q",
-        "--force",
-    ]));
+    view_cli(&lfz, &cam, "depth", &png);
     let stack = dir.path().join("stack");
     ok(&lf(&[
         "refocus",
@@ -583,18 +562,7 @@ fn stanford_grids_import_with_their_positions_and_a_focus_plane() {
     assert!(worst <= 1, "centre view differs by {worst} steps");
     let spec = CameraSpec::from_file(&cam).unwrap().resolve().unwrap();
     assert!((spec.vfov_deg - c.vfov_deg.unwrap()).abs() < 1e-2, "{}", spec.vfov_deg);
-    ok(&lf(&[
-        "view",
-        s(&out),
-        "--camera",
-        s(&cam),
-        "--interp",
-        "depth",
-        "-o",
-        s(&png),
-        "-q",
-        "--force",
-    ]));
+    view_cli(&out, &cam, "depth", &png);
     // A camera 3 units (of a 7-unit step) off the grid is said.
     let moved = std::fs::read_dir(&st)
         .unwrap()

@@ -78,24 +78,31 @@ impl ViewGrid {
     /// The cameras, numbered row by row from the top left (camera i·N + j
     /// at row i, column j).
     pub fn cameras(&self, centre: &ResolvedCamera) -> Vec<ResolvedCamera> {
-        let cam = Camera::new(centre);
         let c = (self.n - 1) as f32 / 2.0;
-        let f = centre.focus_distance;
-        let h = cam.tan_half_fov;
-        let a = centre.width as f32 / centre.height as f32;
         (0..self.n * self.n)
             .map(|k| {
                 let (i, j) = ((k / self.n) as f32, (k % self.n) as f32);
-                let (right, down) = ((j - c) * self.baseline, (i - c) * self.baseline);
-                let offset = cam.right * right - cam.up * down;
-                ResolvedCamera {
-                    eye: centre.eye + offset,
-                    target: centre.target + offset,
-                    shift: centre.shift + Vec2::new(-right / (f * h * a), down / (f * h)),
-                    ..*centre
-                }
+                self.camera_at(centre, j - c, i - c)
             })
             .collect()
+    }
+
+    /// The rig's camera `right` baselines to the centre camera's right and
+    /// `down` baselines down (any real numbers: between the grid's cameras
+    /// too): moved, not turned, its frustum shifted to keep the plane at
+    /// the focus distance.
+    pub fn camera_at(&self, centre: &ResolvedCamera, right: f32, down: f32) -> ResolvedCamera {
+        let cam = Camera::new(centre);
+        let (f, h) = (centre.focus_distance, cam.tan_half_fov);
+        let a = centre.width as f32 / centre.height as f32;
+        let (right, down) = (right * self.baseline, down * self.baseline);
+        let offset = cam.right * right - cam.up * down;
+        ResolvedCamera {
+            eye: centre.eye + offset,
+            target: centre.target + offset,
+            shift: centre.shift + Vec2::new(-right / (f * h * a), down / (f * h)),
+            ..*centre
+        }
     }
 
     /// Focal length in pixels of the image's larger side, f = max(W, H) /
