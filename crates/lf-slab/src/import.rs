@@ -510,18 +510,14 @@ fn slope(points: &[(f64, f64)]) -> f64 {
     }
 }
 
-/// The views of a grid, as files and their (row, column).
-struct Grid {
-    cams: UVec2,
-    /// File per view, row-major from the top-left camera.
-    files: Vec<PathBuf>,
-}
+/// A layout's own description, key by key ([`ImportRecord::parameters`]).
+type Parameters = BTreeMap<String, String>;
 
 fn stanford_grid(
     dir: &Path,
     opts: &ImportOptions,
     warnings: &mut Vec<String>,
-) -> Result<(Grid, Rig, BTreeMap<String, String>), SlabError> {
+) -> Result<(Vec<PathBuf>, Rig, Parameters), SlabError> {
     let entries =
         std::fs::read_dir(dir).map_err(|e| bad(dir, format!("cannot list ({})", lf_core::fsio::io_text(&e))))?;
     let mut views: BTreeMap<(u32, u32), (PathBuf, f64, f64)> = BTreeMap::new();
@@ -645,14 +641,7 @@ fn stanford_grid(
     parameters.insert("spacing_y".into(), format!("{by}"));
     parameters.insert("fov_deg".into(), format!("{}", opts.fov_deg));
     parameters.insert("plane_distance".into(), format!("{focus}"));
-    Ok((
-        Grid {
-            cams: UVec2::new(cols, rows),
-            files,
-        },
-        rig,
-        parameters,
-    ))
+    Ok((files, rig, parameters))
 }
 
 /// The file of HCI view `k`: `input_CamNNN.png`, else `.exr`.
@@ -830,7 +819,7 @@ pub fn import_views(dir: &Path, opts: &ImportOptions, progress: &dyn Progress) -
         }
     }
     let mut warnings = Vec::new();
-    let (grid, rig, parameters, depth_files, unit) = match layout {
+    let (files, rig, parameters, depth_files, unit) = match layout {
         Layout::Hci => {
             let cfg_path = dir.join(HCI_CONFIG);
             let text = lf_core::fsio::read_input_text(&cfg_path, MAX_CONFIG_BYTES, "HCI parameters")?;
@@ -839,11 +828,11 @@ pub fn import_views(dir: &Path, opts: &ImportOptions, progress: &dyn Progress) -
             let count = rig.cams.x * rig.cams.y;
             let files = (0..count).map(|k| hci_view(dir, k)).collect::<Result<Vec<_>, _>>()?;
             let depth = if opts.depth { hci_depth_files(dir, count)? } else { None };
-            (Grid { cams: rig.cams, files }, rig, cfg.values.clone(), depth, "m")
+            (files, rig, cfg.values.clone(), depth, "m")
         }
         Layout::Stanford => {
-            let (grid, rig, parameters) = stanford_grid(dir, opts, &mut warnings)?;
-            (grid, rig, parameters, None, "gantry")
+            let (files, rig, parameters) = stanford_grid(dir, opts, &mut warnings)?;
+            (files, rig, parameters, None, "gantry")
         }
     };
     let g = rig.geometry().ok_or_else(|| {
@@ -858,11 +847,11 @@ pub fn import_views(dir: &Path, opts: &ImportOptions, progress: &dyn Progress) -
         g.sample_count() as u64 * (crate::BYTES_PER_SAMPLE + 16),
         "importing these views",
     )?;
-    let (cols, rows) = (grid.cams.x, grid.cams.y);
+    let (cols, rows) = (rig.cams.x, rig.cams.y);
     let (w, h) = (rig.size.x, rig.size.y);
-    progress.start("views", grid.files.len() as u64);
-    let views: Vec<Vec<[f32; 3]>> = grid
-        .files
+    // One file per view, row-major from the top-left camera.
+    progress.start("views", files.len() as u64);
+    let views: Vec<Vec<[f32; 3]>> = files
         .par_iter()
         .map(|file| {
             let v = read_view(file)?;
