@@ -1,13 +1,17 @@
 //! Light-field view quality against build time, raw and denoised: for the
 //! bundled Cornell box and mirror box, light fields are built at several
 //! path budgets (6 slabs, st 16 / uv 128, and st 32 / uv 128 for the
-//! Cornell box) with `--denoise none` and the default `views:2`, and viewed
+//! Cornell box) with `--denoise none`, across views alone (`views:1`) and
+//! the default (`views:1+image`), and viewed
 //! from each scene's camera at 256×256 with every filter; each view is
 //! compared with a 4096-spp `lf render` of the same camera (cached in
 //! `target/bench-reference/`). Never a test.
 //!
 //! `cargo run --release --example bench_denoise [-- --quick] [--write-docs]`
-//! (or `-- --from run.json` to write the docs from a saved run)
+//! (or `-- --from run.json` to write the docs from a saved run);
+//! `--scene NAME`, `--st 16`, `--spp 1,4` and `--modes none,views:2` restrict a run
+//! to one scene, some budgets and some denoise modes (modes as
+//! `lf build-slabs --denoise` takes them).
 //!
 //! Prints one JSON object. `--write-docs` also writes
 //! `docs/denoise-benchmarks.json`, the plot `docs/denoise-quality.png`
@@ -47,22 +51,45 @@ fn main() {
         return;
     }
     let ref_spp = if quick { 256 } else { 4096 };
+    let option = |name: &str| args.iter().position(|a| a == name).map(|i| args[i + 1].clone());
+    let only_scene = option("--scene");
+    let only_st: Option<u32> = option("--st").map(|s| s.parse().unwrap());
+    let only_spp: Option<Vec<u32>> = option("--spp").map(|s| s.split(',').map(|x| x.parse().unwrap()).collect());
+    // Raw, across views only, and the default (across views, then within
+    // images).
+    let modes: Vec<Denoise> = match option("--modes") {
+        Some(s) => s.split(',').map(|m| Denoise::parse(m).unwrap()).collect(),
+        None => vec![
+            Denoise::NONE,
+            Denoise::views(lightfield::slab::DEFAULT_DENOISE_RADIUS),
+            Denoise::default(),
+        ],
+    };
     let mut runs = Vec::new();
     for (name, grids) in [
         ("cornell-box", &[(16u32, 128u32), (32, 128)][..]),
         ("cornell-box-mirror", &[(16, 128)][..]),
     ] {
+        if only_scene.as_ref().is_some_and(|s| s != name) {
+            continue;
+        }
         let scene = Scene::load(&root.join(format!("data/{name}.obj"))).unwrap();
         let cam = camera(&root.join(format!("data/{name}.camera.json")));
         let truth = reference(root, &scene, name, &cam, ref_spp);
         for &(st, uv) in grids {
+            if only_st.is_some_and(|x| x != st) {
+                continue;
+            }
             let budgets: &[u32] = match (quick, st) {
                 (true, _) => &[1, 2],
                 (false, 16) => &[1, 2, 4, 8, 16],
                 _ => &[1, 2, 4],
             };
             for &spp in budgets {
-                for denoise in [Denoise::None, Denoise::default()] {
+                if only_spp.as_ref().is_some_and(|l| !l.contains(&spp)) {
+                    continue;
+                }
+                for &denoise in &modes {
                     let p = SlabParams {
                         st,
                         uv,
@@ -100,8 +127,9 @@ fn main() {
                     let run = json!({
                         "scene": name, "st": st, "uv": uv, "spp": spp, "denoise": denoise.to_string(),
                         "build_s": build_s, "denoise_s": stats.denoise_seconds,
-                        "denoised_fraction": stats.denoise.filtered as f64 / (stats.denoise.filtered + stats.denoise.kept).max(1) as f64,
+                        "denoised_fraction": stats.denoise.views_fraction(),
                         "mean_views": stats.denoise.mean_views(),
+                        "image_filtered_fraction": stats.denoise.image_fraction(),
                         "views": views,
                     });
                     eprintln!("{run}");

@@ -92,7 +92,7 @@ fn build_info_view_matches_the_path_tracer() {
     assert_eq!(j["samples"], 16 * 16 * 64 * 64);
     // RGB f32, depth f32, packed surface u32.
     assert_eq!(j["memory_bytes"], 16 * 16 * 64 * 64 * (12 + 4 + 4));
-    assert_eq!(j["denoise"], "views:2", "denoising is on by default");
+    assert_eq!(j["denoise"], "views:1+image", "denoising is on by default");
     let human = ok(&["info", s(&lfp)]);
     assert!(String::from_utf8_lossy(&human.stdout).contains("st × uv"));
 

@@ -504,8 +504,8 @@ fn the_memory_check_honours_the_address_space_limit() {
     let d = dir.path();
     let scene = cornell(d);
     // 6 slabs of 32² × 128² samples at 20 bytes (RGB, depth, surface), and
-    // one slab's features and denoising work space at 16 + 53 bytes:
-    // 3.0 GiB, under a 1 GB address space.
+    // one slab's features (normal, key, albedo) and denoising work space at
+    // 28 + 53 bytes: 3.1 GiB, under a 1 GB address space.
     let o = Command::new("sh")
         .arg("-c")
         .arg(format!(
@@ -517,7 +517,7 @@ fn the_memory_check_honours_the_address_space_limit() {
         .output()
         .unwrap();
     let e = fails(o);
-    assert!(e.contains("needs about 3.0 GiB") && e.contains("available"), "{e}");
+    assert!(e.contains("needs about 3.1 GiB") && e.contains("available"), "{e}");
 }
 
 /// Item 9: non-finite and overflowing values at the boundary.

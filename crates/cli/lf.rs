@@ -235,20 +235,27 @@ struct BuildArgs {
     #[arg(long, default_value_t = 128)]
     uv: u32,
     /// Paths per sample, from the st node through points jittered over the uv
-    /// cell (denoising across views then averages about 18 samples of every
+    /// cell (denoising across views then averages about 8 samples of every
     /// diffuse point; docs/benchmarks.md has quality against time).
     #[arg(long, default_value_t = 4)]
     spp: u32,
     /// Slabs to build: a comma-separated list of +x,-x,+y,-y,+z,-z, or `all`.
     #[arg(long, default_value = "all", value_parser = parse_slabs)]
     slabs: SlabList,
-    /// Denoising once each slab is traced: `views` averages every sample of
-    /// a diffuse (or emitting) surface with the samples of the st images
-    /// within 2 st nodes that see the same surface point (found by its depth,
-    /// confirmed by material, plane and normal), `views:R` within R nodes;
-    /// samples seen through glossy or partly mirror surfaces keep their own
-    /// value. `none` keeps every sample's own path-traced mean.
-    #[arg(long, default_value = "views", value_parser = lf_slab::Denoise::parse)]
+    /// Denoising once each slab is traced, in up to two steps joined by `+`.
+    /// `views:R` averages every sample of a diffuse (or emitting) surface
+    /// with the samples of the st images within R st nodes that see the same
+    /// surface point (found by its depth, confirmed by material, plane and
+    /// normal): exact and linear, over the (2R+1)² st images around it
+    /// (about 8 views of each point at R = 1, 18 at R = 2); `views` is
+    /// `views:1`. `image` then smooths each st image with an edge-aware
+    /// 5×5 filter on the light falling on the surface (radiance / albedo,
+    /// so texture stays sharp), stopped by material, plane, normal and
+    /// luminance edges (so shadows stay). Samples seen through glossy or
+    /// partly mirror surfaces keep their own value in both. `none` keeps
+    /// every sample's own path-traced mean. docs/benchmarks.md has quality
+    /// against time for each.
+    #[arg(long, default_value_t = lf_slab::Denoise::default(), value_parser = lf_slab::Denoise::parse)]
     denoise: lf_slab::Denoise,
     /// Geometry proxy kept in the light field (the Lumigraph's): `exact`
     /// stores the scene's triangles and materials, and depth-corrected views
@@ -599,18 +606,29 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
         stats.rays as f64 / trace_secs / 1e6,
         a.output.display()
     ));
-    if params.denoise != lf_slab::Denoise::None {
-        let d = stats.denoise;
-        ctx.note(format!(
-            "denoised ({}) in {:.2} s: {:.1} % of the samples, each over {:.1} views on average; {:.1} % kept (view-dependent or seeing nothing)",
-            params.denoise,
-            stats.denoise_seconds,
-            100.0 * d.filtered as f64 / (d.filtered + d.kept).max(1) as f64,
-            d.mean_views(),
-            100.0 * d.kept as f64 / (d.filtered + d.kept).max(1) as f64,
-        ));
+    if !params.denoise.is_none() {
+        ctx.note(denoise_note(params.denoise, &stats.denoise, stats.denoise_seconds));
     }
     Ok(())
+}
+
+/// What the denoising of a build did, in one line.
+fn denoise_note(mode: lf_slab::Denoise, d: &lf_slab::DenoiseStats, secs: f64) -> String {
+    let mut parts = Vec::new();
+    if mode.radius > 0 {
+        parts.push(format!(
+            "{:.1} % of the samples across views, each over {:.1} views on average",
+            100.0 * d.views_fraction(),
+            d.mean_views()
+        ));
+    }
+    if mode.image {
+        parts.push(format!("{:.1} % within their st image", 100.0 * d.image_fraction()));
+    }
+    format!(
+        "denoised ({mode}) in {secs:.2} s: {} (the rest is view-dependent, sees nothing or lies on an edge)",
+        parts.join("; ")
+    )
 }
 
 fn build_shard(ctx: &Ctx, a: &BuildArgs, params: SlabParams, spec: lf_core::shard::ShardSpec) -> Result<()> {

@@ -650,7 +650,7 @@ fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
             producer: producer(),
             // As sample_light_field: lookups are not denoised.
             params: SlabParams {
-                denoise: lf_slab::Denoise::None,
+                denoise: lf_slab::Denoise::NONE,
                 ..params
             },
             proxy: vlf.scene().map(|s| (s, lf_slab::ProxyChoice::Exact, false)),

@@ -4,7 +4,7 @@ use lf_scene::Scene;
 use lf_trace::{PathStats, PathTracer, TraceParams};
 use rayon::prelude::*;
 
-use crate::denoise::{denoise_slab, Denoise, DenoiseStats, DENOISE_BYTES_PER_SAMPLE};
+use crate::denoise::{Denoise, DenoiseStats, DENOISE_BYTES_PER_SAMPLE};
 use crate::geometry::{padded_box, SlabGeometry, SlabId};
 use crate::{LightField, LightSlab, SlabError};
 
@@ -15,7 +15,7 @@ pub struct BuildStats {
     pub paths: u64,
     /// Rays traced (path segments, shadow rays, depth rays).
     pub rays: u64,
-    /// What denoising did (all zero for [`Denoise::None`]).
+    /// What denoising did (all zero for [`Denoise::NONE`]).
     pub denoise: DenoiseStats,
     /// Wall time spent denoising, in seconds.
     pub denoise_seconds: f64,
@@ -107,11 +107,12 @@ impl SlabParams {
     /// Memory building it needs at most: the light field, and one slab's
     /// surface features and denoising work space.
     pub fn build_memory_bytes(&self) -> u64 {
-        // The normals and keys of the slab being built (16 bytes), and the
-        // denoiser's work space.
-        let work = match self.denoise {
-            Denoise::None => 16,
-            Denoise::Views { .. } => 16 + DENOISE_BYTES_PER_SAMPLE,
+        // The normals, keys and albedos of the slab being built (28 bytes),
+        // and the denoiser's work space.
+        let work = if self.denoise.is_none() {
+            28
+        } else {
+            28 + DENOISE_BYTES_PER_SAMPLE
         };
         self.memory_bytes() + self.samples_per_slab() * work
     }
@@ -122,7 +123,7 @@ pub const MAX_UNFOLDED_MIRRORS: u32 = 8;
 
 /// What a sample's line sees, for depth correction and denoising: the
 /// depth (see [`unfolded_depth`]), the normal of the surface found there
-/// (turned towards the line that reaches it), and a key that says which
+/// (turned towards the line that reaches it), its albedo, and a key that says which
 /// samples may share their radiance. Key 0: the radiance depends on the
 /// direction of view (a glossy or partly mirror surface, an escaped line,
 /// more mirrors than [`MAX_UNFOLDED_MIRRORS`]), so the sample keeps its own.
@@ -141,6 +142,12 @@ pub struct SampleSurface {
     pub normal: glam::Vec3,
     /// 0, or the chain of materials (mirrors, then the surface) as a hash.
     pub key: u32,
+    /// The diffuse reflectance seen: the surface's `Kd` (its texture at the
+    /// point) times the `Ks` of the mirrors on the way; zero for an
+    /// emitting surface, and wherever the key is 0. The filter within st
+    /// images divides by it and multiplies it back
+    /// ([`denoise`](crate::denoise)).
+    pub albedo: glam::Vec3,
 }
 
 impl SampleSurface {
@@ -149,6 +156,7 @@ impl SampleSurface {
         depth: f32::INFINITY,
         normal: glam::Vec3::ZERO,
         key: 0,
+        albedo: glam::Vec3::ZERO,
     };
 }
 
@@ -172,6 +180,7 @@ pub fn unfolded_surface(scene: &Scene, mut ray: lf_core::Ray) -> SampleSurface {
     // FNV-1a over the material ids of the chain.
     let mut hash: u32 = 0x811c_9dc5;
     let mut shareable = true;
+    let mut through = glam::Vec3::ONE;
     for _ in 0..=MAX_UNFOLDED_MIRRORS {
         let Some(h) = scene.intersect(&ray, f32::INFINITY) else {
             return SampleSurface::NONE;
@@ -192,20 +201,27 @@ pub fn unfolded_surface(scene: &Scene, mut ray: lf_core::Ray) -> SampleSurface {
             // and cut-outs (which some lines pass and others not) look
             // different from different directions.
             shareable &= !m.view_dependent() && !m.has_cutout();
+            let albedo = if shareable && !m.is_emitter() {
+                through * m.kd_at(scene.surface(&h).uv)
+            } else {
+                glam::Vec3::ZERO
+            };
             return SampleSurface {
                 depth: total,
                 normal: ns,
                 key: if shareable { hash | 1 } else { 0 },
+                albedo,
             };
         }
         shareable &= m.kd == glam::Vec3::ZERO;
+        through *= m.ks;
         let dir = ray.dir - 2.0 * ray.dir.dot(ns) * ns;
         ray = lf_core::Ray::new(h.point + ns * scene.epsilon(), dir);
     }
     SampleSurface {
         depth: total,
-        normal: glam::Vec3::ZERO,
         key: 0,
+        ..SampleSurface::NONE
     }
 }
 
@@ -277,6 +293,8 @@ pub struct TracedRows {
     pub normal: Vec<glam::Vec3>,
     /// Denoising key ([`SampleSurface::key`]).
     pub key: Vec<u32>,
+    /// Albedo seen ([`SampleSurface::albedo`]).
+    pub albedo: Vec<glam::Vec3>,
 }
 
 impl TracedRows {
@@ -287,6 +305,7 @@ impl TracedRows {
             depth: vec![0.0; count],
             normal: vec![glam::Vec3::ZERO; count],
             key: vec![0; count],
+            albedo: vec![glam::Vec3::ZERO; count],
         }
     }
 }
@@ -313,13 +332,15 @@ fn trace_rows(
         depth,
         normal,
         key,
+        albedo,
     } = out;
     let stats: Vec<PathStats> = rgb
         .par_chunks_mut(per_image)
         .zip(depth.par_chunks_mut(per_image))
         .zip(normal.par_chunks_mut(per_image).zip(key.par_chunks_mut(per_image)))
+        .zip(albedo.par_chunks_mut(per_image))
         .enumerate()
-        .map(|(local_img, ((rgb, depth), (normal, key)))| {
+        .map(|(local_img, (((rgb, depth), (normal, key)), albedo))| {
             let img = first_image + local_img;
             let (i, j) = ((img % m as usize) as f32, (img / m as usize) as f32);
             let mut stats = PathStats::default();
@@ -340,6 +361,7 @@ fn trace_rows(
                     depth[local] = surface.depth;
                     normal[local] = surface.normal;
                     key[local] = surface.key;
+                    albedo[local] = surface.albedo;
                 }
             }
             progress.advance(1);
@@ -360,10 +382,12 @@ pub(crate) fn finish_slab(g: SlabGeometry, traced: TracedRows, denoise: Denoise,
         depth,
         normal,
         key,
+        albedo,
     } = traced;
-    if let Denoise::Views { radius } = denoise {
+    if !denoise.is_none() {
         let start = std::time::Instant::now();
-        let (filtered, ds) = denoise_slab(&g, &rgb, &depth, &normal, &key, radius);
+        let (filtered, ds) = crate::denoise::denoise(&g, &rgb, &depth, &normal, &key, &albedo, denoise);
+        drop(albedo);
         rgb = filtered;
         total.denoise.add(&ds);
         total.denoise_seconds += start.elapsed().as_secs_f64();
@@ -493,7 +517,7 @@ pub fn sample_light_field(
     progress: &dyn Progress,
 ) -> Result<LightField, SlabError> {
     let params = SlabParams {
-        denoise: Denoise::None,
+        denoise: Denoise::NONE,
         ..params.clone()
     };
     Ok(fill_light_field(bounds, &params, &looked_up(field, filter), progress)?.0)

@@ -998,7 +998,7 @@ pub fn import_views(dir: &Path, opts: &ImportOptions, progress: &dyn Progress) -
                 rr_depth: 0,
             },
             slabs: Vec::new(),
-            denoise: Denoise::None,
+            denoise: Denoise::NONE,
         },
         bounds,
         slabs: vec![LightSlab {

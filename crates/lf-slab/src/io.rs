@@ -276,7 +276,7 @@ pub struct LightFieldInfo {
     pub seed: u64,
     /// Path depth.
     pub max_depth: u32,
-    /// How the samples were denoised (`none`, `views:R`).
+    /// How the samples were denoised (`none`, `views:R`, `image`, `views:R+image`).
     pub denoise: String,
     /// The geometry proxy (`exact` or `simplified:N`), if any.
     pub proxy: Option<String>,
@@ -477,7 +477,7 @@ impl LightField {
                 box_min: self.bounds.min.to_array(),
                 box_max: self.bounds.max.to_array(),
                 slabs: entries,
-                denoise: (self.params.denoise != Denoise::None).then(|| self.params.denoise.to_string()),
+                denoise: (self.params.denoise != Denoise::NONE).then(|| self.params.denoise.to_string()),
                 proxy,
                 import: self.import.clone(),
                 crc32: None,
@@ -947,7 +947,7 @@ impl Manifest {
             return Err("field `slabs`: slabs are not in +x,-x,+y,-y,+z,-z order".into());
         }
         let denoise = match &self.denoise {
-            None => Denoise::None,
+            None => Denoise::NONE,
             Some(d) => Denoise::parse(d).map_err(|e| format!("field `denoise`: {e}"))?,
         };
         Ok(SlabParams {
@@ -1155,7 +1155,7 @@ mod tests {
         let e = LightField::load(&path).unwrap_err().to_string();
         assert!(e.contains("`denoise`") && e.contains("version 2"), "{e}");
         rewrite(&|m| m.denoise = None);
-        assert_eq!(LightField::load(&path).unwrap().params.denoise, Denoise::None);
+        assert_eq!(LightField::load(&path).unwrap().params.denoise, Denoise::NONE);
         rewrite(&|m| {
             m.version = 3;
             m.denoise = Some("views:99".into());
@@ -1199,7 +1199,7 @@ mod tests {
                 uv: 5,
                 spp: 1,
                 slabs: Vec::new(),
-                denoise: Denoise::None,
+                denoise: Denoise::NONE,
                 ..SlabParams::default()
             },
             bounds: Bounds {

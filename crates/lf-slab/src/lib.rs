@@ -6,7 +6,8 @@
 //! * [`SlabGeometry`], [`SlabId`] — the planes, grids and line ↔ (s,t,u,v) maps.
 //! * [`LightSlab`], [`LightField`] — sample data; a [`LightField`] is a
 //!   [`lf_core::RadianceField`] and a [`lf_core::RaySpace`].
-//! * [`denoise_slab`], [`Denoise`] — denoising a slab across its views
+//! * [`denoise`], [`Denoise`] — denoising a slab across its views and
+//!   within its st images
 //!   (on by default in [`SlabParams`]); [`pack_surface`] — the per-sample
 //!   surfaces that keep edges in depth-corrected views.
 //! * [`build_light_field`] — rendering the slabs; [`LightField::save`] and
@@ -65,7 +66,7 @@ pub use build::{
     MAX_UV,
 };
 pub use denoise::{
-    denoise_slab, Denoise, DenoiseStats, DEFAULT_DENOISE_RADIUS, DENOISE_BYTES_PER_SAMPLE, DENOISE_NORMAL_COS,
+    denoise, Denoise, DenoiseStats, DEFAULT_DENOISE_RADIUS, DENOISE_BYTES_PER_SAMPLE, DENOISE_NORMAL_COS,
     MAX_DENOISE_RADIUS,
 };
 pub use geometry::{

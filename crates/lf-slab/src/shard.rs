@@ -35,8 +35,8 @@ use crate::{BuildStats, Denoise, LightField, ProxyChoice, SlabError, SlabParams}
 pub const LIGHT_FIELD_KIND: &str = "light-field";
 
 /// Sections per unit: radiance (f16 LE × 3), depth (f32 LE), normal
-/// (f32 LE × 3), key (u32 LE).
-const SECTIONS: usize = 4;
+/// (f32 LE × 3), key (u32 LE), albedo (f32 LE × 3).
+const SECTIONS: usize = 5;
 
 /// The geometry proxy a sharded build attaches at the merge, made by the
 /// shard as the unsharded build makes it.
@@ -364,27 +364,34 @@ fn encode(t: &TracedRows, at: std::ops::Range<usize>) -> Vec<Vec<u8>> {
         [r[0], r[1], g[0], g[1], b[0], b[1]]
     });
     let depth = bytes_of(&t.depth[at.clone()], |x| x.to_le_bytes());
-    let normal = bytes_of(&t.normal[at.clone()], |v| {
+    let vec3 = |v: &glam::Vec3| {
         let [x, y, z] = v.to_array().map(f32::to_le_bytes);
         [x[0], x[1], x[2], x[3], y[0], y[1], y[2], y[3], z[0], z[1], z[2], z[3]]
-    });
-    let key = bytes_of(&t.key[at], |x| x.to_le_bytes());
-    vec![rgb, depth, normal, key]
+    };
+    let normal = bytes_of(&t.normal[at.clone()], vec3);
+    let key = bytes_of(&t.key[at.clone()], |x| x.to_le_bytes());
+    let albedo = bytes_of(&t.albedo[at], vec3);
+    vec![rgb, depth, normal, key, albedo]
 }
 
-fn decode(d: &[Vec<u8>], into: &mut [[f32; 3]], depth: &mut [f32], normal: &mut [glam::Vec3], key: &mut [u32]) {
+/// Samples `at` of `t` from their sections.
+fn decode(d: &[Vec<u8>], t: &mut TracedRows, at: std::ops::Range<usize>) {
+    let vec3 = |b: &[u8]| glam::Vec3::from_array([0, 4, 8].map(|k| f32::from_le_bytes(word(b, k))));
     let half = |b: &[u8], at: usize| lf_core::f16::from_le_bytes([b[at], b[at + 1]]).to_f32();
-    for (c, b) in into.iter_mut().zip(d[0].chunks_exact(6)) {
+    for (c, b) in t.rgb[at.clone()].iter_mut().zip(d[0].chunks_exact(6)) {
         *c = [half(b, 0), half(b, 2), half(b, 4)];
     }
-    for (x, b) in depth.iter_mut().zip(d[1].chunks_exact(4)) {
+    for (x, b) in t.depth[at.clone()].iter_mut().zip(d[1].chunks_exact(4)) {
         *x = f32::from_le_bytes(word(b, 0));
     }
-    for (v, b) in normal.iter_mut().zip(d[2].chunks_exact(12)) {
-        *v = glam::Vec3::from_array([0, 4, 8].map(|k| f32::from_le_bytes(word(b, k))));
+    for (v, b) in t.normal[at.clone()].iter_mut().zip(d[2].chunks_exact(12)) {
+        *v = vec3(b);
     }
-    for (k, b) in key.iter_mut().zip(d[3].chunks_exact(4)) {
+    for (k, b) in t.key[at.clone()].iter_mut().zip(d[3].chunks_exact(4)) {
         *k = u32::from_le_bytes(word(b, 0));
+    }
+    for (v, b) in t.albedo[at].iter_mut().zip(d[4].chunks_exact(12)) {
+        *v = vec3(b);
     }
 }
 
@@ -431,6 +438,7 @@ pub fn merge_shards(paths: &[PathBuf], progress: &dyn Progress) -> Result<Merged
         4 * per_unit as u64,
         12 * per_unit as u64,
         4 * per_unit as u64,
+        12 * per_unit as u64,
     ];
     let mut build = BuildStats::default();
     let mut read_seconds = 0.0;
@@ -445,15 +453,7 @@ pub fn merge_shards(paths: &[PathBuf], progress: &dyn Progress) -> Result<Merged
             |u, d| {
                 let j = (u - first) as usize;
                 let at = j * per_unit..(j + 1) * per_unit;
-                let mut guard = traced.lock().expect("no panics while held");
-                let s = &mut *guard;
-                decode(
-                    &d,
-                    &mut s.rgb[at.clone()],
-                    &mut s.depth[at.clone()],
-                    &mut s.normal[at.clone()],
-                    &mut s.key[at],
-                );
+                decode(&d, &mut traced.lock().expect("no panics while held"), at);
                 progress.advance(1);
                 Ok(())
             },

@@ -1,6 +1,7 @@
-//! Denoising across views: what it must leave alone (uniform emitters,
-//! view-dependent surfaces, edges, the mean) and what it must improve
-//! (noise against a converged light field).
+//! Denoising across views and within st images: what it must leave alone
+//! (uniform emitters, view-dependent surfaces, albedo, texture and shadow
+//! edges, the mean) and what it must improve (noise against a converged
+//! light field).
 
 use glam::Vec3;
 use lf_core::{render_field, Camera, CameraSpec, Film, Filter, NoProgress, ViewOptions};
@@ -101,7 +102,37 @@ fn mean(f: &Film) -> f64 {
     f.rgb.iter().map(|c| c.element_sum() as f64).sum::<f64>() / f.rgb.len() as f64
 }
 
-const VIEWS: Denoise = Denoise::Views { radius: 2 };
+const VIEWS: Denoise = Denoise::views(2);
+/// Within st images only.
+const IMAGES: Denoise = Denoise { radius: 0, image: true };
+/// Every kind of filtering: across views, within images, both.
+const MODES: [Denoise; 3] = [VIEWS, IMAGES, Denoise { radius: 2, image: true }];
+
+/// Where each of `rows` of `f`, scanned along x (or, with `columns`, each
+/// column scanned along y), crosses half-way from its value 8 pixels in
+/// from one end to its value 8 pixels in from the other, in pixels.
+fn crossings(f: &Film, lines: [u32; 3], columns: bool) -> Vec<f32> {
+    lines
+        .iter()
+        .map(|&y| {
+            let line: Vec<f32> = (0..f.width)
+                .map(|x| if columns { f.pixel(y, x).x } else { f.pixel(x, y).x })
+                .collect();
+            let (a, b) = (line[8], line[line.len() - 8]);
+            let half = 0.5 * (a + b);
+            let x = (8..line.len() - 8)
+                .find(|&x| (line[x] - half) * (line[x + 1] - half) <= 0.0 && line[x] != line[x + 1])
+                .expect("an edge");
+            x as f32 + (line[x] - half) / (line[x] - line[x + 1])
+        })
+        .collect()
+}
+
+/// A uv cell of [`params`] covers about 7 pixels of [`view`] on the floor
+/// (3.1 / 32 scene units on the uv plane, 4/3 of that on the floor, which
+/// lies 0.5 beyond it seen from 1.5 before it, at 1.13 scene units over
+/// 64 pixels): half a cell, the bound the edges must keep.
+const HALF_CELL_PX: f32 = 3.5;
 
 #[test]
 fn a_uniform_emitter_is_unchanged() {
@@ -116,14 +147,17 @@ fn a_uniform_emitter_is_unchanged() {
     let (mut tris, mut ids) = (Vec::new(), Vec::new());
     rect(&mut tris, &mut ids, (-1.0, 1.0), (-1.0, 1.0), 0.0, false, 0);
     let scene = Scene::from_triangles(tris, ids, vec![glow]).unwrap();
-    let (raw, filtered) = (build(&scene, 2, Denoise::None), build(&scene, 2, VIEWS));
-    let (a, b) = (&raw.slabs[0], &filtered.slabs[0]);
-    let mut seen = 0;
-    for (x, y) in a.rgb.iter().zip(&b.rgb) {
-        assert_eq!(x, y);
-        seen += usize::from(x[0] == 1.5);
+    let raw = build(&scene, 2, Denoise::NONE);
+    for mode in MODES {
+        let filtered = build(&scene, 2, mode);
+        let (a, b) = (&raw.slabs[0], &filtered.slabs[0]);
+        let mut seen = 0;
+        for (x, y) in a.rgb.iter().zip(&b.rgb) {
+            assert_eq!(x, y, "{mode}");
+            seen += usize::from(x[0] == 1.5);
+        }
+        assert!(seen > a.rgb.len() / 10, "the emitter fills the slab ({seen} samples)");
     }
-    assert!(seen > a.rgb.len() / 10, "the emitter fills the slab ({seen} samples)");
 }
 
 #[test]
@@ -138,81 +172,190 @@ fn view_dependent_surfaces_keep_their_own_samples() {
         ..Material::default()
     };
     let scene = lit_floor(shiny.clone(), shiny);
-    let (raw, filtered) = (build(&scene, 2, Denoise::None), build(&scene, 2, VIEWS));
-    assert_eq!(raw.slabs[0].rgb, filtered.slabs[0].rgb);
+    let raw = build(&scene, 2, Denoise::NONE);
+    for mode in MODES {
+        assert_eq!(raw.slabs[0].rgb, build(&scene, 2, mode).slabs[0].rgb, "{mode}");
+    }
 }
 
 #[test]
 fn the_mean_is_kept_and_the_noise_falls() {
     let scene = lit_floor(diffuse("white", 0.8), diffuse("grey", 0.2));
-    let truth = view(&build(&scene, 256, Denoise::None));
-    // The mean: the filter is linear and keeps every sample's expectation,
-    // so raw and filtered views of the same samples differ only by the
-    // noise that samples borrowed from outside the view bring in; at 8
-    // paths per sample that is well under the 1 % asked for.
-    let (raw8, filtered8) = (view(&build(&scene, 8, Denoise::None)), view(&build(&scene, 8, VIEWS)));
-    let (m_truth, m_raw, m_filtered) = (mean(&truth), mean(&raw8), mean(&filtered8));
-    assert!(
-        (m_filtered / m_raw - 1.0).abs() < 0.01,
-        "filtered mean {m_filtered} against raw {m_raw}"
-    );
-    assert!((m_filtered / m_truth - 1.0).abs() < 0.02, "{m_filtered} vs {m_truth}");
-    // The noise, at 1 path per sample.
-    let raw = view(&build(&scene, 1, Denoise::None));
-    let filtered = view(&build(&scene, 1, VIEWS));
-    let (p_raw, p_filtered) = (raw.psnr(&truth), filtered.psnr(&truth));
-    assert!(
-        p_filtered > p_raw + 3.0,
-        "denoised {p_filtered:.2} dB against raw {p_raw:.2} dB"
-    );
+    let truth = view(&build(&scene, 256, Denoise::NONE));
+    let m_truth = mean(&truth);
+    // The mean: the filter across views is linear and keeps every sample's
+    // expectation, so raw and filtered views of the same samples differ
+    // only by the noise that samples borrowed from outside the view bring
+    // in. The filter within images weighs by luminance, so it is not
+    // linear: its bias (a bright sample's neighbours count less in its
+    // mean than a dark one's) must stay within the same 1 % at 8 paths per
+    // sample.
+    let raw8 = view(&build(&scene, 8, Denoise::NONE));
+    let m_raw = mean(&raw8);
+    for mode in [VIEWS, IMAGES, Denoise::default()] {
+        let m_filtered = mean(&view(&build(&scene, 8, mode)));
+        assert!(
+            (m_filtered / m_raw - 1.0).abs() < 0.01,
+            "{mode}: filtered mean {m_filtered} against raw {m_raw}"
+        );
+        assert!(
+            (m_filtered / m_truth - 1.0).abs() < 0.02,
+            "{mode}: {m_filtered} vs {m_truth}"
+        );
+    }
+    // The noise, at 1 path per sample: each filter must bring the view
+    // closer to the converged one than the raw samples are.
+    let psnr = |mode| view(&build(&scene, 1, mode)).psnr(&truth);
+    let p_raw = psnr(Denoise::NONE);
+    for (mode, gain) in [(VIEWS, 3.0), (IMAGES, 1.5), (Denoise::default(), 3.5)] {
+        let p = psnr(mode);
+        assert!(p > p_raw + gain, "{mode}: {p:.2} dB against raw {p_raw:.2} dB");
+    }
+}
+
+/// The edge crossings of the converged raw view of `scene` and, per mode,
+/// of its 4-path denoised views (`columns`: the edge runs along x).
+fn edges_of(scene: &Scene, columns: bool) -> (Vec<f32>, Vec<(Denoise, Vec<f32>)>) {
+    let lines = [24, 32, 40];
+    let truth = crossings(&view(&build(scene, 256, Denoise::NONE)), lines, columns);
+    let modes = MODES
+        .iter()
+        .map(|&mode| (mode, crossings(&view(&build(scene, 4, mode)), lines, columns)))
+        .collect();
+    (truth, modes)
+}
+
+/// Asserts that every mode's edge lies within `bound` pixels of the
+/// converged one.
+fn assert_edges_kept(what: &str, (truth, modes): (Vec<f32>, Vec<(Denoise, Vec<f32>)>), bound: f32) {
+    for (mode, got) in modes {
+        for (a, b) in truth.iter().zip(&got) {
+            assert!(
+                (a - b).abs() <= bound,
+                "{what}, {mode}: edge at {b:.2} px, converged at {a:.2} px"
+            );
+        }
+    }
 }
 
 #[test]
 fn an_albedo_edge_does_not_move() {
-    // Along the view's rows the floor goes from bright to dark at x = 0;
-    // the half-way crossing of the denoised view must lie where the
-    // converged raw view puts it, within half a uv cell (here: much less).
+    // Along the view's rows the floor goes from bright to dark at x = 0 (two
+    // materials); the half-way crossing of each denoised view must lie
+    // where the converged raw view puts it, within half a uv cell.
     let scene = lit_floor(diffuse("white", 0.8), diffuse("black", 0.05));
-    let truth = view(&build(&scene, 256, Denoise::None));
-    let filtered = view(&build(&scene, 4, VIEWS));
-    let crossing = |f: &Film, y: u32| {
-        let row: Vec<f32> = (0..f.width).map(|x| f.pixel(x, y).x).collect();
-        let (hi, lo) = (row[8], row[f.width as usize - 8]);
-        let half = 0.5 * (hi + lo);
-        let x = (8..f.width as usize - 8)
-            .find(|&x| row[x] >= half && row[x + 1] < half)
-            .unwrap();
-        x as f32 + (row[x] - half) / (row[x] - row[x + 1])
+    let edges = edges_of(&scene, false);
+    assert_edges_kept("albedo edge", edges, 1.2);
+}
+
+#[test]
+fn a_texture_edge_does_not_move() {
+    // One material whose texture goes from bright to dark at x = 0: the
+    // same key on both sides, so only the filter's demodulation by the
+    // albedo keeps the edge within images.
+    let texels: Vec<[f32; 4]> = (0..64)
+        .map(|x| {
+            if x < 32 {
+                [0.8, 0.8, 0.8, 1.0]
+            } else {
+                [0.05, 0.05, 0.05, 1.0]
+            }
+        })
+        .collect();
+    let mut floor = diffuse("textured", 1.0);
+    let mut map = lf_scene::TextureMap::new(std::sync::Arc::new(lf_scene::Texture::from_linear(
+        "edge", 64, 1, texels,
+    )));
+    map.clamp = true;
+    floor.map_kd = Some(map);
+    let base = lit_floor(floor.clone(), floor);
+    let (tris, ids) = (
+        base.corners().to_vec(),
+        base.triangles().iter().map(|t| t.material).collect::<Vec<_>>(),
+    );
+    let uvs = tris
+        .iter()
+        .map(|t| t.map(|v| glam::Vec2::new((v.x + 1.0) / 2.0, 0.5)))
+        .collect();
+    let scene = Scene::from_mesh(
+        lf_scene::Mesh {
+            objects: ids.clone(),
+            object_names: vec!["a".into(), "b".into(), "lamp".into()],
+            triangles: tris,
+            materials: ids,
+            normals: None,
+            uvs: Some(uvs),
+        },
+        base.materials().to_vec(),
+    )
+    .unwrap();
+    let edges = edges_of(&scene, false);
+    assert_edges_kept("texture edge", edges, HALF_CELL_PX);
+}
+
+#[test]
+fn a_shadow_edge_does_not_move() {
+    // A floor of one material lit by a thin strip of light beyond the view
+    // (y = 1.4, z = 0.5); a black wall at y = 1 up to z = 0.214 shadows
+    // the floor for y > 0: a sharp shadow edge across the middle of the
+    // view, with the same key and albedo on both sides, which only the
+    // luminance weight of the filter within images can keep.
+    let (mut tris, mut ids) = (Vec::new(), Vec::new());
+    rect(&mut tris, &mut ids, (-1.0, 1.0), (-1.0, 1.0), -0.5, false, 0);
+    rect(&mut tris, &mut ids, (-0.3, 0.3), (1.39, 1.41), 0.5, true, 1);
+    // The wall, facing −y, in the plane y = 1.
+    let (w0, w1) = (Vec3::new(-2.0, 1.0, -0.5), Vec3::new(2.0, 1.0, 0.214));
+    let (p, q) = (Vec3::new(w1.x, 1.0, w0.z), Vec3::new(w0.x, 1.0, w1.z));
+    tris.extend([[w0, q, w1], [w0, w1, p]]);
+    ids.extend([2, 2]);
+    let lamp = Material {
+        name: "lamp".into(),
+        kd: Vec3::ZERO,
+        ke: Vec3::splat(300.0),
+        ..Material::default()
     };
-    // A uv cell (3.1 / 32 scene units on the uv plane, 4/3 of that on the
-    // floor, which lies 0.5 beyond it seen from 1.5 before it) covers about
-    // 7 view pixels here (1.13 scene units over 64 pixels at the floor);
-    // the bound asked for is a sixth of that, well within half a cell.
-    let half_cell_px = 1.2;
-    for y in [24, 32, 40] {
-        let (a, b) = (crossing(&truth, y), crossing(&filtered, y));
-        assert!(
-            (a - b).abs() <= half_cell_px,
-            "row {y}: edge at {b:.2} px, converged at {a:.2} px"
-        );
-    }
+    let scene = Scene::from_triangles(tris, ids, vec![diffuse("white", 0.8), lamp, diffuse("black", 0.0)]).unwrap();
+    let edges = edges_of(&scene, true);
+    assert_edges_kept("shadow edge", edges, HALF_CELL_PX);
 }
 
 #[test]
 fn the_denoise_mode_round_trips_through_the_manifest() {
     let scene = lit_floor(diffuse("white", 0.8), diffuse("grey", 0.2));
-    let field = build(&scene, 1, Denoise::Views { radius: 3 });
+    let field = build(&scene, 1, Denoise::views(3));
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("f.lf");
     let out = lf_core::fsio::Output::prepare(&path, lf_slab::LIGHT_FIELD, &[], false).unwrap();
     field.save(&out, "floor").unwrap();
     let back = LightField::load(&path).unwrap();
-    assert_eq!(back.params.denoise, Denoise::Views { radius: 3 });
+    assert_eq!(back.params.denoise, Denoise::views(3));
     assert_eq!(LightField::info(&path).unwrap().denoise, "views:3");
-    for bad in ["views:0", "views:x", "all", ""] {
+    for bad in [
+        "views:0",
+        "views:x",
+        "all",
+        "",
+        "image:1",
+        "image+image",
+        "views+views",
+        "views:2+",
+        "image+views:x",
+    ] {
         assert!(Denoise::parse(bad).is_err(), "{bad}");
     }
-    assert_eq!(Denoise::parse("views").unwrap(), Denoise::default());
+    // Every mode is written as it is read.
+    for mode in [Denoise::NONE, VIEWS, IMAGES, Denoise::default()] {
+        assert_eq!(Denoise::parse(&mode.to_string()).unwrap(), mode);
+    }
+    // `views` alone takes the default radius; the order does not matter.
+    assert_eq!(
+        Denoise::parse("views").unwrap(),
+        Denoise::views(lf_slab::DEFAULT_DENOISE_RADIUS)
+    );
+    assert_eq!(
+        Denoise::parse("image+views:3").unwrap(),
+        Denoise { radius: 3, image: true }
+    );
 }
 
 /// A lamp set into a ceiling (coplanar, 0.1 mm proud of it) seen at a

@@ -21,7 +21,9 @@ fn params() -> SlabParams {
         uv: 8,
         spp: 2,
         slabs: vec![SlabId::parse("+z").unwrap(), SlabId::parse("+y").unwrap()],
-        denoise: Denoise::Views { radius: 1 },
+        // Both filters: the merge denoises from what the shards carry (the
+        // albedo included).
+        denoise: Denoise::default(),
         ..SlabParams::default()
     }
 }

@@ -117,8 +117,8 @@ pub struct LfzHeader {
     /// Distortion and timings of the compression.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quality: Option<Quality>,
-    /// How the raw light field's samples were denoised (`views:R`); absent
-    /// for none.
+    /// How the raw light field's samples were denoised (`views:R`,
+    /// `image`, `views:R+image`); absent for none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub denoise: Option<String>,
     /// The geometry proxy (version 4 on); absent for none.
@@ -170,7 +170,7 @@ pub struct LfzInfo {
     pub uv: u32,
     /// Slabs present.
     pub slabs: Vec<String>,
-    /// How the raw light field was denoised (`none`, `views:R`).
+    /// How the raw light field was denoised (`none`, `views:R`, `image`, `views:R+image`).
     pub denoise: String,
     /// Tile shape, `SxTxUxV`.
     pub tile: String,
@@ -319,7 +319,7 @@ impl CompressedLightField {
             codebook,
             slabs,
             quality: self.quality.clone(),
-            denoise: (self.params.denoise != Denoise::None).then(|| self.params.denoise.to_string()),
+            denoise: (self.params.denoise != Denoise::NONE).then(|| self.params.denoise.to_string()),
             proxy,
             import: self.import.clone(),
         };
@@ -422,7 +422,7 @@ impl CompressedLightField {
                 .map(|s| SlabId::parse(&s.id).ok_or_else(|| corrupt(path, format!("unknown slab `{}`", s.id))))
                 .collect::<Result<_, _>>()?,
             denoise: match &h.denoise {
-                None => Denoise::None,
+                None => Denoise::NONE,
                 Some(d) => Denoise::parse(d).map_err(|e| corrupt(path, format!("header `denoise`: {e}")))?,
             },
         };
