@@ -447,7 +447,6 @@ impl Image<'_> {
     fn taps(&self, x: usize, visit: &mut impl FnMut(usize, f32)) -> u32 {
         let (nx, ny, base, f, key) = (self.nx, self.ny, self.base, self.f, self.key);
         let (k, l) = ((x % nx as usize) as i32, (x / nx as usize) as i32);
-        let (p, nrm, kx) = (f.point[base + x], f.normal[base + x], key[base + x]);
         let mut mask = 0;
         for (dl, hl) in ATROUS.iter().enumerate() {
             let lq = l + dl as i32 - 2;
@@ -460,12 +459,7 @@ impl Image<'_> {
                     continue;
                 }
                 let q = (lq * nx + kq) as usize;
-                let s = base + q;
-                if self.valid[q]
-                    && key[s] == kx
-                    && (f.point[s] - p).dot(nrm).abs() <= f.tau
-                    && f.normal[s].dot(nrm) >= DENOISE_NORMAL_COS
-                {
+                if self.valid[q] && f.same_surface(key, base + x, base + q) {
                     visit(q, hl * hk);
                     mask |= 1 << (dl * 5 + dk);
                 }
