@@ -104,13 +104,13 @@ impl Denoise {
         Ok(d)
     }
 
-    /// Checks the radius.
+    /// Checks the radius (0, no filter across views, is a valid one).
     pub fn validate(&self) -> Result<(), SlabError> {
         if self.radius > MAX_DENOISE_RADIUS {
             return Err(SlabError::Param {
                 name: "denoise",
                 message: format!(
-                    "radius {} is outside the accepted range 1..={MAX_DENOISE_RADIUS}",
+                    "radius {} is outside the accepted range 0..={MAX_DENOISE_RADIUS} (0: not across views)",
                     self.radius
                 ),
             });
