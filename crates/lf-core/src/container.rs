@@ -228,6 +228,22 @@ impl std::fmt::Debug for Reader {
     }
 }
 
+/// Whether `head` (the four bytes where the header checksum is now) and
+/// `header` (the `len` bytes after them) begin a format-version-1 header:
+/// JSON of `len` bytes that started right after the length, with
+/// `"version": 1`.
+fn is_version_1_header(head: &[u8], header: &[u8]) -> bool {
+    if head.first() != Some(&b'{') {
+        return false;
+    }
+    let keep = header.len().saturating_sub(head.len());
+    let json: Vec<u8> = head.iter().chain(&header[..keep]).copied().collect();
+    serde_json::from_slice::<serde_json::Value>(&json)
+        .ok()
+        .and_then(|v| v.get("version").and_then(|v| v.as_u64()))
+        == Some(1)
+}
+
 impl Reader {
     /// Opens `path` as a file of `format`: checks the magic, the header's
     /// length and checksum. The header is not yet interpreted.
@@ -261,8 +277,10 @@ impl Reader {
         file.read_exact(&mut header)
             .map_err(|_| corrupt(path, "truncated in the header"))?;
         if crc32fast::hash(&header) != crc {
-            // Format version 1 had no header checksum: its JSON began there.
-            if pre[16] == b'{' {
+            // Format version 1 had no header checksum: its JSON began where
+            // the checksum is now. Only a header that reads as version 1's
+            // JSON is called one (a checksum may begin with `{` by chance).
+            if is_version_1_header(&pre[16..], &header) {
                 return Err(corrupt(
                     path,
                     format!(
@@ -470,6 +488,30 @@ mod tests {
             let e = e.unwrap_err().to_string();
             assert!(e.contains(want), "{want}: {e}");
         }
+    }
+
+    #[test]
+    fn only_a_version_1_layout_is_called_version_1() {
+        let d = tempfile::tempdir().unwrap();
+        let q = d.path().join("v.bin");
+        let open = |bytes: &[u8]| {
+            std::fs::write(&q, bytes).unwrap();
+            Reader::open(&q, &TEST).err().map(|e| e.to_string()).unwrap_or_default()
+        };
+        // Version 1: magic, length, then the JSON (no checksum).
+        let json = br#"{"version": 1, "x": 2}"#;
+        let mut v1 = TEST.magic.to_vec();
+        v1.extend_from_slice(&(json.len() as u64).to_le_bytes());
+        v1.extend_from_slice(json);
+        v1.extend_from_slice(&[0u8; 8]);
+        assert!(open(&v1).contains("format version 1"), "{}", open(&v1));
+        // A current file whose damaged header's checksum happens to begin
+        // with `{` is a damaged file, not version 1 (1 file in 256 would be).
+        let good = std::fs::read(write(d.path(), 1.5).unwrap()).unwrap();
+        let mut b = good.clone();
+        b[16] = b'{';
+        let e = open(&b);
+        assert!(e.contains("header fails its checksum"), "{e}");
     }
 
     #[test]
