@@ -79,33 +79,34 @@ impl VirtualLightField {
         space: VlfSpace,
         norm: Normalization,
         store: TStore,
-        radiance: &[Rgb],
+        radiance: Vec<[f16; 3]>,
         solved: &Scene,
         scene: Arc<Scene>,
         info: VlfInfo,
     ) -> VirtualLightField {
-        let t = store
-            .t
-            .iter()
-            .zip(&store.id)
-            .map(|(&t, &id)| if id & RIGHT != 0 { t } else { -t })
-            .collect();
+        let TStore { offsets, mut t, id } = store;
+        // In place: the store's t becomes the field's signed t.
+        for (t, &id) in t.iter_mut().zip(&id) {
+            if id & RIGHT == 0 {
+                *t = -*t;
+            }
+        }
         let objects = solved.triangle_objects();
         let tris = solved.triangles();
-        let surface = store
-            .id
+        let surface = id
             .iter()
             .map(|&id| {
                 let k = (id & TRIANGLE) as usize;
                 pack_surface(objects[k], tris[k].normal)
             })
             .collect();
+        drop(id);
         VirtualLightField {
             space,
             norm,
-            offsets: store.offsets,
+            offsets,
             t,
-            radiance: radiance.iter().map(|c| c.to_array().map(f16::from_f32)).collect(),
+            radiance,
             surface,
             scene: Some(scene),
             exact: ExactOptions::default(),

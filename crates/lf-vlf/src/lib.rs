@@ -83,7 +83,7 @@ pub use scan::{
 };
 pub use solve::{
     estimate, normalization_for, solve, solve_memory, SolveEstimate, SolveParams, FIT_MARGIN, MAX_CYCLES,
-    SOLVE_BYTES_PER_TINT,
+    SOLVE_BYTES_PER_TINT, SPECULAR_BYTES_PER_TINT,
 };
 pub use space::{Located, VlfRay, VlfSpace, N_RANGE};
 

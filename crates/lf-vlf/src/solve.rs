@@ -4,17 +4,18 @@
 //! the normal-ray surface elements, then shoot) and specularly (along the
 //! nearest ray of the mirror direction).
 
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::time::Instant;
 
 use glam::Vec3;
+use half::f16;
 use lf_core::{luminance, Progress, RaySpace, Rgb};
 use lf_scene::{Material, Normalization, Scene, Surface};
 use rayon::prelude::*;
 
 use crate::field::VirtualLightField;
 use crate::records::{CycleLog, NormalizeMode, VlfInfo};
-use crate::scan::{estimate_tints, scan_convert, TStore, FIRST, LAST, RIGHT, TRIANGLE};
+use crate::scan::{estimate_tints, scan_convert, TStore, BUILD_BYTES_PER_TINT, FIRST, LAST, RIGHT, TRIANGLE};
 use crate::space::{VlfSpace, N_RANGE};
 use crate::{direction_count, VlfError, M_RANGE};
 
@@ -49,16 +50,29 @@ impl Default for SolveParams {
 /// Largest accepted cycle limit.
 pub const MAX_CYCLES: u32 = 100_000;
 
-/// Bytes per T-intersection at the solve's peak, during propagation: t and
-/// id (8), the object list (4), radiance and unshot radiance (24), the
-/// element index (4) and, in scenes with mirrors, the mirror target (4).
-/// While the elements are found, radiance and unshot radiance do not exist
-/// yet, so the search's temporaries (the targets found, 8, and their
-/// compact numbering, 4) stay below that. The sphereman solve's peak
-/// resident memory agrees (1.87 GiB for 41.6 M T-intersections and 40.6 M
-/// rays: 44.4 bytes each beyond the ray offsets; 52 before the radiance
-/// arrays were allocated after the search).
-pub const SOLVE_BYTES_PER_TINT: u64 = 44;
+/// Bytes per T-intersection at the solve's peak: t and id (8), the
+/// object lists (4) and the surface element (4) while light propagates;
+/// t, id and the element (12) with the field's half-float radiance (6)
+/// as the result is assembled, the object lists already gone. Diffuse
+/// light is received straight into its surface element, and radiance
+/// leaving a diffuse T-intersection is its element's, so neither is kept
+/// per T-intersection; the element search's temporaries (its targets, 4,
+/// and a bit per T-intersection) stay below the peak. Per surface element
+/// (about one per hundred T-intersections) and per specular
+/// T-intersection ([`SPECULAR_BYTES_PER_TINT`]) come on top.
+pub const SOLVE_BYTES_PER_TINT: u64 = 18;
+
+/// Bytes per T-intersection of a specular surface (mirror, glossy,
+/// Fresnel or glass), beyond [`SOLVE_BYTES_PER_TINT`]: its slot (4), the
+/// T-intersection its reflection goes on to (4), its unshot and its
+/// specular radiance (24); glass adds its map (24) and back-side unshot
+/// radiance (12), which the estimate counts for every specular surface.
+pub const SPECULAR_BYTES_PER_TINT: u64 = 68;
+
+/// Bytes per surface element: what it has received (24), is sending (12)
+/// and has sent (12), its weight (4), its albedo where textured (12) and
+/// the search's numbering (4).
+const ELEMENT_BYTES: u64 = 68;
 
 /// Margin left inside the unit ball by [`NormalizeMode::Fit`].
 pub const FIT_MARGIN: f32 = 1e-3;
@@ -98,6 +112,53 @@ impl AtomicRgb {
     }
 }
 
+/// A non-negative RGB sum that many threads add to, in fixed point: u64
+/// quanta per channel, so that the sum is exact integer addition, the same
+/// in any order and so at any thread count.
+#[derive(Default)]
+struct FixedRgb([AtomicU64; 3]);
+
+impl FixedRgb {
+    /// Adds `v` (≥ 0), at `scale` quanta per unit.
+    #[inline]
+    fn add(&self, v: Rgb, scale: f64) {
+        for (a, x) in self.0.iter().zip(v.to_array()) {
+            // Rounded to the nearest quantum (x ≥ 0; `as` saturates).
+            let q = (x as f64 * scale + 0.5) as u64;
+            if q != 0 {
+                a.fetch_add(q, Ordering::Relaxed);
+            }
+        }
+    }
+    /// The sum so far, in units, and zero from now on.
+    #[inline]
+    fn take(&self, scale: f64) -> Rgb {
+        let [r, g, b] = [0, 1, 2].map(|c| (self.0[c].swap(0, Ordering::Relaxed) as f64 / scale) as f32);
+        Rgb::new(r, g, b)
+    }
+}
+
+/// Quanta per unit of [`FixedRgb`] sums: 2⁴⁰ per unit of the brightest
+/// emission. An element's sum is at most its members' weight (a few
+/// steradians) times the brightest radiance arriving (the emission, or a
+/// few times it where several rays meet in a mirror's): far below the
+/// 2²⁴ (1.7·10⁷) times the brightest emission that fits. Rounding is to
+/// the nearest quantum, 4.5·10⁻¹³ of the brightest emission at most per
+/// addition: light a million times dimmer than the brightest, on a ray of
+/// weight 10⁻³, is still added to 0.1 %.
+fn fixed_scale(scene: &Scene) -> f64 {
+    let brightest = scene
+        .materials()
+        .iter()
+        .map(|m| m.ke.max_element())
+        .fold(0.0f32, f32::max);
+    if brightest > 0.0 {
+        (1u64 << 40) as f64 / brightest as f64
+    } else {
+        1.0
+    }
+}
+
 const NONE: u32 = u32::MAX;
 /// Items per parallel chunk; fixed, so that sums are the same at any
 /// thread count.
@@ -117,12 +178,17 @@ struct Ledger {
     diffuse_sent: f64,
     /// Unshot power received, per object.
     unshot: Vec<f64>,
+    /// Per object: of the power received diffusely since it last shot, the
+    /// part its surfaces absorb and the part its elements gathered (booked
+    /// into `absorbed` and `diffuse_gathered` when it shoots).
+    pending: Vec<(f64, f64)>,
 }
 
 impl Ledger {
     fn new(objects: usize) -> Ledger {
         Ledger {
             unshot: vec![0.0; objects],
+            pending: vec![(0.0, 0.0); objects],
             ..Default::default()
         }
     }
@@ -134,6 +200,10 @@ impl Ledger {
         self.diffuse_sent += o.diffuse_sent;
         for (a, b) in self.unshot.iter_mut().zip(&o.unshot) {
             *a += b;
+        }
+        for (a, b) in self.pending.iter_mut().zip(&o.pending) {
+            a.0 += b.0;
+            a.1 += b.1;
         }
     }
 }
@@ -208,6 +278,12 @@ pub(crate) fn mean_kd(scene: &Scene, t: u32, m: &Material, p: Vec3, half: f32, t
     sum / wsum
 }
 
+/// Whether the solve keeps per-T-intersection light for material `m`:
+/// it has a mirror part or is glass ([`material_parts`]).
+fn is_specular(m: &Material) -> bool {
+    material_parts(m).1 != Rgb::ZERO || matches!(m.surface, Surface::Glass { .. })
+}
+
 /// Per-triangle data the propagation reads.
 struct Tri {
     normal: Vec3,
@@ -219,37 +295,69 @@ struct Tri {
     glass: Option<(f32, Rgb)>,
 }
 
-/// The solver's state: the T-intersections with their radiance and unshot
-/// radiance, surface elements and per-object lists.
+impl Tri {
+    /// Whether light leaving it depends on where it came from (a mirror
+    /// part or glass): its T-intersections then keep their own unshot and
+    /// radiance, in a specular slot.
+    fn specular(&self) -> bool {
+        self.ks != Rgb::ZERO || self.glass.is_some()
+    }
+}
+
+/// The solver's state: the surface elements, which receive diffuse light
+/// and send it on; the specular slots; per-object lists.
+///
+/// Radiance leaving a T-intersection is its triangle's emission, plus its
+/// element's diffuse radiance, plus, on a specular surface, what its slot
+/// reflected or refracted. Diffuse light arriving at a T-intersection goes
+/// straight into its element (weighted by the ray's solid angle and the
+/// albedo there), so that nothing but the element index is kept per
+/// T-intersection ([`SOLVE_BYTES_PER_TINT`]).
 pub(crate) struct Solver<'a> {
     scene: &'a Scene,
     norm: Normalization,
     space: &'a VlfSpace,
     store: &'a TStore,
     tris: Vec<Tri>,
-    radiance: Vec<AtomicRgb>,
-    unshot: Vec<AtomicRgb>,
-    /// Per T-intersection: its surface element (compact index).
+    /// Per T-intersection: its surface element. Elements are numbered by
+    /// object: those of object o are `element_start[o]..element_start[o + 1]`.
     element: Vec<u32>,
+    element_start: Vec<usize>,
     /// Per element: its diffuse reflectance, where some material is
     /// textured (empty otherwise: the triangle's holds).
     element_kd: Vec<Rgb>,
     /// Per element: the solid-angle weight of the T-intersections it stands
     /// for (the sum of their directions' [`crate::Directions::ring_weight`]).
     members: Vec<f32>,
+    /// Per element: Σ weight × albedo × radiance received since its object
+    /// last shot, at [`Solver::scale`] quanta per unit.
+    incoming: Vec<FixedRgb>,
+    scale: f64,
+    /// Per element: the radiance it is sending in the current shot.
+    outgoing: Vec<Rgb>,
+    /// Per element: the diffuse radiance it has sent in all (the radiance
+    /// leaving each of its T-intersections, beyond emission).
+    element_radiance: Vec<Rgb>,
     /// Per ring of directions: the first T-intersection of its rays (and
     /// the total at the end), and the ring's weight.
     ring_start: Vec<usize>,
     ring_weight: Vec<f32>,
-    /// Per element: the reflectance-weighted radiance gathered and the step
-    /// that gathered it (older stamps read as zero: no clearing pass).
-    acc: Vec<(Rgb, u32)>,
     /// Elements whose normal ray did not meet the object near the point:
     /// they stand for themselves only.
     pub(crate) fallbacks: u64,
-    /// Per T-intersection of a mirror: the T-intersection that sends its
-    /// reflection on (NONE where none was found); empty without mirrors.
-    mirror: Vec<u32>,
+    /// The T-intersections of specular surfaces, by object and in
+    /// increasing order within each (a specular slot is an index into it);
+    /// those of object o are `spec_start[o]..spec_start[o + 1]`.
+    spec_items: Vec<u32>,
+    spec_start: Vec<usize>,
+    /// Per specular slot: the T-intersection that sends its mirror
+    /// reflection on (NONE where none was found, or without a mirror part).
+    spec_mirror: Vec<u32>,
+    /// Per specular slot: unshot radiance that arrived on its front.
+    spec_unshot: Vec<AtomicRgb>,
+    /// Per specular slot: the radiance it has sent by reflection or
+    /// refraction.
+    spec_radiance: Vec<AtomicRgb>,
     /// The T-intersections of glass, in increasing order (a glass slot is
     /// an index into it); empty without glass.
     glass_items: Vec<u32>,
@@ -263,6 +371,38 @@ pub(crate) struct Solver<'a> {
     object_items: Vec<u32>,
     ledger: Ledger,
     step: u32,
+}
+
+/// A bit per T-intersection with a rank per 64: which T-intersections are
+/// some element's target, and each target's number among them, in order.
+struct Ranks {
+    bits: Vec<u64>,
+    before: Vec<u32>,
+}
+
+impl Ranks {
+    fn new(total: usize, targets: &[u32]) -> Ranks {
+        let mut bits = vec![0u64; total.div_ceil(64)];
+        for &t in targets {
+            bits[t as usize / 64] |= 1 << (t % 64);
+        }
+        let mut before = Vec::with_capacity(bits.len());
+        let mut sum = 0u32;
+        for w in &bits {
+            before.push(sum);
+            sum += w.count_ones();
+        }
+        Ranks { bits, before }
+    }
+    fn count(&self) -> usize {
+        self.before.last().map_or(0, |&b| b as usize) + self.bits.last().map_or(0, |w| w.count_ones() as usize)
+    }
+    /// The number of target `t` among the targets.
+    #[inline]
+    fn rank(&self, t: u32) -> u32 {
+        let (w, b) = (t as usize / 64, t % 64);
+        self.before[w] + (self.bits[w] & ((1u64 << b) - 1)).count_ones()
+    }
 }
 
 impl<'a> Solver<'a> {
@@ -312,22 +452,40 @@ impl<'a> Solver<'a> {
             object_items[*slot] = k as u32;
             *slot += 1;
         }
+        // Specular slots, by object: each object's list is in order.
+        let mut spec_start = vec![0usize; objects + 1];
+        let mut spec_items = Vec::new();
+        for o in 0..objects {
+            spec_items.extend(
+                object_items[object_start[o]..object_start[o + 1]]
+                    .iter()
+                    .filter(|&&k| tris[(store.id[k as usize] & TRIANGLE) as usize].specular()),
+            );
+            spec_start[o + 1] = spec_items.len();
+        }
+        let specular = spec_items.len();
         let mut solver = Solver {
             scene,
             norm,
-            element_kd: Vec::new(),
             space,
             store,
             tris,
-            radiance: Vec::new(),
-            unshot: Vec::new(),
             element: Vec::new(),
+            element_start: Vec::new(),
+            element_kd: Vec::new(),
             members: Vec::new(),
+            incoming: Vec::new(),
+            scale: fixed_scale(scene),
+            outgoing: Vec::new(),
+            element_radiance: Vec::new(),
             ring_start: Vec::new(),
             ring_weight: Vec::new(),
-            acc: Vec::new(),
             fallbacks: 0,
-            mirror: Vec::new(),
+            spec_items,
+            spec_start,
+            spec_mirror: Vec::new(),
+            spec_unshot: (0..specular).map(|_| AtomicRgb::default()).collect(),
+            spec_radiance: (0..specular).map(|_| AtomicRgb::default()).collect(),
             glass_items: Vec::new(),
             glass_map: Vec::new(),
             unshot_back: Vec::new(),
@@ -345,10 +503,7 @@ impl<'a> Solver<'a> {
             .collect();
         solver.ring_weight = (0..=dirs.rings()).map(|u| dirs.ring_weight(u)).collect();
         solver.find_elements(progress);
-        // Only now, with the element search's temporaries gone: the two
-        // never coexist, which keeps the solve's peak at propagation.
-        solver.radiance = (0..total).map(|_| AtomicRgb::default()).collect();
-        solver.unshot = (0..total).map(|_| AtomicRgb::default()).collect();
+        solver.find_mirrors();
         solver.find_glass();
         solver
     }
@@ -361,6 +516,11 @@ impl<'a> Solver<'a> {
             .locate(x, d)
             .and_then(|l| self.find_on_ray(l.id, l.t, l.right == (side == Side::Front), object))
             .map_or(NONE, |s| s as u32)
+    }
+
+    /// The ray T-intersection `k` lies on.
+    fn ray_of_tint(&self, k: usize) -> usize {
+        self.store.offsets.partition_point(|&o| o as usize <= k) - 1
     }
 
     /// The [`GlassMap`] of every T-intersection of glass.
@@ -434,6 +594,16 @@ impl<'a> Solver<'a> {
         self.glass_items.binary_search(&(k as u32)).ok()
     }
 
+    /// The specular slot of T-intersection `k` of `object` (on a specular
+    /// surface).
+    #[inline]
+    fn spec_slot(&self, k: usize, object: usize) -> usize {
+        let (a, b) = (self.spec_start[object], self.spec_start[object + 1]);
+        a + self.spec_items[a..b]
+            .binary_search(&(k as u32))
+            .expect("a T-intersection of a specular surface has a slot")
+    }
+
     /// Passes radiance `l` leaving T-intersection `k` (of solid-angle weight
     /// `w`) from its back, into its object: to the next T-intersection that
     /// way, which receives it on its front if it faces back, on its back if
@@ -450,19 +620,34 @@ impl<'a> Solver<'a> {
         };
         match q {
             None => ledger.escaped += p,
-            Some(q) => self.receive(q, (self.store.id[q] & RIGHT) == (id & RIGHT), l, p, ledger),
+            Some(q) => self.receive(q, (self.store.id[q] & RIGHT) == (id & RIGHT), w, l, p, ledger),
         }
     }
 
-    /// T-intersection `q` receives radiance `l` (of power `p`) on its front
-    /// (`front`) or its back: unshot on its front; on the back of glass, its
-    /// back unshot; absorbed on any other back.
+    /// T-intersection `q` (on a ray of weight `w`) receives radiance `l`
+    /// (of power `p`) on its front (`front`) or its back. On its front: the
+    /// diffuse part into its element, what its surface absorbs booked for
+    /// when its object shoots, and on a specular surface the whole into its
+    /// slot. On the back of glass, its back unshot; on any other back,
+    /// absorbed.
     #[inline]
-    fn receive(&self, q: usize, front: bool, l: Rgb, p: f64, ledger: &mut Ledger) {
-        let object = self.tris[(self.store.id[q] & TRIANGLE) as usize].object as usize;
+    fn receive(&self, q: usize, front: bool, w: f32, l: Rgb, p: f64, ledger: &mut Ledger) {
+        let tri = &self.tris[(self.store.id[q] & TRIANGLE) as usize];
+        let object = tri.object as usize;
         if front {
-            self.unshot[q].add(l);
             ledger.unshot[object] += p;
+            if tri.specular() {
+                self.spec_unshot[self.spec_slot(q, object)].add(l);
+            }
+            if tri.glass.is_none() {
+                let kd = self.kd(q, tri);
+                let pending = &mut ledger.pending[object];
+                pending.0 += (luminance((Rgb::ONE - kd - tri.ks).max(Rgb::ZERO) * l) * w) as f64;
+                if kd != Rgb::ZERO {
+                    self.incoming[self.element[q] as usize].add(w * kd * l, self.scale);
+                    pending.1 += (luminance(kd * l) * w) as f64;
+                }
+            }
             return;
         }
         match self.glass_slot(q) {
@@ -518,15 +703,15 @@ impl<'a> Solver<'a> {
 
     /// Every T-intersection's surface element: the T-intersection of the
     /// same object on the discrete ray nearest to the surface normal at its
-    /// hit point (docs/METHOD.md §3.3), numbered compactly; and, for mirrors, the
-    /// T-intersection that carries the reflection of light arriving along
-    /// its ray.
+    /// hit point (docs/METHOD.md §3.3), numbered compactly by object.
     fn find_elements(&mut self, progress: &dyn Progress) {
         let rays = self.space.ray_count() as usize;
-        let has_mirrors = self.tris.iter().any(|t| t.ks.max_element() > 0.0);
         progress.start("elements", rays as u64);
         let this = &*self;
-        let found: Vec<(u32, u32)> = (0..rays)
+        let fallbacks = &AtomicU64::new(0);
+        // The target's index; a T-intersection whose normal ray missed the
+        // object near the point stands for itself.
+        let mut element: Vec<u32> = (0..rays)
             .into_par_iter()
             .with_min_len(4096)
             .flat_map_iter(|r| {
@@ -534,78 +719,122 @@ impl<'a> Solver<'a> {
                     progress.advance(65536.min(rays - r) as u64);
                 }
                 let ray = this.space.ray_of(r);
-                let dir = this.space.directions().dir(ray.dir as usize);
                 this.store.range(r).map(move |k| {
                     let tri = this.tri(k);
                     let x = this.space.point(ray, this.store.t[k]);
-                    // NONE: the normal ray missed the object near the point.
-                    let element = this
-                        .space
+                    this.space
                         .locate(x, tri.normal)
                         .and_then(|l| this.find_on_ray(l.id, l.t, l.right, tri.object))
-                        .map_or(NONE, |e| e as u32);
-                    let mut mirror = NONE;
-                    if has_mirrors && tri.ks.max_element() > 0.0 {
-                        // Light arrives from the normal side, against it.
-                        let right = this.store.id[k] & RIGHT != 0;
-                        let d_in = if right { -dir } else { dir };
-                        let d_out = d_in - 2.0 * d_in.dot(tri.normal) * tri.normal;
-                        if let Some(l) = this.space.locate(x, d_out) {
-                            mirror = this
-                                .find_on_ray(l.id, l.t, l.right, tri.object)
-                                .map_or(NONE, |s| s as u32);
-                        }
-                    }
-                    (element, mirror)
+                        .map_or_else(
+                            || {
+                                fallbacks.fetch_add(1, Ordering::Relaxed);
+                                k as u32
+                            },
+                            |e| e as u32,
+                        )
                 })
             })
             .collect();
         progress.finish();
-        let total = found.len();
-        // Number the elements compactly.
-        let mut compact = vec![NONE; total];
-        let mut element = Vec::with_capacity(total);
-        let mut members: Vec<f32> = Vec::new();
-        let mut fallbacks = 0;
+        self.fallbacks = fallbacks.load(Ordering::Relaxed);
+        // Number the targets in order, then group the numbers by object.
+        let ranks = Ranks::new(element.len(), &element);
+        let count = ranks.count();
+        let mut object_of = vec![0u32; count];
+        let mut members = vec![0.0f32; count];
         let mut ring = 0;
+        for (k, e) in element.iter_mut().enumerate() {
+            let r = ranks.rank(*e);
+            object_of[r as usize] = self.tris[(self.store.id[*e as usize] & TRIANGLE) as usize].object;
+            members[r as usize] += self.weight_from(&mut ring, k);
+            *e = r;
+        }
+        // The target of each number, for textured albedo.
         let textured = self.scene.materials().iter().any(|m| m.map_kd.is_some());
         let mut targets: Vec<u32> = Vec::new();
-        for (k, &(target, _)) in found.iter().enumerate() {
-            // An element not found stands for its own T-intersection alone.
-            let target = if target == NONE {
-                fallbacks += 1;
-                k
-            } else {
-                target as usize
-            };
-            let c = &mut compact[target];
-            if *c == NONE {
-                *c = members.len() as u32;
-                members.push(0.0);
-                if textured {
-                    targets.push(target as u32);
+        if textured {
+            targets = vec![0; count];
+            for (w, &bits) in ranks.bits.iter().enumerate() {
+                let mut b = bits;
+                let mut r = ranks.before[w];
+                while b != 0 {
+                    targets[r as usize] = (w * 64) as u32 + b.trailing_zeros();
+                    b &= b - 1;
+                    r += 1;
                 }
             }
-            members[*c as usize] += self.weight_from(&mut ring, k);
-            element.push(*c);
         }
-        self.fallbacks = fallbacks;
-        drop(compact);
+        drop(ranks);
+        let objects = self.object_start.len() - 1;
+        let mut element_start = vec![0usize; objects + 1];
+        for &o in &object_of {
+            element_start[o as usize + 1] += 1;
+        }
+        for o in 0..objects {
+            element_start[o + 1] += element_start[o];
+        }
+        let mut next = element_start.clone();
+        let order: Vec<u32> = object_of
+            .iter()
+            .map(|&o| {
+                let slot = &mut next[o as usize];
+                *slot += 1;
+                (*slot - 1) as u32
+            })
+            .collect();
+        element.par_iter_mut().for_each(|e| *e = order[*e as usize]);
+        let mut sorted = vec![0.0f32; count];
+        for (r, &m) in members.iter().enumerate() {
+            sorted[order[r] as usize] = m;
+        }
         if textured {
-            self.element_kd = targets.par_iter().map(|&k| self.textured_kd(k as usize)).collect();
+            let mut by_object = vec![0u32; count];
+            for (r, &t) in targets.iter().enumerate() {
+                by_object[order[r] as usize] = t;
+            }
+            self.element_kd = by_object.par_iter().map(|&k| self.textured_kd(k as usize)).collect();
         }
-        if has_mirrors {
-            self.mirror = found.iter().map(|f| f.1).collect();
-            self.mirror_lost = self
-                .mirror
-                .iter()
-                .enumerate()
-                .filter(|&(k, &m)| m == NONE && self.tri(k).ks.max_element() > 0.0)
-                .count() as u64;
-        }
-        self.acc = vec![(Rgb::ZERO, 0); members.len()];
+        self.incoming = (0..count).map(|_| FixedRgb::default()).collect();
+        self.outgoing = vec![Rgb::ZERO; count];
+        self.element_radiance = vec![Rgb::ZERO; count];
         self.element = element;
-        self.members = members;
+        self.element_start = element_start;
+        self.members = sorted;
+    }
+
+    /// For the specular slots with a mirror part, the T-intersection that
+    /// carries the reflection of light arriving along their ray.
+    fn find_mirrors(&mut self) {
+        let this = &*self;
+        self.spec_mirror = this
+            .spec_items
+            .par_iter()
+            .with_min_len(1024)
+            .map(|&k| {
+                let k = k as usize;
+                let tri = this.tri(k);
+                if tri.ks == Rgb::ZERO {
+                    return NONE;
+                }
+                let ray = this.space.ray_of(this.ray_of_tint(k));
+                let dir = this.space.directions().dir(ray.dir as usize);
+                let x = this.space.point(ray, this.store.t[k]);
+                // Light arrives from the normal side, against it.
+                let right = this.store.id[k] & RIGHT != 0;
+                let d_in = if right { -dir } else { dir };
+                let d_out = d_in - 2.0 * d_in.dot(tri.normal) * tri.normal;
+                this.space
+                    .locate(x, d_out)
+                    .and_then(|l| this.find_on_ray(l.id, l.t, l.right, tri.object))
+                    .map_or(NONE, |s| s as u32)
+            })
+            .collect();
+        self.mirror_lost = self
+            .spec_mirror
+            .iter()
+            .zip(&self.spec_items)
+            .filter(|&(&m, &k)| m == NONE && self.tri(k as usize).ks != Rgb::ZERO)
+            .count() as u64;
     }
 
     /// The diffuse reflectance at T-intersection `k`'s point, its texture
@@ -617,7 +846,7 @@ impl<'a> Solver<'a> {
         if m.map_kd.is_none() {
             return self.tris[t].kd;
         }
-        let r = self.store.offsets.partition_point(|&o| o as usize <= k) - 1;
+        let r = self.ray_of_tint(k);
         let x = self.space.point(self.space.ray_of(r), self.store.t[k]);
         let scale = if m.kd == Rgb::ZERO {
             Rgb::ZERO
@@ -630,12 +859,13 @@ impl<'a> Solver<'a> {
         mean_kd(self.scene, t as u32, m, self.norm.invert(x), half, false) * scale
     }
 
-    /// The diffuse reflectance the propagation uses for T-intersection `k`.
+    /// The diffuse reflectance the propagation uses for T-intersection `k`
+    /// (of triangle `tri`).
     #[inline]
-    fn kd(&self, k: usize) -> Rgb {
+    fn kd(&self, k: usize, tri: &Tri) -> Rgb {
         match self.element_kd.get(self.element[k] as usize) {
             Some(&kd) => kd,
-            None => self.tri(k).kd,
+            None => tri.kd,
         }
     }
 
@@ -657,7 +887,7 @@ impl<'a> Solver<'a> {
         };
         match q {
             None => ledger.escaped += p,
-            Some(q) => self.receive(q, (self.store.id[q] & RIGHT) != (id & RIGHT), l, p, ledger),
+            Some(q) => self.receive(q, (self.store.id[q] & RIGHT) != (id & RIGHT), w, l, p, ledger),
         }
     }
 
@@ -692,7 +922,6 @@ impl<'a> Solver<'a> {
         let l = self.chunked(items, |k, w, ledger| {
             let ke = self.tri(k).ke;
             if ke != Rgb::ZERO {
-                self.radiance[k].store(ke);
                 ledger.emitted += (luminance(ke) * w) as f64;
                 self.send(k, w, ke, ledger);
             }
@@ -703,23 +932,33 @@ impl<'a> Solver<'a> {
     /// Reflects everything object `o` has received and not yet passed on.
     pub(crate) fn shoot_object(&mut self, o: usize) {
         self.step += 1;
-        let step = self.step;
-        let items = &self.object_items[self.object_start[o]..self.object_start[o + 1]];
         let mut ledger = Ledger::new(self.ledger.unshot.len());
+        // What the object's surfaces absorbed, and its elements gathered,
+        // is booked now.
+        let (absorbed, gathered) = std::mem::take(&mut self.ledger.pending[o]);
+        ledger.absorbed += absorbed;
+        ledger.diffuse_gathered += gathered;
+        self.ledger.unshot[o] = 0.0;
+        // Gather: each element sends the mean of what its members received.
+        let mut any = false;
+        for e in self.element_start[o]..self.element_start[o + 1] {
+            let l = self.incoming[e].take(self.scale) / self.members[e];
+            self.outgoing[e] = l;
+            self.element_radiance[e] += l;
+            any |= l != Rgb::ZERO;
+        }
         let mut mirrored: Vec<(u32, Rgb)> = Vec::new();
         // Light leaving glass: (T-intersection, radiance, side).
         let mut through: Vec<(u32, Rgb, Side)> = Vec::new();
-        // Gather, in order (the sums are deterministic).
         let mut ring = 0;
-        for &k in items {
-            let k = k as usize;
-            let tri = &self.tris[(self.store.id[k] & TRIANGLE) as usize];
+        for slot in self.spec_start[o]..self.spec_start[o + 1] {
+            let k = self.spec_items[slot] as usize;
+            let tri = self.tri(k);
+            let front = self.spec_unshot[slot].take();
             if let Some((_, pass)) = tri.glass {
                 let w = self.weight_from(&mut ring, k);
-                let slot = self.glass_slot(k).expect("a T-intersection of glass has a slot");
-                let g = self.glass_map[slot];
-                let front = self.unshot[k].take();
-                let back = self.unshot_back[slot].take();
+                let g = self.glass_map[self.glass_slot(k).expect("a T-intersection of glass has a slot")];
+                let back = self.unshot_back[self.glass_slot(k).expect("glass slot")].take();
                 for (u, fr, reflect, refract, same, other) in [
                     (
                         front,
@@ -754,50 +993,29 @@ impl<'a> Solver<'a> {
                         }
                     }
                 }
-                continue;
-            }
-            let u = self.unshot[k].take();
-            if u == Rgb::ZERO {
-                continue;
-            }
-            let w = self.weight_from(&mut ring, k);
-            let kd = self.kd(k);
-            ledger.absorbed += (luminance((Rgb::ONE - kd - tri.ks).max(Rgb::ZERO) * u) * w) as f64;
-            if kd != Rgb::ZERO {
-                let a = &mut self.acc[self.element[k] as usize];
-                if a.1 != step {
-                    *a = (Rgb::ZERO, step);
-                }
-                a.0 += w * kd * u;
-                ledger.diffuse_gathered += (luminance(kd * u) * w) as f64;
-            }
-            if tri.ks != Rgb::ZERO {
-                mirrored.push((k as u32, tri.ks * u));
+            } else if front != Rgb::ZERO {
+                mirrored.push((slot as u32, tri.ks * front));
             }
         }
-        self.ledger.unshot[o] = 0.0;
         // Shoot: every T-intersection of an element that gathered sends its
         // share out along its own ray.
-        let this = &*self;
-        let shot = this.chunked(items, |k, w, ledger| {
-            let e = this.element[k] as usize;
-            let (sum, stamp) = this.acc[e];
-            if stamp == step {
-                let l = sum / this.members[e];
-                this.radiance[k].add(l);
-                ledger.diffuse_sent += (luminance(l) * w) as f64;
-                this.send(k, w, l, ledger);
-            }
-        });
-        ledger.merge(&shot);
-        // Mirrors, in order: several incident rays may share one outgoing ray.
-        for (k, l) in mirrored {
-            match self.mirror[k as usize] {
-                NONE => ledger.absorbed += (luminance(l) * self.weight(k as usize)) as f64,
-                s => {
-                    self.radiance[s as usize].add(l);
-                    self.send(s as usize, self.weight(s as usize), l, &mut ledger);
+        if any {
+            let this = &*self;
+            let items = &self.object_items[self.object_start[o]..self.object_start[o + 1]];
+            let shot = this.chunked(items, |k, w, ledger| {
+                let l = this.outgoing[this.element[k] as usize];
+                if l != Rgb::ZERO {
+                    ledger.diffuse_sent += (luminance(l) * w) as f64;
+                    this.send(k, w, l, ledger);
                 }
+            });
+            ledger.merge(&shot);
+        }
+        // Mirrors, in order: several incident rays may share one outgoing ray.
+        for (slot, l) in mirrored {
+            match self.spec_mirror[slot as usize] {
+                NONE => ledger.absorbed += (luminance(l) * self.weight(self.spec_items[slot as usize] as usize)) as f64,
+                s => self.send_specular(s as usize, l, &mut ledger),
             }
         }
         // Glass, the same way: summing radiance over the incident rays
@@ -805,16 +1023,20 @@ impl<'a> Solver<'a> {
         // narrows the pencil (entering) or widens it (leaving).
         for (s, l, side) in through {
             let s = s as usize;
-            let w = self.weight(s);
             match side {
-                Side::Front => {
-                    self.radiance[s].add(l);
-                    self.send(s, w, l, &mut ledger);
-                }
-                Side::Back => self.send_back(s, w, l, &mut ledger),
+                Side::Front => self.send_specular(s, l, &mut ledger),
+                Side::Back => self.send_back(s, self.weight(s), l, &mut ledger),
             }
         }
         self.ledger.merge(&ledger);
+    }
+
+    /// T-intersection `s` (of a specular surface) sends `l` on along its
+    /// ray, from its front, and keeps it as radiance it leaves with.
+    fn send_specular(&self, s: usize, l: Rgb, ledger: &mut Ledger) {
+        let slot = self.spec_slot(s, self.tri(s).object as usize);
+        self.spec_radiance[slot].add(l);
+        self.send(s, self.weight(s), l, ledger);
     }
 
     fn fractions(&self) -> (f64, f64, f64) {
@@ -891,21 +1113,43 @@ impl<'a> Solver<'a> {
         log
     }
 
-    #[cfg(test)]
-    pub(crate) fn radiance_of(&self, k: usize) -> Rgb {
-        self.radiance[k].load()
+    /// The radiance leaving T-intersection `k` on its normal side: its
+    /// emission, its element's diffuse radiance and, on a specular surface,
+    /// what it reflected or refracted.
+    #[inline]
+    fn radiance_of(&self, k: usize) -> Rgb {
+        let tri = self.tri(k);
+        let mut l = tri.ke + self.element_radiance[self.element[k] as usize];
+        if tri.specular() {
+            l += self.spec_radiance[self.spec_slot(k, tri.object as usize)].load();
+        }
+        l
     }
 
-    pub(crate) fn into_radiance(self) -> Vec<Rgb> {
-        self.radiance.into_iter().map(|a| a.load()).collect()
+    /// The radiance of every T-intersection, in half floats (the field's
+    /// precision), made after the object lists are dropped so that the
+    /// two never coexist.
+    pub(crate) fn into_radiance(mut self) -> Vec<[f16; 3]> {
+        self.object_items = Vec::new();
+        (0..self.store.len())
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|k| self.radiance_of(k).to_array().map(f16::from_f32))
+            .collect()
     }
 }
 
-/// The bytes a solve of this many T-intersections and rays needs at its
-/// peak.
-pub fn solve_memory(tints: u64, rays: u64) -> u64 {
+/// The bytes a solve needs at its peak, for this many T-intersections (of
+/// which `specular` lie on specular surfaces), rays and directions D(m).
+/// Surface elements are counted at 16/D(m) of the T-intersections (at
+/// most all of them), which bounds what the bundled scenes have (1 in 110
+/// for sphereman at m 6, where 16/D is 1 in 99).
+pub fn solve_memory(tints: u64, specular: u64, rays: u64, directions: u64) -> u64 {
+    let elements = (tints.saturating_mul(16) / directions.max(1)).min(tints);
     tints
         .saturating_mul(SOLVE_BYTES_PER_TINT)
+        .saturating_add(specular.saturating_mul(SPECULAR_BYTES_PER_TINT))
+        .saturating_add(elements.saturating_mul(ELEMENT_BYTES))
         .saturating_add(rays.saturating_add(1).saturating_mul(4))
 }
 
@@ -918,6 +1162,9 @@ pub struct SolveEstimate {
     pub rays: u64,
     /// T-intersections expected, from the scene's area in the unit ball.
     pub tints: u64,
+    /// Of those, the T-intersections on specular surfaces (mirror, glossy,
+    /// Fresnel, glass), from their area.
+    pub specular_tints: u64,
     /// Peak memory of the solve, bytes ([`solve_memory`]).
     pub memory_bytes: u64,
 }
@@ -928,6 +1175,12 @@ pub struct SolveEstimate {
 /// unit ball that `params.normalize` asks for (scale 1 under `None`).
 pub fn estimate(scene: &Scene, params: &SolveParams) -> SolveEstimate {
     let area: f64 = scene.triangles().iter().map(|t| t.area as f64).sum();
+    let specular_area: f64 = scene
+        .triangles()
+        .iter()
+        .filter(|t| is_specular(&scene.materials()[t.material as usize]))
+        .map(|t| t.area as f64)
+        .sum();
     let scale = match params.normalize {
         NormalizeMode::Fit => scene.normalization(FIT_MARGIN).scale as f64,
         NormalizeMode::None => 1.0,
@@ -936,11 +1189,13 @@ pub fn estimate(scene: &Scene, params: &SolveParams) -> SolveEstimate {
     let directions = direction_count(m);
     let rays = (n as u64).saturating_pow(2).saturating_mul(directions);
     let tints = estimate_tints(area * scale * scale, n, m);
+    let specular_tints = estimate_tints(specular_area * scale * scale, n, m);
     SolveEstimate {
         directions,
         rays,
         tints,
-        memory_bytes: solve_memory(tints, rays),
+        specular_tints,
+        memory_bytes: solve_memory(tints, specular_tints, rays, directions),
     }
 }
 
@@ -1104,8 +1359,19 @@ pub fn solve(
     let t0 = Instant::now();
     let store = scan_convert(&space, &tris, progress)?;
     let scan_seconds = t0.elapsed().as_secs_f64();
+    let specular = store
+        .id
+        .par_iter()
+        .filter(|&&id| is_specular(&scene.materials()[scene.triangles()[(id & TRIANGLE) as usize].material as usize]))
+        .count() as u64;
+    let memory = solve_memory(
+        store.len() as u64,
+        specular,
+        space.ray_count(),
+        space.directions().len() as u64,
+    );
     lf_core::check_memory(
-        solve_memory(store.len() as u64, space.ray_count()) - store.len() as u64 * 8,
+        memory - store.len() as u64 * BUILD_BYTES_PER_TINT,
         "propagating light through this virtual light field",
     )?;
     let t1 = Instant::now();
@@ -1156,12 +1422,12 @@ pub fn solve(
         element_seconds,
         propagate_seconds,
         total_seconds: start.elapsed().as_secs_f64(),
-        solve_memory_bytes: solve_memory(store.len() as u64, space.ray_count()),
+        solve_memory_bytes: memory,
         warnings,
     };
     let embedded = embed_scene(scene)?;
     Ok(VirtualLightField::from_parts(
-        space, norm, store, &radiance, scene, embedded, info,
+        space, norm, store, radiance, scene, embedded, info,
     ))
 }
 
@@ -1202,6 +1468,41 @@ mod tests {
         let objects = (0..n as u32).map(|k| k / 2).collect();
         let names = (0..6).map(|k| format!("face {k}")).collect();
         Scene::from_objects(tris, vec![0; n], objects, names, vec![mat]).unwrap()
+    }
+
+    /// Diffuse light is summed into elements from many threads at once:
+    /// the field must still be bit-identical at any thread count (float
+    /// sums in arrival order would not be). A scene with a mirror, so
+    /// that the specular slots take part.
+    #[test]
+    fn the_same_field_at_any_thread_count() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/cornell-box-mirror.obj");
+        let scene = Scene::load(&path).unwrap();
+        let params = SolveParams {
+            n: 96,
+            m: 5,
+            ..SolveParams::default()
+        };
+        let run = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| solve(&scene, "mirror box", &params, &NoProgress, &mut |_| {}).unwrap())
+        };
+        let (a, b) = (run(1), run(3));
+        assert!(a.info.t_intersections > 4 * CHUNK as u64, "too few to split");
+        assert!(a.radiance.iter().any(|l| l[0].to_f32() > 0.0));
+        let bits = |f: &VirtualLightField| f.radiance.iter().map(|l| l.map(f16::to_bits)).collect::<Vec<_>>();
+        assert!(bits(&a) == bits(&b), "the radiance differs between 1 and 3 threads");
+        let log = |f: &VirtualLightField| {
+            f.info
+                .convergence
+                .iter()
+                .map(|c| (c.unshot.to_bits(), c.absorbed.to_bits()))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(log(&a), log(&b));
     }
 
     /// `fit` puts any scene strictly inside the unit ball, wherever and
@@ -1252,22 +1553,17 @@ mod tests {
         let store = scan_convert(&space, &tris, &NoProgress).unwrap();
         let mut solver = Solver::new(&space, &store, &scene, Normalization::IDENTITY, &NoProgress);
         solver.emit();
-        // One step by hand: every element sends out ρ × what it gathered.
+        // One step by hand: in the closed room every T-intersection's front
+        // receives exactly Le from the wall across; so each element of the
+        // first face gathers ρ·Le over its members and sends it on, and
+        // every T-intersection of that face then leaves with Le(1 + ρ),
+        // the rest with Le.
         solver.shoot_object(0);
-        let step = solver.step;
-        let mut sent = vec![0.0f64; solver.members.len()];
-        for k in solver.object_items[solver.object_start[0]..solver.object_start[1]].iter() {
-            let k = *k as usize;
-            let e = solver.element[k] as usize;
-            sent[e] += ((solver.radiance_of(k).x - le) * solver.weight(k)) as f64;
-        }
-        for (e, &(acc, stamp)) in solver.acc.iter().enumerate() {
-            if stamp == step {
-                assert!(
-                    (sent[e] - acc.x as f64).abs() < 1e-4 * acc.x as f64 + 1e-6,
-                    "element {e}"
-                );
-            }
+        for k in 0..store.len() {
+            let own = solver.tri(k).object == 0;
+            let want = if own { le * (1.0 + rho) } else { le };
+            let l = solver.radiance_of(k);
+            assert!((l.x - want).abs() < 1e-5, "T-intersection {k}: {l} against {want}");
         }
         let log = solver.propagate(200, 1e-6, &NoProgress, &mut |_| {});
         for l in &log[1..] {
