@@ -177,6 +177,18 @@ impl<'a> Bsdf<'a> {
         self.ng
     }
 
+    /// The reflectance of the mirror part towards `wo` (Ks, or Schlick's
+    /// Fresnel term from Ks for a Fresnel mirror); zero without a mirror
+    /// part (glass's reflection is [`Bsdf::glass_reflectance`]).
+    #[inline]
+    pub fn mirror_reflectance(&self) -> Rgb {
+        match self.m.surface {
+            Surface::Mirror => self.m.ks,
+            Surface::FresnelMirror => Rgb::ONE - (Rgb::ONE - self.m.ks) * schlick_pass(self.cos_o),
+            _ => Rgb::ZERO,
+        }
+    }
+
     /// For glass: the Fresnel reflectance seen from `wo` (1 under total
     /// internal reflection); 0 for other materials.
     #[inline]
@@ -284,11 +296,7 @@ impl<'a> Bsdf<'a> {
         let n = self.n;
         let mut eta_t = 1.0;
         let (wi, weight, transmitted) = match self.m.surface {
-            Surface::Mirror => (reflect(self.wo, n), self.m.ks, false),
-            Surface::FresnelMirror => {
-                let f = Rgb::ONE - (Rgb::ONE - self.m.ks) * schlick_pass(self.cos_o);
-                (reflect(self.wo, n), f, false)
-            }
+            Surface::Mirror | Surface::FresnelMirror => (reflect(self.wo, n), self.mirror_reflectance(), false),
             Surface::Glass { ior } => {
                 let eta = if self.front { ior } else { 1.0 / ior };
                 let (fr, cos_t) = fresnel_dielectric(self.cos_o, eta);

@@ -351,6 +351,10 @@ pub struct Scene {
     emitter_cdf: Vec<f32>,
     /// Per triangle: probability of being chosen by emitter sampling.
     emitter_pmf: Vec<f32>,
+    /// The planar mirrors, and per triangle the index of its (empty for
+    /// none).
+    mirror_planes: Vec<crate::MirrorPlane>,
+    mirror_plane_of: Vec<u32>,
     /// Warnings and counts from loading.
     pub report: LoadReport,
 }
@@ -600,6 +604,12 @@ impl Scene {
                 .push("the scene has no emitters (no material with non-zero Ke): every image will be black".into());
         }
         report.triangles = triangles.len();
+        let (mirror_planes, mirror_plane_of) = crate::mirrors::find_mirror_planes(
+            &triangles,
+            &normals,
+            &materials,
+            (bounds.max - bounds.min).max_element(),
+        );
         Ok(Scene {
             triangles,
             corners,
@@ -614,8 +624,23 @@ impl Scene {
             emitters,
             emitter_cdf,
             emitter_pmf,
+            mirror_planes,
+            mirror_plane_of,
             report,
         })
+    }
+
+    /// The planar mirrors ([`crate::mirrors`]), largest first.
+    #[inline]
+    pub fn mirror_planes(&self) -> &[crate::MirrorPlane] {
+        &self.mirror_planes
+    }
+
+    /// The index into [`Scene::mirror_planes`] of the planar mirror that
+    /// triangle `t` belongs to, if any.
+    #[inline]
+    pub fn mirror_plane_of(&self, t: u32) -> Option<u32> {
+        self.mirror_plane_of.get(t as usize).copied().filter(|&p| p != u32::MAX)
     }
 
     /// The triangles, in BVH order (indices in [`Hit::triangle`] refer to this).

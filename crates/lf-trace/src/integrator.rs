@@ -1,4 +1,4 @@
-use glam::Vec2;
+use glam::{Vec2, Vec3};
 use lf_core::{Ray, Rgb, Rng};
 use lf_scene::{Bsdf, Scene};
 
@@ -46,6 +46,27 @@ fn power_heuristic(a: f32, b: f32) -> f32 {
     } else {
         a2 / (a2 + b2)
     }
+}
+
+/// What lies between the path's last scattering on a smooth part and its
+/// current segment, for the MIS weight of emitters found by way of a
+/// planar mirror ([`PathTracer::light_by_mirror`]).
+#[derive(Debug, Clone, Copy)]
+enum Chain {
+    /// The camera ray, or more than one delta scattering (or glass) since:
+    /// only the path itself finds such light.
+    Other,
+    /// Just left smooth vertex `x` along a direction of density `pdf`.
+    Smooth { x: Vec3, pdf: f32 },
+    /// Then one reflection by planar mirror `plane`, taken with
+    /// probability `p_delta`, at distance `dist` from `x`.
+    Mirror {
+        x: Vec3,
+        pdf: f32,
+        p_delta: f32,
+        plane: u32,
+        dist: f32,
+    },
 }
 
 impl<'a> PathTracer<'a> {
@@ -97,6 +118,7 @@ impl<'a> PathTracer<'a> {
         // glass (which leaving undoes) does not end paths.
         let mut eta_scale = 1.0f32;
         let mut depth = 0;
+        let mut chain = Chain::Other;
         while let Some(h) = hit {
             let m = scene.material_of(&h);
             let wo = -dir;
@@ -105,7 +127,22 @@ impl<'a> PathTracer<'a> {
             if m.is_emitter() && m.emits_towards(cos_o) {
                 let le = m.ke_at(surface.uv);
                 if specular {
-                    l += beta * le;
+                    // Light after one planar mirror was also sampled at the
+                    // smooth vertex before it: weigh the two strategies.
+                    let w = match chain {
+                        Chain::Mirror {
+                            x,
+                            pdf,
+                            p_delta,
+                            plane,
+                            dist,
+                        } => {
+                            let p_light = self.mirror_light_pdf(plane, x, h.point, h.triangle, dist + h.t, cos_o.abs());
+                            power_heuristic(pdf * p_delta, p_light)
+                        }
+                        _ => 1.0,
+                    };
+                    l += beta * le * w;
                 } else {
                     let pdf_light = scene.emitter_pdf_area(h.triangle) * h.t * h.t / cos_o.abs().max(1e-12);
                     l += beta * le * power_heuristic(pdf_bsdf, pdf_light);
@@ -128,6 +165,16 @@ impl<'a> PathTracer<'a> {
                 beta *= s.weight;
                 eta_scale *= s.eta * s.eta;
                 specular = true;
+                chain = match (chain, scene.mirror_plane_of(h.triangle)) {
+                    (Chain::Smooth { x, pdf }, Some(plane)) if !s.transmitted => Chain::Mirror {
+                        x,
+                        pdf,
+                        p_delta,
+                        plane,
+                        dist: h.t,
+                    },
+                    _ => Chain::Other,
+                };
             } else {
                 let beta_s = beta / (1.0 - p_delta);
                 origin = h.point + ng * self.eps;
@@ -157,6 +204,12 @@ impl<'a> PathTracer<'a> {
                         }
                     }
                 }
+                // Light by way of a planar mirror, where the path itself
+                // could still reach it (two more segments).
+                if bsdf.has_smooth() && depth + 1 < self.params.max_depth && !scene.mirror_planes().is_empty() {
+                    let u = [rng.next_f32(), rng.next_f32(), rng.next_f32()];
+                    l += beta_s * self.light_by_mirror(&bsdf, h.point, origin, u, stats);
+                }
                 let u = if p_delta > 0.0 {
                     ((u_lobe - p_delta) / (1.0 - p_delta)).clamp(0.0, 1.0 - f32::EPSILON)
                 } else {
@@ -169,6 +222,7 @@ impl<'a> PathTracer<'a> {
                 pdf_bsdf = s.pdf;
                 beta = beta_s * s.weight;
                 specular = false;
+                chain = Chain::Smooth { x: h.point, pdf: s.pdf };
             }
             depth += 1;
             if depth >= self.params.rr_depth {
@@ -182,6 +236,94 @@ impl<'a> PathTracer<'a> {
             hit = scene.intersect(&Ray { origin, dir }, f32::INFINITY);
         }
         (l, first_t)
+    }
+
+    /// Density, in solid angle at smooth vertex `x`, with which
+    /// [`PathTracer::light_by_mirror`] picks the point `y` of emitting
+    /// triangle `t` by way of planar mirror `plane`, `dist` away along the
+    /// reflected path, seen at cosine `cos_l` from the emitter; zero where
+    /// it would not (`x` or `y` on the plane).
+    fn mirror_light_pdf(&self, plane: u32, x: Vec3, y: Vec3, t: u32, dist: f32, cos_l: f32) -> f32 {
+        let scene = self.scene;
+        let planes = scene.mirror_planes();
+        let p = &planes[plane as usize];
+        if p.distance(x).abs() < self.eps || p.distance(y).abs() < self.eps {
+            return 0.0;
+        }
+        scene.emitter_pdf_area(t) * dist * dist / cos_l.max(1e-12) / planes.len() as f32
+    }
+
+    /// Light reaching smooth vertex `x` (with `bsdf`; rays leave from
+    /// `origin`) by one reflection in a planar mirror: a mirror is picked
+    /// uniformly by `u[0]` and an emitter point by `u[1..]` as for direct
+    /// light; the point's mirror image gives the direction, the line to it
+    /// must cross the mirror inside one of its triangles, and both
+    /// segments must be clear. The estimate (f·cos·R·Le over the density
+    /// in solid angle) is weighted by the power heuristic against the path
+    /// that finds the same light by sampling the BSDF at `x` and taking
+    /// the mirror's delta part (docs/METHOD.md §4).
+    fn light_by_mirror(&self, bsdf: &Bsdf, x: Vec3, origin: Vec3, u: [f32; 3], stats: &mut PathStats) -> Rgb {
+        let scene = self.scene;
+        let planes = scene.mirror_planes();
+        let k = ((u[0] * planes.len() as f32) as usize).min(planes.len() - 1);
+        let plane = &planes[k];
+        let Some(s) = scene.sample_emitter_2d(Vec2::new(u[1], u[2])) else {
+            return Rgb::ZERO;
+        };
+        let (dx, dy) = (plane.distance(x), plane.distance(s.point));
+        // Both in front of the same side of the mirror, neither on it.
+        if dx.abs() < self.eps || dy.abs() < self.eps || (dx > 0.0) != (dy > 0.0) {
+            return Rgb::ZERO;
+        }
+        let to = plane.reflect_point(s.point) - x;
+        let d2 = to.length_squared();
+        let d = d2.sqrt();
+        let wi = to / d;
+        let (f_cos, pdf_b) = bsdf.eval_smooth(wi);
+        if f_cos == Rgb::ZERO {
+            return Rgb::ZERO;
+        }
+        // Where the line to the image crosses the plane.
+        let t_m = d * dx / (dx + dy);
+        let p_m = x + wi * t_m;
+        let Some(tm) = plane.triangle_at(scene.triangles(), p_m) else {
+            return Rgb::ZERO;
+        };
+        let y = s.point;
+        let wr = (y - p_m).normalize();
+        let cos_l = s.normal.dot(-wr);
+        let light = &scene.materials()[scene.triangles()[s.triangle as usize].material as usize];
+        if !light.emits_towards(cos_l) || s.pdf_area <= 0.0 {
+            return Rgb::ZERO;
+        }
+        // The mirror seen from x: its reflectance, and how often the path
+        // takes its delta part there.
+        let mt = &scene.triangles()[tm as usize];
+        let mm = &scene.materials()[mt.material as usize];
+        let bary = mt.barycentric(p_m);
+        let mirror = Bsdf::new(mm, mm.kd_at(scene.uv_at(tm, bary)), mt.normal, mt.normal, -wi);
+        let r = mirror.mirror_reflectance();
+        if r == Rgb::ZERO {
+            return Rgb::ZERO;
+        }
+        // Both segments, each stopped just short of the surface it ends on
+        // (the mirror's plane along wi from the lifted origin; the light).
+        stats.rays += 1;
+        let to_plane = -plane.distance(origin) / plane.normal.dot(wi);
+        if to_plane.is_nan() || to_plane <= 0.0 || scene.occluded(origin, wi, to_plane * (1.0 - 1e-4)) {
+            return Rgb::ZERO;
+        }
+        stats.rays += 1;
+        let from = p_m + plane.normal * (self.eps * dx.signum());
+        let back = y - from;
+        let dist = back.length();
+        if scene.occluded(from, back / dist, dist * (1.0 - 1e-4)) {
+            return Rgb::ZERO;
+        }
+        let le = light.ke_at(scene.uv_at(s.triangle, s.bary));
+        let p_light = s.pdf_area * d2 / cos_l.abs().max(1e-12) / planes.len() as f32;
+        let w = power_heuristic(p_light, pdf_b * mirror.delta_probability());
+        f_cos * r * le * (w / p_light)
     }
 }
 
@@ -352,6 +494,131 @@ mod tests {
             (mean - expected).abs() < 4.5 * se + 0.002 * expected,
             "{mean} ± {se} vs {expected}"
         );
+    }
+
+    #[test]
+    fn light_by_way_of_a_planar_mirror_matches_its_mirror_image() {
+        // A square emitter facing up (away from the floor), under a mirror
+        // ceiling of reflectance ks: the floor at the origin sees the light
+        // only in the mirror, as if it came from the emitter's image, so
+        // the answer is ρ/π · ks · E(image) in closed form. Two bounces
+        // (floor, mirror), so nothing else reaches it.
+        let (rho, ks, le) = (0.7f32, 0.8f32, 6.0f32);
+        let (h, mirror_h, c, s) = (1.0f32, 2.0f32, 1.0f32, 0.2f32);
+        let q = [
+            Vec3::new(c - s, -s, h),
+            Vec3::new(c + s, -s, h),
+            Vec3::new(c + s, s, h),
+            Vec3::new(c - s, s, h),
+        ];
+        let big = 50.0;
+        let at = |z: f32| {
+            [
+                Vec3::new(-big, -big, z),
+                Vec3::new(big, -big, z),
+                Vec3::new(big, big, z),
+                Vec3::new(-big, big, z),
+            ]
+        };
+        let (f, m) = (at(0.0), at(mirror_h));
+        let tris = vec![
+            // The light faces up (counter-clockwise from above), the floor
+            // up, the mirror down.
+            [q[0], q[1], q[2]],
+            [q[0], q[2], q[3]],
+            [f[0], f[1], f[2]],
+            [f[0], f[2], f[3]],
+            [m[0], m[2], m[1]],
+            [m[0], m[3], m[2]],
+        ];
+        let light = Material {
+            kd: Vec3::ZERO,
+            ke: Vec3::splat(le),
+            ..Material::default()
+        };
+        let floor = Material {
+            kd: Vec3::splat(rho),
+            ..Material::default()
+        };
+        let mirror = Material {
+            surface: Surface::Mirror,
+            kd: Vec3::ZERO,
+            ks: Vec3::splat(ks),
+            ..Material::default()
+        };
+        let scene = Scene::from_triangles(tris, vec![0, 0, 1, 1, 2, 2], vec![light, floor, mirror]).unwrap();
+        assert_eq!(scene.mirror_planes().len(), 1, "the ceiling is one planar mirror");
+        let tracer = PathTracer::new(
+            &scene,
+            TraceParams {
+                max_depth: 2,
+                rr_depth: 10,
+            },
+        );
+        let ray = Ray::new(Vec3::new(0.0, 0.0, 0.5), -Vec3::Z);
+        // The emitter's image in the mirror, seen from the shading point
+        // (lifted by the scene's epsilon).
+        let lift = Vec3::Z * scene.epsilon();
+        let image: Vec<Vec3> = q
+            .iter()
+            .map(|v| Vec3::new(v.x, v.y, 2.0 * mirror_h - v.z) - lift)
+            .collect();
+        let expected = rho as f64 / PI as f64 * ks as f64 * polygon_irradiance(&image, le as f64);
+        let (mean, se) = estimate(20_000, |i| tracer.radiance(&ray, &mut Rng::new(9, 0, i)).x);
+        assert!(
+            (mean - expected).abs() < 4.5 * se + 1e-3 * expected,
+            "{mean} ± {se} against {expected}"
+        );
+        // Sampled through the mirror, the estimate is tight; by BSDF
+        // sampling alone (hitting a light of 0.4 % of the hemisphere's
+        // projected solid angle) its standard error would be about 15 % of
+        // the mean at this count.
+        assert!(se < 0.01 * expected, "standard error {se} of {expected}");
+    }
+
+    #[test]
+    fn a_furnace_with_one_mirror_wall_stays_at_le_over_one_minus_rho() {
+        // Five diffuse walls and one mirror wall, all emitting Le and
+        // reflecting ρ: L = Le/(1 − ρ) everywhere. Light reaches the
+        // diffuse walls both by the mirror strategy and by the paths that
+        // bounce off the mirror; a wrong weight between them shows here.
+        let (rho, le) = (0.5f32, 1.0f32);
+        let diffuse = Material {
+            kd: Vec3::splat(rho),
+            ke: Vec3::splat(le),
+            ..Material::default()
+        };
+        let mirror = Material {
+            surface: Surface::Mirror,
+            kd: Vec3::ZERO,
+            ks: Vec3::splat(rho),
+            ke: Vec3::splat(le),
+            ..Material::default()
+        };
+        let tris = crate::box_inward(Vec3::splat(-1.0), Vec3::splat(1.0));
+        // The first face's two triangles are the mirror.
+        let ids: Vec<u32> = (0..tris.len()).map(|k| u32::from(k >= 2)).collect();
+        let scene = Scene::from_triangles(tris, ids, vec![mirror, diffuse]).unwrap();
+        assert_eq!(scene.mirror_planes().len(), 1);
+        let tracer = PathTracer::new(
+            &scene,
+            TraceParams {
+                max_depth: 200,
+                rr_depth: 5,
+            },
+        );
+        for (k, (o, d)) in [
+            (Vec3::ZERO, Vec3::new(0.3, -0.2, 1.0)),
+            (Vec3::new(0.5, 0.4, -0.3), Vec3::new(-1.0, 0.3, -0.6)),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let ray = Ray::new(o, d.normalize());
+            let (mean, se) = estimate(40_000, |i| tracer.radiance(&ray, &mut Rng::new(21, k as u64, i)).y);
+            assert!((mean - 2.0).abs() < 4.5 * se, "ray {k}: mean {mean} ± {se}");
+            assert!(se < 0.01, "estimator too noisy: se {se}");
+        }
     }
 
     /// Irradiance at the origin (normal +z) from a one-sided polygonal
