@@ -348,6 +348,23 @@ mod tests {
         .unwrap()
     }
 
+    /// A black emitter of radiance `le` (grey).
+    fn emitter(le: f32) -> Material {
+        Material {
+            kd: Vec3::ZERO,
+            ke: Vec3::splat(le),
+            ..Material::default()
+        }
+    }
+
+    /// A grey Lambertian surface of reflectance `rho`.
+    fn diffuse(rho: f32) -> Material {
+        Material {
+            kd: Vec3::splat(rho),
+            ..Material::default()
+        }
+    }
+
     /// Mean and standard error of `n` independent estimates.
     fn estimate(n: u64, mut f: impl FnMut(u64) -> f32) -> (f64, f64) {
         let (mut s, mut s2) = (0.0f64, 0.0f64);
@@ -531,15 +548,7 @@ mod tests {
             [m[0], m[2], m[1]],
             [m[0], m[3], m[2]],
         ];
-        let light = Material {
-            kd: Vec3::ZERO,
-            ke: Vec3::splat(le),
-            ..Material::default()
-        };
-        let floor = Material {
-            kd: Vec3::splat(rho),
-            ..Material::default()
-        };
+        let (light, floor) = (emitter(le), diffuse(rho));
         let mirror = Material {
             surface: Surface::Mirror,
             kd: Vec3::ZERO,
@@ -662,15 +671,7 @@ mod tests {
             Vec3::new(-big, big, 0.0),
         );
         tris.extend([[pa, pb, pc], [pa, pc, pd]]);
-        let light = Material {
-            kd: Vec3::ZERO,
-            ke: Vec3::splat(le),
-            ..Material::default()
-        };
-        let floor = Material {
-            kd: Vec3::splat(rho),
-            ..Material::default()
-        };
+        let (light, floor) = (emitter(le), diffuse(rho));
         let scene = Scene::from_triangles(tris, vec![0, 0, 0, 0, 0, 0, 1, 1], vec![light, floor]).unwrap();
         assert!(scene
             .triangles()
