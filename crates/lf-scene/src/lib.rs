@@ -10,6 +10,8 @@
 //!   [`TextureMap`]) and cut-outs.
 //! * [`Bsdf`] — a material's scattering at one point, evaluated and
 //!   importance-sampled for the path tracer and exact views.
+//! * [`MirrorPlane`] — the scene's planar mirrors ([`Scene::mirror_planes`]),
+//!   which the path tracer samples light through.
 //! * [`Hit`] — the nearest intersection of a ray.
 //! * [`Bounds`], [`Normalization`] — the scene's box and the similarity
 //!   transform that fits it into the unit ball.
