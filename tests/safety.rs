@@ -292,8 +292,8 @@ fn interrupted_runs_leave_nothing_behind() {
     let scene = cornell(d);
     let lfp = d.join("old.lf");
     ok(build(&scene, &lfp, &[]));
-    let old = std::fs::read(lfp.join("manifest.json")).unwrap();
     for signal in [libc::SIGINT, libc::SIGTERM] {
+        let old = std::fs::read(lfp.join("manifest.json")).unwrap();
         // A build large enough that its write takes a while.
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_lf"));
         cmd.args([
@@ -318,7 +318,14 @@ fn interrupted_runs_leave_nothing_behind() {
             assert!(is_whole(&lfp));
         } else {
             assert_eq!(status.signal(), Some(signal), "{status:?}");
-            assert_eq!(std::fs::read(lfp.join("manifest.json")).unwrap(), old);
+            // Stopped before the new output was renamed into place, the
+            // previous one is untouched; after (while the previous one was
+            // being removed), the new one is whole.
+            let now = std::fs::read(lfp.join("manifest.json")).unwrap();
+            assert!(
+                now == old || is_whole(&lfp),
+                "neither the previous output nor a whole new one"
+            );
         }
         let fresh = d.join("fresh.vlf");
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_vlf"));

@@ -633,9 +633,16 @@ where
         remove_any(&tmp_path);
         return Err(write_err(path, io_text(&e)));
     }
+    // The new output is in place: the previous one, moved aside, is now a
+    // temporary like any other, which an interruption while it is being
+    // removed (a large directory takes a while) removes too.
+    if let Some(aside) = &old {
+        list.push(aside.clone());
+    }
     drop(list);
     if let Some(aside) = old {
         remove_any(&aside);
+        unregister(&mut live(), &aside);
     }
     Ok(())
 }
