@@ -77,7 +77,7 @@ enum Normalize {
 
 #[derive(Args)]
 #[command(
-    after_help = "Memory grows with n² and D(m): about 18 bytes per ray–surface intersection at the peak of a solve, 68 more on mirrors and glass \
+    after_help = "Memory grows with n² and D(m): about 18 bytes per ray–surface intersection at the peak of a solve, 72 more on mirrors and glass \
 (the tool reports its estimate and refuses what the machine cannot hold). The error of a view is dominated by m.\n\n\
 Progress: counting and scan-converting subfields, finding surface elements, then one line per propagation cycle \
 (unshot power left, absorbed and escaped power, time)."

@@ -250,7 +250,16 @@ impl<'a> PathTracer<'a> {
         if p.distance(x).abs() < self.eps || p.distance(y).abs() < self.eps {
             return 0.0;
         }
-        scene.emitter_pdf_area(t) * dist * dist / cos_l.max(1e-12) / planes.len() as f32
+        self.through_mirror_pdf(scene.emitter_pdf_area(t), dist * dist, cos_l)
+    }
+
+    /// The one density both strategies weigh light through a mirror by:
+    /// the emitter point's area density `pdf_area`, turned into solid angle
+    /// at the shading point over the unfolded squared distance `dist2` and
+    /// the emitter's cosine `cos_l`, times the chance 1/K of the mirror.
+    #[inline]
+    fn through_mirror_pdf(&self, pdf_area: f32, dist2: f32, cos_l: f32) -> f32 {
+        pdf_area * dist2 / cos_l.abs().max(1e-12) / self.scene.mirror_planes().len() as f32
     }
 
     /// Light reaching smooth vertex `x` (with `bsdf`; rays leave from
@@ -321,7 +330,7 @@ impl<'a> PathTracer<'a> {
             return Rgb::ZERO;
         }
         let le = light.ke_at(scene.uv_at(s.triangle, s.bary));
-        let p_light = s.pdf_area * d2 / cos_l.abs().max(1e-12) / planes.len() as f32;
+        let p_light = self.through_mirror_pdf(s.pdf_area, d2, cos_l);
         let w = power_heuristic(p_light, pdf_b * mirror.delta_probability());
         f_cos * r * le * (w / p_light)
     }

@@ -65,9 +65,10 @@ pub const SOLVE_BYTES_PER_TINT: u64 = 18;
 /// Bytes per T-intersection of a specular surface (mirror, glossy,
 /// Fresnel or glass), beyond [`SOLVE_BYTES_PER_TINT`]: its slot (4), the
 /// T-intersection its reflection goes on to (4), its unshot and its
-/// specular radiance (24); glass adds its map (24) and back-side unshot
-/// radiance (12), which the estimate counts for every specular surface.
-pub const SPECULAR_BYTES_PER_TINT: u64 = 68;
+/// specular radiance (24); glass adds its entry in the list of glass (4),
+/// its map (24) and back-side unshot radiance (12), which the estimate
+/// counts for every specular surface.
+pub const SPECULAR_BYTES_PER_TINT: u64 = 72;
 
 /// Bytes per surface element: what it has received (24), is sending (12)
 /// and has sent (12), its weight (4), its albedo where textured (12) and
@@ -957,8 +958,8 @@ impl<'a> Solver<'a> {
             let front = self.spec_unshot[slot].take();
             if let Some((_, pass)) = tri.glass {
                 let w = self.weight_from(&mut ring, k);
-                let g = self.glass_map[self.glass_slot(k).expect("a T-intersection of glass has a slot")];
-                let back = self.unshot_back[self.glass_slot(k).expect("glass slot")].take();
+                let gs = self.glass_slot(k).expect("a T-intersection of glass has a slot");
+                let (g, back) = (self.glass_map[gs], self.unshot_back[gs].take());
                 for (u, fr, reflect, refract, same, other) in [
                     (
                         front,
