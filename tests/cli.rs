@@ -477,11 +477,14 @@ fn camera_paths_render_frames_that_pass_through_every_keyframe() {
     let gif = std::fs::File::open(frames.join("preview.gif")).unwrap();
     let decoder = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(gif)).unwrap();
     assert_eq!(image::AnimationDecoder::into_frames(decoder).count(), 7);
-    // Frame 4 is at t = 1: keyframe 1 exactly, as `lf view` renders it.
+    // Frame 4 is at t = 1: keyframe 1 exactly, as `lf view` renders it at
+    // the frames' one ray per pixel.
     let k1 = dir.path().join("k1.png");
     ok(&[
         "view",
         s(&lfp),
+        "--supersample",
+        "1",
         "--eye",
         "0.3,0.2,2.2",
         "--target",

@@ -165,6 +165,8 @@ fn headless_replays_are_lf_view_bit_for_bit() {
             s(&cam),
             "--exposure",
             "1.5",
+            "--supersample",
+            "1",
             "-o",
             s(&want),
             "-q",
@@ -193,7 +195,20 @@ fn headless_replays_are_lf_view_bit_for_bit() {
     let lfz = d.join("small.lfz");
     ok("lf", &["compress", s(&lfp), "-o", s(&lfz), "--codebook", "64", "-q"]);
     let want = d.join("lfz-view.png");
-    ok("lf", &["view", s(&lfz), "--camera", s(&cam), "-o", s(&want), "-q"]);
+    ok(
+        "lf",
+        &[
+            "view",
+            s(&lfz),
+            "--camera",
+            s(&cam),
+            "--supersample",
+            "1",
+            "-o",
+            s(&want),
+            "-q",
+        ],
+    );
     let shot = d.join("lfz-shot.png");
     ok(
         "lf",

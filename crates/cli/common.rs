@@ -472,7 +472,7 @@ pub(crate) struct WalkArgs {
     /// Frames to replay, each at full resolution [default: the path's frames; a longer replay wraps around].
     #[arg(long, requires = "script", value_parser = clap::value_parser!(u64).range(1..=lf_core::MAX_FRAMES as u64))]
     pub(crate) frames: Option<u64>,
-    /// Save the last replayed frame as a PNG (bit for bit what `view` writes for its camera at one ray per pixel: `vlf view --supersample 1`).
+    /// Save the last replayed frame as a PNG (bit for bit what `view` writes for its camera at one ray per pixel: `lf view --supersample 1`, `vlf view --supersample 1`).
     #[arg(long, requires = "script")]
     pub(crate) screenshot: Option<PathBuf>,
     /// Replay without opening a window (no display needed).

@@ -336,9 +336,9 @@ struct ViewArgs {
     /// Exposure multiplier for PNG output (finite and > 0).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
-    /// Rays per pixel: S×S sub-pixel positions averaged (a box filter, as `lf render` uses), which removes the staircase along edges at S² times the cost.
-    #[arg(long, default_value_t = 1)]
-    supersample: u32,
+    /// Rays per pixel: S×S sub-pixel positions averaged (a box filter, as `lf render` uses), which removes the staircase along edges at S² times the cost [default: 4 for an image or a quilt, 1 for a camera path].
+    #[arg(long)]
+    supersample: Option<u32>,
     #[command(flatten)]
     quilt: QuiltArgs,
 }
@@ -563,6 +563,9 @@ fn build_slabs(ctx: &Ctx, a: &BuildArgs) -> Result<()> {
         trace: a.trace.params(),
         slabs: a.slabs.0.clone(),
         denoise: a.denoise,
+        // With a proxy, views know every ray's surface: edge samples hold
+        // their own surface's radiance (docs/METHOD.md §2).
+        own_surface: a.proxy != lf_slab::ProxyChoice::None,
     };
     params.validate().map_err(as_flag)?;
     if let Some(spec) = a.shard {
@@ -825,6 +828,15 @@ fn info(a: &InfoArgs) -> Result<()> {
             i.seed,
             i.max_depth
         );
+        outln!(
+            o,
+            "edge samples  {}",
+            if i.own_surface {
+                "their own surface's paths only"
+            } else {
+                "mean over the uv cell"
+            }
+        );
     }
     outln!(o, "denoise       {}", i.denoise);
     outln!(
@@ -1000,10 +1012,10 @@ fn decompress(ctx: &Ctx, a: &DecompressArgs) -> Result<()> {
 }
 
 fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
-    check_supersample(a.supersample)?;
     if let Some(path_file) = &a.path {
-        return view_path(ctx, a, path_file);
+        return view_path(ctx, a, path_file, check_supersample(a.supersample.unwrap_or(1))?);
     }
+    let supersample = check_supersample(a.supersample.unwrap_or(lf_core::STILL_PIXEL_SAMPLES))?;
     let mut inputs = vec![a.light_field.as_path()];
     inputs.extend(a.camera.camera.as_deref());
     let home = home_camera(&a.light_field);
@@ -1014,7 +1026,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
         let filter = choose_filter(ctx, &field, a.interp, &a.light_field)?;
         let opts = ViewOptions {
             filter,
-            pixel_samples: a.supersample,
+            pixel_samples: supersample,
             ..ViewOptions::default()
         };
         write_quilt(ctx, &layout, &base, &a.output, &inputs, a.exposure, &|cam| {
@@ -1035,7 +1047,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
         &camera,
         &ViewOptions {
             filter,
-            pixel_samples: a.supersample,
+            pixel_samples: supersample,
             ..ViewOptions::default()
         },
     );
@@ -1046,8 +1058,13 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     } else {
         String::new()
     };
+    let rays = if supersample > 1 {
+        format!(", {supersample}x{supersample} rays per pixel")
+    } else {
+        String::new()
+    };
     ctx.note(format!(
-        "view {}x{} ({}{lens}) in {:.1} ms -> {}",
+        "view {}x{} ({}{lens}{rays}) in {:.1} ms -> {}",
         camera.width,
         camera.height,
         filter.name(),
@@ -1057,7 +1074,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     Ok(())
 }
 
-fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path) -> Result<()> {
+fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path, supersample: u32) -> Result<()> {
     let out = ctx.output(&a.output, lf_core::fsio::FRAMES, &[&a.light_field, path_file])?;
     lf_core::check_exposure(a.exposure)?;
     let mut path = lf_core::CameraPath::from_file(path_file)?;
@@ -1088,7 +1105,7 @@ fn view_path(ctx: &Ctx, a: &ViewArgs, path_file: &Path) -> Result<()> {
         &path,
         &ViewOptions {
             filter,
-            pixel_samples: a.supersample,
+            pixel_samples: supersample,
             ..ViewOptions::default()
         },
         a.exposure,

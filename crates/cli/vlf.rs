@@ -426,9 +426,8 @@ fn render_one(
     Ok(())
 }
 
-/// The default `--supersample` of a still image: with exact visibility the
-/// error left is mostly the staircase along edges (docs/DECISIONS.md).
-const IMAGE_SUPERSAMPLE: u32 = 4;
+/// The default `--supersample` of a still image.
+const IMAGE_SUPERSAMPLE: u32 = lf_core::STILL_PIXEL_SAMPLES;
 
 fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     let supersample = check_supersample(
@@ -651,6 +650,7 @@ fn export_slabs(ctx: &Ctx, a: &ExportArgs) -> Result<()> {
             // As sample_light_field: lookups are not denoised.
             params: SlabParams {
                 denoise: lf_slab::Denoise::NONE,
+                own_surface: false,
                 ..params
             },
             proxy: vlf.scene().map(|s| (s, lf_slab::ProxyChoice::Exact, false)),

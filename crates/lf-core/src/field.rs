@@ -202,6 +202,13 @@ pub struct ViewOptions {
 /// Largest [`ViewOptions::pixel_samples`] (256 positions per pixel).
 pub const MAX_PIXEL_SAMPLES: u32 = 16;
 
+/// The [`ViewOptions::pixel_samples`] that `lf view` and `vlf view` use for
+/// a still image or a quilt (4×4 rays per pixel): at one ray per pixel the
+/// error left along edges is aliasing against the box filter of `lf
+/// render`, not the field (docs/DECISIONS.md). Camera paths and the walk
+/// viewer use 1.
+pub const STILL_PIXEL_SAMPLES: u32 = 4;
+
 impl Default for ViewOptions {
     fn default() -> Self {
         ViewOptions {

@@ -72,7 +72,7 @@ pub use error::CoreError;
 pub use exrio::{decode_exr_channels, read_exr_channels, write_exr_channels, ExrChannel, ExrChannels};
 pub use field::{
     disc_pattern, render_field, Aperture, FieldSample, Filter, PixelSampler, RadianceField, RaySpace, ViewOptions,
-    MAX_DISC_POINTS, MAX_PIXEL_SAMPLES,
+    MAX_DISC_POINTS, MAX_PIXEL_SAMPLES, STILL_PIXEL_SAMPLES,
 };
 pub use film::{
     check_exposure, check_image_memory, image_memory_bytes, srgb8, srgb_decode, srgb_encode, write_png_rgb8, Film,

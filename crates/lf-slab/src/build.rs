@@ -50,6 +50,13 @@ pub struct SlabParams {
     pub slabs: Vec<SlabId>,
     /// What is done with the samples once a slab is traced.
     pub denoise: Denoise,
+    /// Whether a sample whose uv cell straddles an edge between surfaces
+    /// holds the radiance of its own line's surface alone (the mean over
+    /// the paths that meet that surface) instead of the mean over the whole
+    /// cell. Right for light fields that keep a geometry proxy, whose views
+    /// find every ray's surface exactly (`lf build-slabs` sets it unless
+    /// `--proxy none`); see [`fill_light_field`].
+    pub own_surface: bool,
 }
 
 impl Default for SlabParams {
@@ -62,6 +69,7 @@ impl Default for SlabParams {
             trace: TraceParams::default(),
             slabs: SlabId::ALL.to_vec(),
             denoise: Denoise::default(),
+            own_surface: true,
         }
     }
 }
@@ -158,6 +166,19 @@ impl SampleSurface {
         key: 0,
         albedo: glam::Vec3::ZERO,
     };
+
+    /// Whether `other`, seen by `other_line`, is this surface (seen by
+    /// `line`): both shareable (key ≠ 0) with the same key, the other point
+    /// within `tau` of this one's tangent plane, normals within about 25°
+    /// (the test the denoiser uses for "the same surface").
+    #[inline]
+    pub fn same_as(&self, line: &lf_core::Ray, other: &SampleSurface, other_line: &lf_core::Ray, tau: f32) -> bool {
+        if self.key == 0 || other.key != self.key || !self.depth.is_finite() || !other.depth.is_finite() {
+            return false;
+        }
+        let (a, b) = (line.at(self.depth), other_line.at(other.depth));
+        (b - a).dot(self.normal).abs() <= tau && other.normal.dot(self.normal) >= crate::DENOISE_NORMAL_COS
+    }
 }
 
 /// The depth stored with a sample: the distance along `ray` to the first
@@ -344,20 +365,49 @@ fn trace_rows(
             let img = first_image + local_img;
             let (i, j) = ((img % m as usize) as f32, (img / m as usize) as f32);
             let mut stats = PathStats::default();
+            let line = |k: u32, l: u32| g.line(i, j, k as f32, l as f32);
+            // What every sample's own line sees, first: a sample on an
+            // edge (a neighbour in this st image sees another surface)
+            // keeps only its own surface's paths where `own_surface`.
+            let surfaces: Vec<SampleSurface> = (0..per_image as u32)
+                .map(|x| estimator.surface(&line(x % n, x / n), &mut stats))
+                .collect();
+            let tau = g.depth_tolerance();
+            let on_edge = |k: u32, l: u32| {
+                let (me, my_line) = (&surfaces[(l * n + k) as usize], line(k, l));
+                let differs =
+                    |k2: u32, l2: u32| !me.same_as(&my_line, &surfaces[(l2 * n + k2) as usize], &line(k2, l2), tau);
+                (k > 0 && differs(k - 1, l))
+                    || (k + 1 < n && differs(k + 1, l))
+                    || (l > 0 && differs(k, l - 1))
+                    || (l + 1 < n && differs(k, l + 1))
+            };
             for l in 0..n {
                 for k in 0..n {
                     let local = (l * n + k) as usize;
                     let sample = slab_base + (img * per_image + local) as u64;
-                    let surface = estimator.surface(&g.line(i, j, k as f32, l as f32), &mut stats);
-                    let mut sum = lf_core::Rgb::ZERO;
+                    let surface = surfaces[local];
+                    let own_only = params.own_surface && surface.key != 0 && on_edge(k, l);
+                    let centre = line(k, l);
+                    let (mut sum, mut own, mut own_paths) = (lf_core::Rgb::ZERO, lf_core::Rgb::ZERO, 0u32);
                     for p in 0..params.spp {
                         let mut rng = Rng::sobol(params.seed, sample, p as u64);
                         let [a, b, _, _] = rng.next_4d();
                         let uv = Vec2::new(a, b) - Vec2::splat(0.5);
                         let ray = g.line(i, j, k as f32 + uv.x, l as f32 + uv.y);
-                        sum += estimator.radiance(&ray, &mut rng, &mut stats);
+                        let radiance = estimator.radiance(&ray, &mut rng, &mut stats);
+                        sum += radiance;
+                        if own_only && surface.same_as(&centre, &estimator.surface(&ray, &mut stats), &ray, tau) {
+                            own += radiance;
+                            own_paths += 1;
+                        }
                     }
-                    rgb[local] = (sum / params.spp as f32).to_array().map(crate::io::to_half_precision);
+                    let mean = if own_paths > 0 {
+                        own / own_paths as f32
+                    } else {
+                        sum / params.spp as f32
+                    };
+                    rgb[local] = mean.to_array().map(crate::io::to_half_precision);
                     depth[local] = surface.depth;
                     normal[local] = surface.normal;
                     key[local] = surface.key;
@@ -418,7 +468,17 @@ pub(crate) fn finish_slab(g: SlabGeometry, traced: TracedRows, denoise: Denoise,
 /// node (s_i, t_j) through points jittered uniformly over the uv cell
 /// (u_k, v_l) — st image (i, j) is a pinhole image centred on its st node,
 /// box-filtered over its pixels (docs/METHOD.md §2) — and its
-/// depth is that of the node's own line. Path p of global sample index g
+/// depth is that of the node's own line.
+///
+/// With `params.own_surface`, a sample on an edge of its st image (one of
+/// its four uv neighbours sees another surface, by
+/// [`SampleSurface::same_as`]) whose own line sees a shareable surface is
+/// instead the mean over those of its rays that meet that same surface
+/// (each ray's surface found by one more cast), or over all its rays where
+/// none does: its radiance is then that of one surface, never a mix of a
+/// lamp and the ceiling around it, and depth-corrected views with a
+/// geometry proxy, which know the surface of every viewing ray, keep such
+/// edges where they are (docs/METHOD.md §2). Path p of global sample index g
 /// uses the random stream (seed, g, p) for its jitter and its path — the
 /// jitter and each bounce's light point and direction from sample g's
 /// scrambled Sobol sequence at index p ([`Rng::sobol`]), stratified across
@@ -508,7 +568,8 @@ pub fn build_light_field(
 /// (the bridge from the virtual light field): [`fill_light_field`] with
 /// lookups through `filter`, and the field's depth along each sample's line
 /// (infinity where unknown). `bounds` are those of the scene the field
-/// shows; `params.trace` is ignored.
+/// shows; `params.trace`, `params.denoise` and `params.own_surface` are
+/// ignored.
 pub fn sample_light_field(
     field: &dyn lf_core::RadianceField,
     bounds: lf_scene::Bounds,
@@ -516,8 +577,11 @@ pub fn sample_light_field(
     params: &SlabParams,
     progress: &dyn Progress,
 ) -> Result<LightField, SlabError> {
+    // Lookups are neither denoised nor split by surface (a field's samples
+    // carry no surface keys).
     let params = SlabParams {
         denoise: Denoise::NONE,
+        own_surface: false,
         ..params.clone()
     };
     Ok(fill_light_field(bounds, &params, &looked_up(field, filter), progress)?.0)

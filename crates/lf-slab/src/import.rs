@@ -998,6 +998,7 @@ pub fn import_views(dir: &Path, opts: &ImportOptions, progress: &dyn Progress) -
                 rr_depth: 0,
             },
             slabs: Vec::new(),
+            own_surface: false,
             denoise: Denoise::NONE,
         },
         bounds,

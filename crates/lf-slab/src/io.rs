@@ -238,6 +238,12 @@ pub struct Manifest {
     /// The geometry proxy (version 4 on); absent for none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub proxy: Option<ProxyEntry>,
+    /// `true` where a sample on an edge of its st image holds its own
+    /// line's surface's radiance alone ([`SlabParams::own_surface`]);
+    /// absent for the mean over its whole uv cell (every light field
+    /// written before this field existed).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub own_surface: bool,
     /// Where an imported light field came from (version 5 on); absent for
     /// one built from a scene.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -278,6 +284,9 @@ pub struct LightFieldInfo {
     pub max_depth: u32,
     /// How the samples were denoised (`none`, `views:R`, `image`, `views:R+image`).
     pub denoise: String,
+    /// Whether samples on edges hold their own surface's radiance alone
+    /// ([`SlabParams::own_surface`]).
+    pub own_surface: bool,
     /// The geometry proxy (`exact` or `simplified:N`), if any.
     pub proxy: Option<String>,
     /// Triangles in the geometry proxy (0 for none).
@@ -479,6 +488,7 @@ impl LightField {
                 slabs: entries,
                 denoise: (self.params.denoise != Denoise::NONE).then(|| self.params.denoise.to_string()),
                 proxy,
+                own_surface: self.params.own_surface,
                 import: self.import.clone(),
                 crc32: None,
             };
@@ -714,6 +724,7 @@ impl LightField {
             seed: m.seed,
             max_depth: m.max_depth,
             denoise: params.denoise.to_string(),
+            own_surface: params.own_surface,
             proxy: m.proxy.as_ref().map(|p| p.kind.clone()),
             proxy_triangles: m.proxy.as_ref().map_or(0, |p| p.triangles),
             stores_depth,
@@ -961,6 +972,7 @@ impl Manifest {
             },
             slabs,
             denoise,
+            own_surface: self.own_surface,
         })
     }
 }

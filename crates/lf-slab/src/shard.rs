@@ -90,6 +90,9 @@ pub struct LightFieldJob {
     /// The geometry proxy, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub proxy: Option<ProxyJob>,
+    /// [`SlabParams::own_surface`].
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub own_surface: bool,
 }
 
 impl LightFieldJob {
@@ -120,6 +123,7 @@ impl LightFieldJob {
             },
             slabs,
             denoise,
+            own_surface: self.own_surface,
         };
         params.validate()?;
         Ok(params)
@@ -273,6 +277,7 @@ fn job_of(b: &ShardedBuild<'_>, bounds: Bounds, proxy: Option<&crate::Proxy>) ->
             keep_depth,
             scene: SceneRecord::of(p.scene()),
         }),
+        own_surface: p.own_surface,
     }
 }
 

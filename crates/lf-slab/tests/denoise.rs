@@ -361,8 +361,9 @@ fn the_denoise_mode_round_trips_through_the_manifest() {
 /// A lamp set into a ceiling (coplanar, 0.1 mm proud of it) seen at a
 /// grazing angle: depth cannot tell them apart, the packed surfaces can.
 /// Around the lamp, the view must keep the path tracer's energy (within
-/// the bound below) and bleed less into the ring outside the lamp than the
-/// same light field without surfaces.
+/// the bounds below) and bleed less into the ring outside the lamp than
+/// the same light field without surfaces; with the geometry proxy and
+/// samples of their own surface (the default build), closer still.
 #[test]
 fn a_lamp_set_into_its_ceiling_keeps_its_edge() {
     let (mut tris, mut ids) = (Vec::new(), Vec::new());
@@ -397,9 +398,23 @@ fn a_lamp_set_into_its_ceiling_keeps_its_edge() {
         uv: 64,
         spp: 8,
         slabs: vec![SlabId::parse("-y").unwrap()],
+        own_surface: false,
         ..SlabParams::default()
     };
     let field = build_light_field(&scene, &p, &NoProgress).unwrap().0;
+    let mut proxied = build_light_field(
+        &scene,
+        &SlabParams {
+            own_surface: true,
+            ..p.clone()
+        },
+        &NoProgress,
+    )
+    .unwrap()
+    .0;
+    proxied
+        .keep_proxy_of(&scene, lf_slab::ProxyChoice::Exact, false)
+        .unwrap();
     let opts = ViewOptions {
         filter: Filter::DepthCorrected,
         ..ViewOptions::default()
@@ -417,6 +432,7 @@ fn a_lamp_set_into_its_ceiling_keeps_its_edge() {
         .collect();
     let energy = |f: &Film| near.iter().map(|&i| f.rgb[i].element_sum() as f64).sum::<f64>();
     let (e_truth, e_with, e_without) = (energy(&truth), energy(&with), energy(&without));
+    let with_proxy = render_field(&proxied, &camera, &opts);
     // The ring: pixels of the window the path tracer does not see lit.
     let ring: Vec<usize> = near
         .iter()
@@ -425,11 +441,13 @@ fn a_lamp_set_into_its_ceiling_keeps_its_edge() {
         .collect();
     let bleed = |f: &Film| ring.iter().map(|&i| f.rgb[i].element_sum() as f64).sum::<f64>() / e_truth;
     let (b_truth, b_with, b_without) = (bleed(&truth), bleed(&with), bleed(&without));
-    // Measured (st 16, uv 64, 8 spp): the path tracer puts 3 % of the
-    // window's energy in the ring (pixels the lamp's edge crosses), the
-    // light field 11 % with its surfaces and 20 % without; the window's
-    // energy is 5 % low with them and 7 % high without. The bounds leave
-    // a margin over the first and none for the second.
+    let (e_proxy, b_proxy) = (energy(&with_proxy), bleed(&with_proxy));
+    // Measured (st 16, uv 64, 8 spp, stored depth, cell means): the path
+    // tracer puts 3 % of the window's energy in the ring (pixels the
+    // lamp's edge crosses), the light field 11 % with its surfaces and 20 %
+    // without; the window's energy is 5 % low with them and 7 % high
+    // without. The bounds leave a margin over the first and none for the
+    // second.
     assert!(b_truth < 0.05, "the ring is outside the lamp ({b_truth:.3})");
     assert!(
         b_with < 0.15 && b_with < 0.75 * b_without,
@@ -441,4 +459,66 @@ fn a_lamp_set_into_its_ceiling_keeps_its_edge() {
         e_with / e_truth,
         e_without / e_truth
     );
+    // With the proxy and samples of their own surface (measured: 1.036 of
+    // the energy, 1.4 % in the ring, where the path tracer's box filter
+    // puts 2.8 %): no mixed sample is left to bleed.
+    assert!(
+        b_proxy < 0.5 * b_with,
+        "with the proxy the lamp bleeds {b_proxy:.3} into its ring (stored depth {b_with:.3})"
+    );
+    assert!(
+        (e_proxy / e_truth - 1.0).abs() < 0.06,
+        "with the proxy the energy around the lamp is {:.3} of the path tracer's",
+        e_proxy / e_truth
+    );
+}
+
+/// Two emitters side by side in one plane (x < 0 of radiance 1, x > 0 of
+/// radiance 4; nothing reflects), so that every ray that meets one carries
+/// its radiance exactly. With `own_surface` every sample whose line meets
+/// one holds that one's radiance alone, also where its uv cell straddles
+/// the edge between them or the edge of the plane; the mean over the cell
+/// mixes them there.
+#[test]
+fn samples_on_an_edge_hold_their_own_surfaces_radiance() {
+    let (mut tris, mut ids) = (Vec::new(), Vec::new());
+    // The edges lie inside uv cells, not on their borders.
+    rect(&mut tris, &mut ids, (-0.93, 0.117), (-0.91, 0.93), -0.5, false, 0);
+    rect(&mut tris, &mut ids, (0.117, 0.93), (-0.91, 0.93), -0.5, false, 1);
+    let emitter = |name: &str, le: f32| Material {
+        name: name.into(),
+        kd: Vec3::ZERO,
+        ke: Vec3::splat(le),
+        ..Material::default()
+    };
+    let scene = Scene::from_triangles(tris, ids, vec![emitter("dim", 1.0), emitter("bright", 4.0)]).unwrap();
+    for own_surface in [false, true] {
+        let p = SlabParams {
+            st: 4,
+            uv: 32,
+            spp: 16,
+            slabs: vec![PLUS_Z],
+            denoise: Denoise::NONE,
+            own_surface,
+            ..SlabParams::default()
+        };
+        let lf = build_light_field(&scene, &p, &NoProgress).unwrap().0;
+        let slab = &lf.slabs[0];
+        let (mut seen, mut mixed) = (0, 0);
+        for (rgb, &surface) in slab.rgb.iter().zip(&slab.surface) {
+            if surface != 0 {
+                seen += 1;
+                mixed += usize::from(rgb[0] != 1.0 && rgb[0] != 4.0);
+            }
+        }
+        assert!(seen > 1000, "{seen} samples see the emitters");
+        if own_surface {
+            assert_eq!(mixed, 0, "of {seen} samples that see an emitter");
+        } else {
+            assert!(
+                mixed > 100,
+                "the cell means mix the emitters in {mixed} of {seen} samples"
+            );
+        }
+    }
 }

@@ -124,6 +124,11 @@ pub struct LfzHeader {
     /// The geometry proxy (version 4 on); absent for none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub proxy: Option<ProxyRecord>,
+    /// `true` where the raw light field's samples on edges hold their own
+    /// surface's radiance alone (`SlabParams::own_surface`); absent for
+    /// cell means.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub own_surface: bool,
     /// Where an imported light field came from (version 5 on).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub import: Option<ImportRecord>,
@@ -321,6 +326,7 @@ impl CompressedLightField {
             quality: self.quality.clone(),
             denoise: (self.params.denoise != Denoise::NONE).then(|| self.params.denoise.to_string()),
             proxy,
+            own_surface: self.params.own_surface,
             import: self.import.clone(),
         };
         Ok(Encoded {
@@ -425,6 +431,7 @@ impl CompressedLightField {
                 None => Denoise::NONE,
                 Some(d) => Denoise::parse(d).map_err(|e| corrupt(path, format!("header `denoise`: {e}")))?,
             },
+            own_surface: h.own_surface,
         };
         if !params.slabs.is_empty() || h.slabs.is_empty() {
             // Box slabs are placed by these parameters; plane slabs carry
