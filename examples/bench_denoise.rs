@@ -3,15 +3,22 @@
 //! path budgets (6 slabs, st 16 / uv 128, and st 32 / uv 128 for the
 //! Cornell box) with `--denoise none`, across views alone (`views:1`) and
 //! the default (`views:1+image`), and viewed
-//! from each scene's camera at 256×256 with every filter; each view is
+//! from each scene's camera at 256×256 with every filter, 4×4 rays per
+//! pixel as `lf view` images them; each view is
 //! compared with a 4096-spp `lf render` of the same camera (cached in
-//! `target/bench-reference/`). Never a test.
+//! `target/bench-reference/`). Each light field keeps the exact geometry
+//! proxy and no per-sample depth, as `lf build-slabs` does by default
+//! (`--proxy none` keeps the stored depth instead, as light fields were
+//! built before the proxy). Never a test.
 //!
 //! `cargo run --release --example bench_denoise [-- --quick] [--write-docs]`
 //! (or `-- --from run.json` to write the docs from a saved run);
 //! `--scene NAME`, `--st 16`, `--spp 1,4` and `--modes none,views:2` restrict a run
 //! to one scene, some budgets and some denoise modes (modes as
-//! `lf build-slabs --denoise` takes them).
+//! `lf build-slabs --denoise` takes them). `--floor` also renders a second
+//! reference of each camera with another seed and reports how closely it
+//! agrees with the first: no view can be measured as closer to the truth
+//! than that.
 //!
 //! Prints one JSON object. `--write-docs` also writes
 //! `docs/denoise-benchmarks.json`, the plot `docs/denoise-quality.png`
@@ -22,9 +29,10 @@
 use std::path::Path;
 use std::time::Instant;
 
-use lightfield::core::{render_field, Camera, Filter, NoProgress, ViewOptions};
+use lightfield::core::{render_field, Camera, Filter, NoProgress, ViewOptions, STILL_PIXEL_SAMPLES};
 use lightfield::scene::Scene;
-use lightfield::slab::{build_light_field, Denoise, SlabParams};
+use lightfield::slab::{build_light_field, Denoise, ProxyChoice, SlabParams};
+use lightfield::trace::{render, PathTracer, RenderParams, TraceParams};
 use serde_json::json;
 
 #[path = "support/docs.rs"]
@@ -53,6 +61,12 @@ fn main() {
     let ref_spp = if quick { 256 } else { 4096 };
     let option = |name: &str| args.iter().position(|a| a == name).map(|i| args[i + 1].clone());
     let only_scene = option("--scene");
+    let proxy = match option("--proxy").as_deref() {
+        None | Some("exact") => ProxyChoice::Exact,
+        Some("none") => ProxyChoice::None,
+        Some(other) => panic!("--proxy takes exact or none, not {other}"),
+    };
+    let mut floors = Vec::new();
     let only_st: Option<u32> = option("--st").map(|s| s.parse().unwrap());
     let only_spp: Option<Vec<u32>> = option("--spp").map(|s| s.split(',').map(|x| x.parse().unwrap()).collect());
     // Raw, across views only, and the default (across views, then within
@@ -76,6 +90,16 @@ fn main() {
         let scene = Scene::load(&root.join(format!("data/{name}.obj"))).unwrap();
         let cam = camera(&root.join(format!("data/{name}.camera.json")));
         let truth = reference(root, &scene, name, &cam, ref_spp);
+        if args.iter().any(|a| a == "--floor") {
+            let tracer = PathTracer::new(&scene, TraceParams::default());
+            let (again, _) = render(&tracer, &cam, &RenderParams { spp: ref_spp, seed: 7 }, &NoProgress);
+            let row = json!({
+                "scene": name, "psnr_srgb_db": psnr_srgb(&again, &truth), "ssim": again.ssim(&truth),
+                "mean_ratio": mean(&again) / mean(&truth),
+            });
+            eprintln!("{row}");
+            floors.push(row);
+        }
         for &(st, uv) in grids {
             if only_st.is_some_and(|x| x != st) {
                 continue;
@@ -90,15 +114,18 @@ fn main() {
                     continue;
                 }
                 for &denoise in &modes {
+                    // As `lf build-slabs` builds with and without a proxy.
                     let p = SlabParams {
                         st,
                         uv,
                         spp,
                         denoise,
+                        own_surface: proxy != ProxyChoice::None,
                         ..SlabParams::default()
                     };
                     let t = Instant::now();
-                    let (lf, stats) = build_light_field(&scene, &p, &NoProgress).unwrap();
+                    let (mut lf, stats) = build_light_field(&scene, &p, &NoProgress).unwrap();
+                    lf.keep_proxy_of(&scene, proxy, false).unwrap();
                     let build_s = t.elapsed().as_secs_f64();
                     let mut views = serde_json::Map::new();
                     for (fname, f) in [
@@ -111,6 +138,7 @@ fn main() {
                             &cam,
                             &ViewOptions {
                                 filter: f,
+                                pixel_samples: STILL_PIXEL_SAMPLES,
                                 ..ViewOptions::default()
                             },
                         );
@@ -126,6 +154,7 @@ fn main() {
                     }
                     let run = json!({
                         "scene": name, "st": st, "uv": uv, "spp": spp, "denoise": denoise.to_string(),
+                        "proxy": proxy != ProxyChoice::None,
                         "build_s": build_s, "denoise_s": stats.denoise_seconds,
                         "denoised_fraction": stats.denoise.views_fraction(),
                         "mean_views": stats.denoise.mean_views(),
@@ -140,7 +169,7 @@ fn main() {
     }
     let out = json!({
         "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, |n| n.get())),
-        "size": SIZE, "reference_spp": ref_spp, "runs": runs,
+        "size": SIZE, "reference_spp": ref_spp, "pixel_samples": STILL_PIXEL_SAMPLES, "runs": runs, "reference_floor": floors,
     });
     println!("{}", serde_json::to_string_pretty(&out).unwrap());
     if write_docs {
@@ -162,9 +191,14 @@ fn write(root: &Path, out: &serde_json::Value) {
 
 fn table(out: &serde_json::Value) -> String {
     let mut md = String::from(
-        "| scene | st / uv | spp | denoise | build (denoise) | nearest | quadrilinear | depth-corrected | depth-corrected mean / reference |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| scene | st / uv | spp | denoise | build (denoise) | nearest | quadrilinear | depth-corrected (depth from) | depth-corrected mean / reference |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in out["runs"].as_array().unwrap() {
+        let depth_from = if r["proxy"].as_bool().unwrap_or(false) {
+            "proxy"
+        } else {
+            "stored depth"
+        };
         let v = |f: &str| {
             let x = &r["views"][f];
             format!(
@@ -174,7 +208,7 @@ fn table(out: &serde_json::Value) -> String {
             )
         };
         md += &format!(
-            "| {} | {} / {} | {} | {} | {:.1} s ({:.1} s) | {} | {} | {} | {:.3} |\n",
+            "| {} | {} / {} | {} | {} | {:.1} s ({:.1} s) | {} | {} | {} ({depth_from}) | {:.3} |\n",
             r["scene"].as_str().unwrap(),
             r["st"],
             r["uv"],
@@ -187,6 +221,24 @@ fn table(out: &serde_json::Value) -> String {
             v("depth"),
             r["views"]["depth"]["mean_ratio"].as_f64().unwrap()
         );
+    }
+    if let Some(floors) = out["reference_floor"].as_array().filter(|f| !f.is_empty()) {
+        md += &format!(
+            "\nA second {}-spp reference (another seed) against the first: ",
+            out["reference_spp"]
+        );
+        let parts: Vec<String> = floors
+            .iter()
+            .map(|f| {
+                format!(
+                    "{} {:.2} dB / SSIM {:.3}",
+                    f["scene"].as_str().unwrap(),
+                    f["psnr_srgb_db"].as_f64().unwrap(),
+                    f["ssim"].as_f64().unwrap()
+                )
+            })
+            .collect();
+        md += &(parts.join(", ") + ".\n");
     }
     md
 }

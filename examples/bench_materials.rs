@@ -2,21 +2,25 @@
 //! sphere, mirror) at 256×256 from its front camera: `lf render` at several
 //! path budgets, light fields of it (the +z slab: st 16, uv 128 at two
 //! budgets and st 32, uv 256; with the exact geometry proxy that
-//! `lf build-slabs` keeps by default), and a virtual light field's exact view, each against a
+//! `lf build-slabs` keeps by default, and samples of their own surface),
+//! and a virtual light field's exact view, all imaged 4×4 rays per pixel
+//! as `lf view` and `vlf view` image them, each against a
 //! 4096-spp path-traced reference (cached in `target/bench-reference/`).
 //! Never a test.
 //!
-//! `cargo run --release --example bench_materials [-- --quick] [--write-docs]`
+//! `cargo run --release --example bench_materials [-- --quick] [--write-docs] [--images DIR]`
 //! (or `-- --from run.json` to write the docs from a saved run)
 //!
-//! Prints one JSON object; `--write-docs` also writes
+//! Prints one JSON object (with each view's share of the squared error by
+//! the material its pixels see); `--images DIR` writes every view and the
+//! reference there as PNG; `--write-docs` also writes
 //! `docs/materials-benchmarks.json` and the generated table of
 //! `docs/benchmarks.md`.
 
 use std::path::Path;
 use std::time::Instant;
 
-use lightfield::core::{render_field, Filter, NoProgress, ViewOptions};
+use lightfield::core::{render_field, Filter, NoProgress, ViewOptions, STILL_PIXEL_SAMPLES};
 use lightfield::scene::Scene;
 use lightfield::slab::{build_light_field, ProxyChoice, SlabId, SlabParams};
 use lightfield::trace::{render, PathTracer, RenderParams, TraceParams};
@@ -27,7 +31,7 @@ use serde_json::json;
 mod docs;
 #[path = "support/quality.rs"]
 mod quality;
-use quality::{mean, psnr_srgb, reference};
+use quality::{error_by_material, mean, psnr_srgb, reference};
 
 const SIZE: u32 = 256;
 
@@ -35,6 +39,10 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let quick = args.iter().any(|a| a == "--quick");
     let write_docs = args.iter().any(|a| a == "--write-docs");
+    let images = args
+        .iter()
+        .position(|a| a == "--images")
+        .map(|i| std::path::PathBuf::from(&args[i + 1]));
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     if let Some(i) = args.iter().position(|a| a == "--from") {
         let out: serde_json::Value = serde_json::from_slice(&std::fs::read(&args[i + 1]).unwrap()).unwrap();
@@ -91,6 +99,7 @@ fn main() {
                 &cam,
                 &ViewOptions {
                     filter,
+                    pixel_samples: STILL_PIXEL_SAMPLES,
                     ..ViewOptions::default()
                 },
             );
@@ -98,7 +107,13 @@ fn main() {
                 "method": format!("light field, {}", filter.name()), "setting": format!("+z slab, st {st}, uv {uv}, {spp} spp"),
                 "seconds": s, "psnr_db": psnr_srgb(&film, &truth), "ssim": film.ssim(&truth),
                 "mean_ratio": mean(&film) / mean(&truth), "psnr_vs_render256_db": psnr_srgb(&film, &render256),
+                "error_share": error_by_material(&scene, &cam, &film, &truth),
             });
+            save(
+                images.as_deref(),
+                &format!("lf-{}-st{st}-uv{uv}-{spp}spp.png", filter.name()),
+                &film,
+            );
             eprintln!("{row}");
             rows.push(row);
         }
@@ -120,12 +135,22 @@ fn main() {
     .unwrap();
     let s = t.elapsed().as_secs_f64();
     warnings.extend(vlf.info.warnings.clone());
-    let film = render_field(&vlf, &cam, &ViewOptions::default());
+    let film = render_field(
+        &vlf,
+        &cam,
+        &ViewOptions {
+            pixel_samples: STILL_PIXEL_SAMPLES,
+            ..ViewOptions::default()
+        },
+    );
     let row = json!({
         "method": "virtual light field, exact view", "setting": format!("n {n}, m {m}"), "seconds": s,
         "psnr_db": psnr_srgb(&film, &truth), "ssim": film.ssim(&truth), "mean_ratio": mean(&film) / mean(&truth),
         "psnr_vs_render256_db": psnr_srgb(&film, &render256),
+        "error_share": error_by_material(&scene, &cam, &film, &truth),
     });
+    save(images.as_deref(), &format!("vlf-n{n}-m{m}.png"), &film);
+    save(images.as_deref(), "reference.png", &truth);
     eprintln!("{row}");
     rows.push(row);
     let out = json!({
@@ -136,6 +161,14 @@ fn main() {
     if write_docs {
         write(root, &out);
     }
+}
+
+/// Writes `film` as `name` (8-bit sRGB PNG) into `dir`, where one is given.
+fn save(dir: Option<&Path>, name: &str, film: &lightfield::core::Film) {
+    let Some(dir) = dir else { return };
+    std::fs::create_dir_all(dir).unwrap();
+    let out = lightfield::core::fsio::Output::new(&dir.join(name), lightfield::core::fsio::IMAGE).unwrap();
+    film.write(&out, 1.0).unwrap();
 }
 
 fn write(root: &Path, out: &serde_json::Value) {
@@ -149,7 +182,7 @@ fn write(root: &Path, out: &serde_json::Value) {
 
 fn table(out: &serde_json::Value) -> String {
     let mut md = format!(
-        "Still life, front camera, {0}×{0}, against {1} spp; {2}.\n\n| method | setting | seconds | PSNR | SSIM | mean / reference | PSNR against the 256-spp render |\n|---|---|---|---|---|---|---|\n",
+        "Still life, front camera, {0}×{0}, against {1} spp; {2}; views 4×4 rays per pixel.\n\n| method | setting | seconds | PSNR | SSIM | mean / reference | PSNR against the 256-spp render |\n|---|---|---|---|---|---|---|\n",
         out["size"], out["reference_spp"], out["machine"].as_str().unwrap_or("")
     );
     for r in out["rows"].as_array().unwrap() {

@@ -71,3 +71,29 @@ pub fn psnr_srgb(a: &Film, b: &Film) -> f64 {
         / x.len() as f64;
     10.0 * (255.0f64 * 255.0 / mse).log10()
 }
+
+/// Where the error of `film` against `truth` is: for each material that the
+/// pixel centres' camera rays meet first (`background` where they meet
+/// nothing), its share of the squared error of the displayed (8-bit sRGB)
+/// image, largest first.
+#[allow(dead_code)]
+pub fn error_by_material(scene: &Scene, cam: &Camera, film: &Film, truth: &Film) -> Vec<(String, f64)> {
+    let (x, y) = (film.to_srgb8(1.0), truth.to_srgb8(1.0));
+    let mut by: std::collections::BTreeMap<String, f64> = Default::default();
+    let mut total = 0.0;
+    for py in 0..cam.height {
+        for px in 0..cam.width {
+            let ray = cam.ray(px as f32 + 0.5, py as f32 + 0.5, glam::Vec2::ZERO);
+            let name = scene
+                .intersect(&ray, f32::INFINITY)
+                .map_or("background".to_string(), |h| scene.material_of(&h).name.clone());
+            let at = 3 * (py * cam.width + px) as usize;
+            let e: f64 = (0..3).map(|c| (x[at + c] as f64 - y[at + c] as f64).powi(2)).sum();
+            *by.entry(name).or_default() += e;
+            total += e;
+        }
+    }
+    let mut shares: Vec<(String, f64)> = by.into_iter().map(|(k, e)| (k, e / total.max(1e-300))).collect();
+    shares.sort_by(|a, b| b.1.total_cmp(&a.1));
+    shares
+}
