@@ -336,7 +336,7 @@ struct ViewArgs {
     /// Exposure multiplier for PNG output (finite and > 0).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     exposure: f32,
-    /// Rays per pixel: S×S sub-pixel positions averaged (a box filter, as `lf render` uses), which removes the staircase along edges at S² times the cost [default: 4 for an image or a quilt, 1 for a camera path].
+    /// Rays per pixel: S×S sub-pixel positions averaged (a box filter, as `lf render` uses), which removes the staircase along edges at S² times the cost [default: 4 for an image, 2 for a quilt, 1 for a camera path].
     #[arg(long)]
     supersample: Option<u32>,
     #[command(flatten)]
@@ -1011,15 +1011,21 @@ fn decompress(ctx: &Ctx, a: &DecompressArgs) -> Result<()> {
     Ok(())
 }
 
+/// The default `--supersample` of `lf view --quilt`: a quilt holds dozens
+/// of views, and 2×2 rays per pixel keep most of what 4×4 gain on a still
+/// (the still life: 27.3 dB at 1, 28.6 at 2, 28.8 at 4) at a quarter of
+/// the time (a `go` quilt of the quick-start light field: 96 s at 4×4).
+const QUILT_SUPERSAMPLE: u32 = 2;
+
 fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
     if let Some(path_file) = &a.path {
         return view_path(ctx, a, path_file, check_supersample(a.supersample.unwrap_or(1))?);
     }
-    let supersample = check_supersample(a.supersample.unwrap_or(lf_core::STILL_PIXEL_SAMPLES))?;
     let mut inputs = vec![a.light_field.as_path()];
     inputs.extend(a.camera.camera.as_deref());
     let home = home_camera(&a.light_field);
     if let Some(layout) = a.quilt.layout()? {
+        let supersample = check_supersample(a.supersample.unwrap_or(QUILT_SUPERSAMPLE))?;
         let base = resolve_camera_or(&a.camera, home.as_ref())?;
         let field = load_light_field(&a.light_field)?;
         warn_inside(&field, base.eye);
@@ -1034,6 +1040,7 @@ fn view(ctx: &Ctx, a: &ViewArgs) -> Result<()> {
         })?;
         return Ok(());
     }
+    let supersample = check_supersample(a.supersample.unwrap_or(lf_core::STILL_PIXEL_SAMPLES))?;
     let out = image_output(ctx, &a.output, &inputs)?;
     lf_core::check_exposure(a.exposure)?;
     let camera = lf_core::Camera::new(&resolve_camera_or(&a.camera, home.as_ref())?);

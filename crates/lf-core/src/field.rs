@@ -203,7 +203,7 @@ pub struct ViewOptions {
 pub const MAX_PIXEL_SAMPLES: u32 = 16;
 
 /// The [`ViewOptions::pixel_samples`] that `lf view` and `vlf view` use for
-/// a still image or a quilt (4×4 rays per pixel): at one ray per pixel the
+/// a still image (4×4 rays per pixel): at one ray per pixel the
 /// error left along edges is aliasing against the box filter of `lf
 /// render`, not the field (docs/DECISIONS.md). Camera paths and the walk
 /// viewer use 1.
