@@ -622,6 +622,8 @@ fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
         &[
             "view",
             s(&lfp),
+            "--supersample",
+            "1",
             "--camera",
             s(&cam),
             "--size",
@@ -683,6 +685,8 @@ fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
         &[
             "view",
             s(&lfp),
+            "--supersample",
+            "1",
             "--camera",
             s(&second.with_extension("camera.json")),
             "--interp",
@@ -707,6 +711,8 @@ fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
         &[
             "view",
             s(&lfp),
+            "--supersample",
+            "1",
             "--camera",
             s(&third.with_extension("camera.json")),
             "--interp",
@@ -747,6 +753,8 @@ fn the_window_takes_keys_and_mouse_and_saves_what_lf_view_reproduces() {
         &[
             "view",
             s(&lfp),
+            "--supersample",
+            "1",
             "--camera",
             s(&fourth.with_extension("camera.json")),
             "--interp",
