@@ -1,4 +1,4 @@
-use glam::Vec2;
+use glam::{Vec2, Vec3};
 use lf_core::{Progress, Rng};
 use lf_scene::Scene;
 use lf_trace::{PathStats, PathTracer, TraceParams};
@@ -167,16 +167,15 @@ impl SampleSurface {
         albedo: glam::Vec3::ZERO,
     };
 
-    /// Whether `other`, seen by `other_line`, is this surface (seen by
-    /// `line`): both shareable (key ≠ 0) with the same key, the other point
-    /// within `tau` of this one's tangent plane, normals within about 25°
-    /// (the test the denoiser uses for "the same surface").
+    /// Whether `other`, met at point `b`, is this surface, met at point
+    /// `a`: both shareable (key ≠ 0) with the same key, `b` within `tau` of
+    /// this one's tangent plane, normals within about 25° (the test the
+    /// denoiser uses for "the same surface").
     #[inline]
-    pub fn same_as(&self, line: &lf_core::Ray, other: &SampleSurface, other_line: &lf_core::Ray, tau: f32) -> bool {
+    pub fn same_as(&self, a: glam::Vec3, other: &SampleSurface, b: glam::Vec3, tau: f32) -> bool {
         if self.key == 0 || other.key != self.key || !self.depth.is_finite() || !other.depth.is_finite() {
             return false;
         }
-        let (a, b) = (line.at(self.depth), other_line.at(other.depth));
         (b - a).dot(self.normal).abs() <= tau && other.normal.dot(self.normal) >= crate::DENOISE_NORMAL_COS
     }
 }
@@ -365,18 +364,24 @@ fn trace_rows(
             let img = first_image + local_img;
             let (i, j) = ((img % m as usize) as f32, (img / m as usize) as f32);
             let mut stats = PathStats::default();
-            let line = |k: u32, l: u32| g.line(i, j, k as f32, l as f32);
-            // What every sample's own line sees, first: a sample on an
-            // edge (a neighbour in this st image sees another surface)
-            // keeps only its own surface's paths where `own_surface`.
-            let surfaces: Vec<SampleSurface> = (0..per_image as u32)
-                .map(|x| estimator.surface(&line(x % n, x / n), &mut stats))
-                .collect();
+            // What every sample's own line sees, and where, first: a
+            // sample on an edge (a neighbour in this st image sees another
+            // surface) keeps only its own surface's paths where
+            // `own_surface`.
+            let (surfaces, points): (Vec<SampleSurface>, Vec<Vec3>) = (0..per_image as u32)
+                .map(|x| {
+                    let line = g.line(i, j, (x % n) as f32, (x / n) as f32);
+                    let s = estimator.surface(&line, &mut stats);
+                    (s, line.at(s.depth))
+                })
+                .unzip();
             let tau = g.depth_tolerance();
             let on_edge = |k: u32, l: u32| {
-                let (me, my_line) = (&surfaces[(l * n + k) as usize], line(k, l));
-                let differs =
-                    |k2: u32, l2: u32| !me.same_as(&my_line, &surfaces[(l2 * n + k2) as usize], &line(k2, l2), tau);
+                let at = (l * n + k) as usize;
+                let differs = |k2: u32, l2: u32| {
+                    let other = (l2 * n + k2) as usize;
+                    !surfaces[at].same_as(points[at], &surfaces[other], points[other], tau)
+                };
                 (k > 0 && differs(k - 1, l))
                     || (k + 1 < n && differs(k + 1, l))
                     || (l > 0 && differs(k, l - 1))
@@ -388,7 +393,6 @@ fn trace_rows(
                     let sample = slab_base + (img * per_image + local) as u64;
                     let surface = surfaces[local];
                     let own_only = params.own_surface && surface.key != 0 && on_edge(k, l);
-                    let centre = line(k, l);
                     let (mut sum, mut own, mut own_paths) = (lf_core::Rgb::ZERO, lf_core::Rgb::ZERO, 0u32);
                     for p in 0..params.spp {
                         let mut rng = Rng::sobol(params.seed, sample, p as u64);
@@ -397,7 +401,8 @@ fn trace_rows(
                         let ray = g.line(i, j, k as f32 + uv.x, l as f32 + uv.y);
                         let radiance = estimator.radiance(&ray, &mut rng, &mut stats);
                         sum += radiance;
-                        if own_only && surface.same_as(&centre, &estimator.surface(&ray, &mut stats), &ray, tau) {
+                        let seen = |s: SampleSurface| surface.same_as(points[local], &s, ray.at(s.depth), tau);
+                        if own_only && seen(estimator.surface(&ray, &mut stats)) {
                             own += radiance;
                             own_paths += 1;
                         }
