@@ -238,6 +238,46 @@ impl Normalization {
     }
 }
 
+/// The range of fan coordinates (tan of the angle from `eb` in the plane
+/// through `o` with normal `pn`, along `ea`) covered by the part of the
+/// triangle `v` within distance `slab` of the plane: `None` where none of
+/// it is; infinite bounds where some of that part lies at or behind the
+/// fan's origin (every ray must be tested).
+fn fan_span(v: [Vec3; 3], o: Vec3, pn: Vec3, ea: Vec3, eb: Vec3, slab: f32) -> Option<(f32, f32)> {
+    // Clip the triangle to the slab |(x − o)·pn| ≤ slab (Sutherland–Hodgman
+    // against both faces), in coordinates relative to o.
+    let mut poly: Vec<Vec3> = v.iter().map(|&p| p - o).collect();
+    for side in [1.0f32, -1.0] {
+        let dist = |p: Vec3| side * p.dot(pn) - slab;
+        let mut next = Vec::with_capacity(poly.len() + 1);
+        for k in 0..poly.len() {
+            let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+            let (da, db) = (dist(a), dist(b));
+            if da <= 0.0 {
+                next.push(a);
+            }
+            if (da <= 0.0) != (db <= 0.0) {
+                next.push(a + (b - a) * (da / (da - db)));
+            }
+        }
+        poly = next;
+        if poly.is_empty() {
+            return None;
+        }
+    }
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for p in poly {
+        let y = p.dot(eb);
+        if y.is_nan() || y <= 1e-6 * p.length() {
+            return Some((f32::NEG_INFINITY, f32::INFINITY));
+        }
+        let a = p.dot(ea) / y;
+        lo = lo.min(a);
+        hi = hi.max(a);
+    }
+    Some((lo, hi))
+}
+
 /// The obvhs ray for (origin, dir, tmax). Negative zeros in the direction
 /// are made positive: obvhs picks the traversal octant with `d < 0` but
 /// inverts −0 to −∞, and the mismatch loses axis-aligned rays.
@@ -753,6 +793,157 @@ impl Scene {
         Some(self.hit_of(ray, &hit))
     }
 
+    /// Closest hits of a fan of rays: rays that share one origin and lie in
+    /// one plane, in order of angle within it (the pixel centres of one
+    /// image row of a pinhole camera), into `out` (same length). Each is
+    /// what [`Scene::intersect`] gives for its ray with no bound on t,
+    /// except that where two triangles are met at exactly the same
+    /// distance (on a shared edge) either may be named.
+    ///
+    /// One traversal of the BVH collects the triangles that the fan's wedge
+    /// may meet (nodes are tested against the plane and the two rays at its
+    /// ends); for each, the range of angles in which it crosses the plane
+    /// (conservatively: the part of it within the largest distance of any
+    /// of the rays from the plane, with a margin) picks out the rays to
+    /// test against it, found by binary search. So a ray costs a few
+    /// triangle tests instead of a traversal. Rays that do not form such a
+    /// fan (fewer than 8, different origins, off the plane, not in order,
+    /// spanning 180° or more) and scenes with cut-outs are intersected
+    /// one by one.
+    pub fn intersect_fan(&self, rays: &[Ray], out: &mut [Option<Hit>]) {
+        assert_eq!(rays.len(), out.len(), "one hit per ray");
+        if self.cutouts || !self.fan_hits(rays, out) {
+            for (r, o) in rays.iter().zip(out.iter_mut()) {
+                *o = self.intersect(r, f32::INFINITY);
+            }
+        }
+    }
+
+    /// [`Scene::intersect_fan`] for a true fan; `false` (with `out` in any
+    /// state) where the rays are not one.
+    fn fan_hits(&self, rays: &[Ray], out: &mut [Option<Hit>]) -> bool {
+        const MIN_FAN: usize = 8;
+        let n = rays.len();
+        if n < MIN_FAN || self.triangles.is_empty() {
+            return false;
+        }
+        let o = rays[0].origin;
+        let (first, last) = (rays[0].dir, rays[n - 1].dir);
+        let pn = first.cross(last);
+        if pn.is_nan() || pn.length_squared() <= 1e-12 || rays.iter().any(|r| r.origin != o) {
+            return false;
+        }
+        let pn = pn.normalize();
+        // In-plane axes: eb bisects the fan, ea runs along it; a ray's
+        // coordinate is tan of its angle from eb, increasing along the fan.
+        let eb = (first + last).normalize_or_zero();
+        let ea = eb.cross(pn);
+        let ea = if last.dot(ea) < first.dot(ea) { -ea } else { ea };
+        if eb == Vec3::ZERO || first.dot(eb) <= 1e-3 {
+            return false;
+        }
+        let mut off_plane = 0.0f32;
+        let mut coords = Vec::with_capacity(n);
+        for r in rays {
+            let (x, y) = (r.dir.dot(ea), r.dir.dot(eb));
+            off_plane = off_plane.max(r.dir.dot(pn).abs());
+            if y.is_nan() || y <= 1e-3 {
+                return false;
+            }
+            let a = x / y;
+            if a.is_nan() || coords.last().is_some_and(|&b: &f32| a < b) {
+                return false;
+            }
+            coords.push(a);
+        }
+        if off_plane > 1e-4 {
+            return false;
+        }
+        // Distances within the scene, for the slab around the plane that
+        // the rays may stray into.
+        let reach = (self.bounds.center() - o).length() + self.bounds.half_extent().length();
+        let slab = off_plane * reach + 1e-6 * reach;
+        // Side planes through the end rays, facing into the fan.
+        let m1 = pn.cross(first);
+        let m1 = if m1.dot(last) < 0.0 { -m1 } else { m1 };
+        let m2 = pn.cross(last);
+        let m2 = if m2.dot(first) < 0.0 { -m2 } else { m2 };
+        let margin = 1e-6 * reach;
+        let (oa, pna, m1a, m2a) = (Vec3A::from(o), Vec3A::from(pn), Vec3A::from(m1), Vec3A::from(m2));
+        let box_meets = |b: &obvhs::aabb::Aabb| {
+            let c = (b.min + b.max) * 0.5 - oa;
+            let h = (b.max - b.min) * 0.5;
+            c.dot(pna).abs() <= h.dot(pna.abs()) + slab + margin
+                && c.dot(m1a) + h.dot(m1a.abs()) >= -slab - margin
+                && c.dot(m2a) + h.dot(m2a.abs()) >= -slab - margin
+        };
+        let mut candidates: Vec<u32> = Vec::new();
+        {
+            use glam::UVec2;
+            let bvh = &self.bvh;
+            if bvh.nodes.is_empty() {
+                return false;
+            }
+            let mut state = bvh.new_traversal(Vec3A::from(eb));
+            let mut node;
+            obvhs::traverse!(
+                bvh,
+                node,
+                state,
+                {
+                    let (child_bits8, bit_index8) = node.get_child_and_index_bits(state.oct_inv4);
+                    let mut mask = 0u32;
+                    for child in 0..8 {
+                        let bits = obvhs::cwbvh::node::extract_byte64(child_bits8, child);
+                        if bits != 0 && box_meets(&node.child_aabb(child)) {
+                            mask |= bits << obvhs::cwbvh::node::extract_byte64(bit_index8, child);
+                        }
+                    }
+                    mask
+                },
+                {
+                    candidates.push(state.primitive_id);
+                }
+            );
+        }
+        let mut best = vec![(f32::INFINITY, u32::MAX); n];
+        for &id in &candidates {
+            let tri = &self.triangles[id as usize];
+            let Some((lo, hi)) = fan_span(tri.vertices(), o, pn, ea, eb, slab) else {
+                continue;
+            };
+            let (lo, hi) = if lo.is_finite() && hi.is_finite() {
+                let pad = 1e-4 * (1.0 + lo.abs().max(hi.abs()));
+                (
+                    coords.partition_point(|&a| a < lo - pad),
+                    coords.partition_point(|&a| a <= hi + pad),
+                )
+            } else {
+                (0, n)
+            };
+            for i in lo..hi {
+                let t = tri.intersect(o, rays[i].dir, best[i].0);
+                if t < best[i].0 {
+                    best[i] = (t, id);
+                }
+            }
+        }
+        for ((r, o), (t, id)) in rays.iter().zip(out.iter_mut()).zip(best) {
+            *o = (id != u32::MAX).then(|| {
+                self.hit_of(
+                    r,
+                    &obvhs::ray::RayHit {
+                        primitive_id: id,
+                        geometry_id: 0,
+                        instance_id: 0,
+                        t,
+                    },
+                )
+            });
+        }
+        true
+    }
+
     /// [`Scene::intersect`] in a scene with cut-outs (kept out of line, so
     /// that scenes without stay as fast as they were).
     #[inline(never)]
@@ -955,6 +1146,91 @@ mod tests {
             Vec3::new(-1.0, 1.0, z),
         );
         vec![[a, b, c], [a, c, d]]
+    }
+
+    /// Every ray of every row of pinhole images, intersected as a fan,
+    /// meets what it meets alone: the same distance (bit for bit) and, but
+    /// for ties on a shared edge, the same triangle. Over a box room seen
+    /// from outside and from inside (triangles behind the eye), at grazing
+    /// angles along its floor, and over a soup of small random triangles
+    /// (many BVH leaves, many misses).
+    #[test]
+    fn fan_hits_are_the_single_ray_hits() {
+        let mut rng = lf_core::Rng::new(5, 0, 0);
+        let mut r3 = |s: f32| (Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0) * s;
+        let mut room = Vec::new();
+        for axis in 0..3 {
+            for side in [-1.0f32, 1.0] {
+                let q = |a: f32, b: f32| {
+                    let mut v = [a, b, a];
+                    v[axis] = side;
+                    v[(axis + 1) % 3] = a;
+                    v[(axis + 2) % 3] = b;
+                    Vec3::from_array(v)
+                };
+                room.push([q(-1.0, -1.0), q(1.0, -1.0), q(1.0, 1.0)]);
+                room.push([q(-1.0, -1.0), q(1.0, 1.0), q(-1.0, 1.0)]);
+            }
+        }
+        // A box standing on the floor.
+        for t in quad(0.0) {
+            room.push(t.map(|v| Vec3::new(0.3 * v.x, -0.4, 0.3 * v.y)));
+        }
+        let mut soup = Vec::new();
+        for _ in 0..600 {
+            let c = r3(1.0);
+            soup.push([c, c + r3(0.08), c + r3(0.08)]);
+        }
+        let mut eyes = vec![
+            (Vec3::new(0.1, 0.05, 3.5), Vec3::ZERO),
+            (Vec3::new(0.2, -0.3, 0.4), Vec3::new(-1.0, 0.2, -0.7)),
+            (Vec3::new(0.0, -0.999, 0.9), Vec3::new(0.0, -0.999, -1.0)),
+            (Vec3::new(2.5, 1.5, -2.0), Vec3::new(0.0, -0.5, 0.0)),
+        ];
+        for _ in 0..4 {
+            eyes.push((r3(0.9), r3(0.9)));
+        }
+        for tris in [room, soup] {
+            let count = tris.len();
+            let scene = Scene::from_triangles(tris, vec![0; count], vec![Material::default()]).unwrap();
+            let (mut rows, mut misses, mut ties) = (0, 0, 0);
+            for &(eye, target) in &eyes {
+                let cam = lf_core::Camera::new(&lf_core::ResolvedCamera {
+                    eye,
+                    target,
+                    up: Vec3::Y,
+                    vfov_deg: 70.0,
+                    width: 96,
+                    height: 64,
+                    aperture: 0.0,
+                    focus_distance: 1.0,
+                    shift: Vec2::ZERO,
+                });
+                for y in 0..64 {
+                    let rays: Vec<Ray> = (0..96)
+                        .map(|x| cam.ray(x as f32 + 0.5, y as f32 + 0.5, Vec2::ZERO))
+                        .collect();
+                    let mut fan = vec![None; rays.len()];
+                    rows += usize::from(scene.fan_hits(&rays, &mut fan));
+                    scene.intersect_fan(&rays, &mut fan);
+                    for (r, f) in rays.iter().zip(&fan) {
+                        let alone = scene.intersect(r, f32::INFINITY);
+                        match (alone, f) {
+                            (None, None) => misses += 1,
+                            (Some(a), Some(b)) => {
+                                assert_eq!(a.t.to_bits(), b.t.to_bits(), "{r:?}: {a:?} against {b:?}");
+                                ties += usize::from(a.triangle != b.triangle);
+                            }
+                            _ => panic!("{r:?}: {alone:?} alone, {f:?} in the fan"),
+                        }
+                    }
+                }
+            }
+            // The fan path ran (it is not the fallback being tested), and
+            // the scenes have both hits and misses.
+            assert!(rows > 400, "{rows} rows as fans");
+            assert!(misses > 0 && ties < 50, "{misses} misses, {ties} ties");
+        }
     }
 
     #[test]
