@@ -71,6 +71,19 @@ pub trait RadianceField: Sync {
     /// Whether `filter` is offered.
     fn supports(&self, filter: Filter) -> bool;
 
+    /// [`RadianceField::radiance`] for each of `rays`, into `out` (of the
+    /// same length); the default asks for each ray alone, and a field that
+    /// overrides it must give the same answers. [`PixelSampler`] passes the
+    /// rays of one image row of a pinhole camera (one origin, one plane, in
+    /// order along the row), so that a field can share the work of such
+    /// rays: a light field with a geometry proxy casts the whole row
+    /// against it at once.
+    fn radiance_many(&self, rays: &[Ray], filter: Filter, out: &mut [Option<FieldSample>]) {
+        for (r, o) in rays.iter().zip(out.iter_mut()) {
+            *o = self.radiance(r, filter);
+        }
+    }
+
     /// Whether views from `eye` are valid views of this field. A light field
     /// holds only the rays that leave its scene's box, so it represents the
     /// views from outside that box; a virtual light field holds every line
@@ -280,6 +293,61 @@ impl PixelSampler {
         )
     }
 
+    /// [`PixelSampler::sample`] for pixels (0, y) to (out.len() − 1, y),
+    /// into `out`, the same bit for bit. For a pinhole camera the rays of
+    /// each row of sub-pixel positions go to the field together
+    /// ([`RadianceField::radiance_many`]), in order along the row.
+    pub fn sample_row<F: RadianceField + ?Sized>(&self, field: &F, y: u32, out: &mut [(Rgb, f32)]) {
+        if self.camera.is_thin_lens() {
+            for (x, o) in out.iter_mut().enumerate() {
+                *o = self.sample(field, x as u32, y);
+            }
+            return;
+        }
+        let s = self.opts.pixel_samples.clamp(1, MAX_PIXEL_SAMPLES) as usize;
+        let w = out.len();
+        let mut rays = Vec::with_capacity(w * s);
+        let mut got = vec![None; w * s];
+        let mut sums = vec![(Rgb::ZERO, 0.0f32, 0u32); if s == 1 { 0 } else { w }];
+        for j in 0..s {
+            let py = y as f32 + (j as f32 + 0.5) / s as f32;
+            rays.clear();
+            for x in 0..w {
+                for i in 0..s {
+                    let px = x as f32 + (i as f32 + 0.5) / s as f32;
+                    rays.push(self.camera.ray(px, py, Vec2::ZERO));
+                }
+            }
+            field.radiance_many(&rays, self.opts.filter, &mut got);
+            let value = |g: &Option<FieldSample>| match g {
+                Some(g) => (g.radiance, g.depth),
+                None => (self.opts.background, f32::INFINITY),
+            };
+            if s == 1 {
+                for (o, g) in out.iter_mut().zip(&got) {
+                    *o = value(g);
+                }
+                return;
+            }
+            for (sum, g) in sums.iter_mut().zip(got.chunks_exact(s)) {
+                for g in g {
+                    let (l, d) = value(g);
+                    sum.0 += l;
+                    if d.is_finite() {
+                        sum.1 += d;
+                        sum.2 += 1;
+                    }
+                }
+            }
+        }
+        for (o, (sum, depth, hits)) in out.iter_mut().zip(sums) {
+            *o = (
+                sum / (s * s) as f32,
+                if hits > 0 { depth / hits as f32 } else { f32::INFINITY },
+            );
+        }
+    }
+
     /// Radiance and depth at the continuous pixel position (px, py).
     #[inline]
     fn sample_at<F: RadianceField + ?Sized>(&self, field: &F, px: f32, py: f32) -> (Rgb, f32) {
@@ -301,9 +369,10 @@ impl PixelSampler {
     }
 }
 
-/// Images a radiance field through a camera, in parallel over rows, one
-/// [`PixelSampler::sample`] per pixel. Every pixel is computed alone, so the
-/// image is the same bit for bit at any thread count. Depth is written where
+/// Images a radiance field through a camera, in parallel over rows, each
+/// row by [`PixelSampler::sample_row`] (the pixels of [`PixelSampler::sample`]).
+/// Rows are computed alone, so the image is the same bit for bit at any
+/// thread count. Depth is written where
 /// the field knows it.
 pub fn render_field<F: RadianceField + ?Sized>(field: &F, camera: &Camera, opts: &ViewOptions) -> Film {
     let (w, h) = (camera.width as usize, camera.height as usize);
@@ -314,8 +383,10 @@ pub fn render_field<F: RadianceField + ?Sized>(field: &F, camera: &Camera, opts:
         .zip(depth.par_chunks_mut(w))
         .enumerate()
         .for_each(|(y, (row, drow))| {
-            for x in 0..w {
-                (row[x], drow[x]) = sampler.sample(field, x as u32, y as u32);
+            let mut got = vec![(Rgb::ZERO, 0.0); w];
+            sampler.sample_row(field, y as u32, &mut got);
+            for ((r, d), g) in row.iter_mut().zip(drow.iter_mut()).zip(got) {
+                (*r, *d) = g;
             }
         });
     Film {
@@ -382,6 +453,85 @@ mod tests {
             let depth = film.depth.unwrap();
             assert_eq!(depth[0], f32::INFINITY);
             assert_eq!((depth[1], depth[2]), (2.0, 2.0));
+        }
+    }
+
+    /// Radiance that varies with every component of the direction, given
+    /// per ray or per batch; the batches are recorded, to see that each is
+    /// one row of sub-pixel positions from one origin.
+    struct Swirl {
+        batches: std::sync::Mutex<Vec<(usize, bool)>>,
+    }
+    impl RadianceField for Swirl {
+        fn radiance(&self, ray: &Ray, _: Filter) -> Option<FieldSample> {
+            let d = ray.dir;
+            (d.y < -0.1).then(|| FieldSample {
+                radiance: Rgb::new((9.0 * d.x).sin().abs(), d.y * d.y, (5.0 * d.x * d.y).cos()),
+                depth: 1.0 + d.x.abs(),
+            })
+        }
+        fn supports(&self, _: Filter) -> bool {
+            true
+        }
+        fn radiance_many(&self, rays: &[Ray], filter: Filter, out: &mut [Option<FieldSample>]) {
+            let fan =
+                rays.iter().all(|r| r.origin == rays[0].origin) && rays.windows(2).all(|w| w[1].dir.x > w[0].dir.x);
+            self.batches.lock().unwrap().push((rays.len(), fan));
+            for (r, o) in rays.iter().zip(out.iter_mut()) {
+                *o = self.radiance(r, filter);
+            }
+        }
+    }
+
+    /// A row sampled at once is the pixels sampled one by one, bit for bit
+    /// (radiance and depth, background where the field has nothing), at
+    /// one ray and at S×S rays per pixel; a pinhole's rows reach the field
+    /// as fans of w·S rays (S per pixel row), a thin lens's pixel by pixel.
+    #[test]
+    fn rows_are_their_pixels() {
+        for (s, aperture) in [(1, 0.0), (3, 0.0), (2, 0.05)] {
+            let cam = Camera::new(&ResolvedCamera {
+                eye: Vec3::new(0.1, 0.2, 0.3),
+                target: Vec3::new(0.0, -0.1, -1.0),
+                up: Vec3::Y,
+                vfov_deg: 50.0,
+                width: 23,
+                height: 9,
+                aperture,
+                focus_distance: 1.5,
+                shift: glam::Vec2::ZERO,
+            });
+            let opts = ViewOptions {
+                pixel_samples: s,
+                background: Rgb::new(0.25, 0.5, 0.75),
+                ..Default::default()
+            };
+            let field = Swirl {
+                batches: Default::default(),
+            };
+            let sampler = PixelSampler::new(&cam, &opts);
+            let mut background = 0;
+            for y in 0..9 {
+                let mut row = vec![(Rgb::ZERO, 0.0); 23];
+                sampler.sample_row(&field, y, &mut row);
+                for (x, got) in row.iter().enumerate() {
+                    let alone = sampler.sample(&field, x as u32, y);
+                    assert_eq!(got.0.to_array().map(f32::to_bits), alone.0.to_array().map(f32::to_bits));
+                    assert_eq!(got.1.to_bits(), alone.1.to_bits(), "({x}, {y})");
+                    background += usize::from(got.0 == opts.background);
+                }
+            }
+            assert!(background > 0 && background < 23 * 9, "{background} background pixels");
+            let batches = field.batches.into_inner().unwrap();
+            if aperture == 0.0 {
+                assert_eq!(batches.len(), 9 * s as usize);
+                assert!(
+                    batches.iter().all(|&(n, fan)| n == 23 * s as usize && fan),
+                    "{batches:?}"
+                );
+            } else {
+                assert!(batches.is_empty());
+            }
         }
     }
 

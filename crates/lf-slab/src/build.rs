@@ -195,15 +195,36 @@ pub fn unfolded_depth(scene: &Scene, ray: lf_core::Ray) -> f32 {
 /// The surface a sample's line sees, unfolded through mirrors as
 /// [`unfolded_depth`] does, with its normal and denoising key
 /// ([`SampleSurface`]).
-pub fn unfolded_surface(scene: &Scene, mut ray: lf_core::Ray) -> SampleSurface {
+pub fn unfolded_surface(scene: &Scene, ray: lf_core::Ray) -> SampleSurface {
+    unfolded(scene, ray, true).0
+}
+
+/// [`unfolded_surface`], with the albedo left zero unless `albedo` asks for
+/// it (reconstruction needs none, and it costs a texture lookup), and the
+/// index of the triangle met where the line met no mirror on the way
+/// (`None` where it was unfolded, or met nothing).
+pub(crate) fn unfolded(scene: &Scene, ray: lf_core::Ray, albedo: bool) -> (SampleSurface, Option<u32>) {
+    unfolded_from(scene, ray, scene.intersect(&ray, f32::INFINITY), albedo)
+}
+
+/// [`unfolded`] with the line's first hit already found (`first`, as
+/// [`Scene::intersect`] gives it).
+pub(crate) fn unfolded_from(
+    scene: &Scene,
+    mut ray: lf_core::Ray,
+    first: Option<lf_scene::Hit>,
+    albedo: bool,
+) -> (SampleSurface, Option<u32>) {
     let mut total = 0.0;
+    let mut direct = true;
     // FNV-1a over the material ids of the chain.
     let mut hash: u32 = 0x811c_9dc5;
     let mut shareable = true;
     let mut through = glam::Vec3::ONE;
+    let mut next = first;
     for _ in 0..=MAX_UNFOLDED_MIRRORS {
-        let Some(h) = scene.intersect(&ray, f32::INFINITY) else {
-            return SampleSurface::NONE;
+        let Some(h) = next else {
+            return (SampleSurface::NONE, None);
         };
         total += h.t;
         let m = scene.material_of(&h);
@@ -221,28 +242,32 @@ pub fn unfolded_surface(scene: &Scene, mut ray: lf_core::Ray) -> SampleSurface {
             // and cut-outs (which some lines pass and others not) look
             // different from different directions.
             shareable &= !m.view_dependent() && !m.has_cutout();
-            let albedo = if shareable && !m.is_emitter() {
+            let albedo = if albedo && shareable && !m.is_emitter() {
                 through * m.kd_at(scene.surface(&h).uv)
             } else {
                 glam::Vec3::ZERO
             };
-            return SampleSurface {
+            let surface = SampleSurface {
                 depth: total,
                 normal: ns,
                 key: if shareable { hash | 1 } else { 0 },
                 albedo,
             };
+            return (surface, direct.then_some(h.triangle));
         }
+        direct = false;
         shareable &= m.kd == glam::Vec3::ZERO;
         through *= m.ks;
         let dir = ray.dir - 2.0 * ray.dir.dot(ns) * ns;
         ray = lf_core::Ray::new(h.point + ns * scene.epsilon(), dir);
+        next = scene.intersect(&ray, f32::INFINITY);
     }
-    SampleSurface {
+    let surface = SampleSurface {
         depth: total,
         key: 0,
         ..SampleSurface::NONE
-    }
+    };
+    (surface, None)
 }
 
 /// What fills the samples of a light field: the radiance along one ray of

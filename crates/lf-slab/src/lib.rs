@@ -77,11 +77,12 @@ pub use io::{
     FORMAT_NAME, FORMAT_VERSION, LIGHT_FIELD, MANIFEST, PROXY_FILE, PROXY_FORMAT,
 };
 pub use proxy::{
-    Proxy, ProxyChoice, ProxyRecord, ProxySurfaces, SeenSurface, EDGE_WEIGHT, MAX_PROXY_TRIANGLES, MIN_SIMPLIFIED,
+    Proxy, ProxyChoice, ProxyRecord, ProxySurfaces, RaySurface, SeenSurface, EDGE_WEIGHT, MAX_PROXY_TRIANGLES,
+    MIN_SIMPLIFIED,
 };
 pub use slab::{
-    blend_aperture, blend_radiance, pack_surface, surfaces_agree, LightField, LightSlab, SlabRay, SlabSamples,
-    SURFACE_NORMAL_STEPS,
+    blend_aperture, blend_radiance, blend_radiance_many, pack_surface, surfaces_agree, LightField, LightSlab, SlabRay,
+    SlabSamples, SURFACE_NORMAL_STEPS,
 };
 
 use std::path::PathBuf;

@@ -10,7 +10,7 @@ use std::sync::{Arc, OnceLock};
 use lf_core::Ray;
 use lf_scene::Scene;
 
-use crate::build::{unfolded_surface, SampleSurface};
+use crate::build::{unfolded, unfolded_from, unfolded_surface, SampleSurface};
 use crate::geometry::SlabGeometry;
 use crate::{pack_surface, SlabError};
 
@@ -72,6 +72,104 @@ pub struct Proxy {
     /// shards, by `lf decompress` — keeps its bytes. `None` for a proxy
     /// made from a scene, which writes its scene's order.
     written: Option<Vec<u8>>,
+    /// Per triangle, its plane ([`plane_ids`]).
+    planes: Vec<u32>,
+}
+
+/// Per triangle of `scene`, the id (from 1) of its plane: triangles on one
+/// plane (unit normals, either way round, within 10⁻⁵ per coordinate, and
+/// offsets within 10⁻⁵ of the scene's size) share it, whatever their
+/// materials. Two lines that meet triangles of one plane meet the same
+/// plane, so reconstruction needs no depth test to know that a sample sees
+/// the plane of the viewing ray's point ([`RaySurface::plane`]). A
+/// triangle joins the first plane found within the tolerance of its own,
+/// so planes closer than that to each other are not told apart: far
+/// closer than the depth tolerance of reconstruction. (A plane whose
+/// normal has two largest components equal to rounding may get two ids,
+/// its triangles facing either way; only the shortcut is lost.)
+fn plane_ids(scene: &Scene) -> Vec<u32> {
+    let extent = (scene.bounds().max - scene.bounds().min)
+        .max_element()
+        .max(f32::MIN_POSITIVE);
+    const TOL: f32 = 1e-5;
+    // Cells of 4·TOL per coordinate: a plane within TOL lies in the same
+    // cell or, where a coordinate is within TOL of a cell's border, the
+    // neighbour across it; up to 16 cells are looked in.
+    let mut planes: std::collections::HashMap<[i64; 4], Vec<(glam::Vec3, f32, u32)>> = Default::default();
+    let mut count = 0u32;
+    scene
+        .triangles()
+        .iter()
+        .map(|t| {
+            // One orientation per plane: its largest normal component > 0.
+            let n = t.normal;
+            let a = n.abs();
+            let big = if a.x >= a.y && a.x >= a.z {
+                n.x
+            } else if a.y >= a.z {
+                n.y
+            } else {
+                n.z
+            };
+            let n = if big < 0.0 { -n } else { n };
+            let offset = n.dot(t.v0) / extent;
+            let x = [n.x, n.y, n.z, offset].map(|x| x / (4.0 * TOL));
+            let home = x.map(|x| x.round() as i64);
+            let near = |d: usize| {
+                let f = x[d] - home[d] as f32;
+                if f > 0.25 {
+                    1
+                } else if f < -0.25 {
+                    -1
+                } else {
+                    0
+                }
+            };
+            let side = [near(0), near(1), near(2), near(3)];
+            let matches = |(gn, go, _): &&(glam::Vec3, f32, u32)| {
+                (*gn - n).abs().max_element() <= TOL && (go - offset).abs() <= TOL
+            };
+            for m in 0..16usize {
+                if (0..4).any(|d| m >> d & 1 == 1 && side[d] == 0) {
+                    continue;
+                }
+                let key: [i64; 4] = std::array::from_fn(|d| home[d] + if m >> d & 1 == 1 { side[d] } else { 0 });
+                if let Some(&(_, _, id)) = planes.get(&key).and_then(|g| g.iter().find(matches)) {
+                    return id;
+                }
+            }
+            count += 1;
+            planes.entry(home).or_default().push((n, offset, count));
+            count
+        })
+        .collect()
+}
+
+/// What a viewing ray meets, as depth correction uses it: the distance to
+/// the surface along the ray (through mirrors, to the virtual image), the
+/// surface packed ([`pack_surface`]; 0 where unknown), and the plane met
+/// (0 where unknown: no proxy, or a line unfolded through a mirror).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RaySurface {
+    /// Distance along the ray.
+    pub t: f32,
+    /// Packed surface.
+    pub surface: u32,
+    /// Plane of the proxy ([`ProxySurfaces`] records each sample's).
+    pub plane: u32,
+}
+
+impl RaySurface {
+    /// A point at distance `t` on an unknown surface and plane (depth
+    /// correction from stored depth).
+    #[inline]
+    pub fn at(t: f32) -> RaySurface {
+        RaySurface {
+            t,
+            surface: 0,
+            plane: 0,
+        }
+    }
 }
 
 impl std::fmt::Debug for Proxy {
@@ -126,16 +224,13 @@ impl Proxy {
             name: "proxy",
             message: e.to_string(),
         })?;
-        Ok(Some(Proxy {
-            scene,
-            kind: choice,
-            written: None,
-        }))
+        Ok(Some(Proxy::from_parts(scene, choice)))
     }
 
     /// A proxy from a scene read back from a file (`kind` as recorded).
     pub fn from_parts(scene: Scene, kind: ProxyChoice) -> Proxy {
         Proxy {
+            planes: plane_ids(&scene),
             scene,
             kind,
             written: None,
@@ -170,8 +265,10 @@ impl Proxy {
                 scene.triangles
             ));
         }
+        let scene = scene.to_scene(&bytes)?;
         Ok(Proxy {
-            scene: scene.to_scene(&bytes)?,
+            planes: plane_ids(&scene),
+            scene,
             kind,
             written: Some(bytes),
         })
@@ -195,6 +292,64 @@ impl Proxy {
         unfolded_surface(&self.scene, *ray)
     }
 
+    /// The plane of triangle `triangle` (an index into the proxy scene's
+    /// [`Scene::triangles`]), from 1: triangles on one plane share it.
+    pub fn plane(&self, triangle: u32) -> u32 {
+        self.planes[triangle as usize]
+    }
+
+    /// What a line sees in the proxy, for reconstruction: as
+    /// [`Proxy::surface`] finds it, with the plane met and without the
+    /// albedo, and the unit normal there (facing the line; zero for none).
+    /// `None` where the line sees nothing.
+    #[inline]
+    pub fn seen(&self, ray: &Ray) -> (Option<RaySurface>, glam::Vec3) {
+        self.seen_from(unfolded(&self.scene, *ray, false))
+    }
+
+    #[inline]
+    fn seen_from(&self, (s, triangle): (SampleSurface, Option<u32>)) -> (Option<RaySurface>, glam::Vec3) {
+        let hit = (s.depth.is_finite() && s.depth > 0.0).then(|| RaySurface {
+            t: s.depth,
+            surface: pack_surface(s.key, s.normal),
+            plane: triangle.map_or(0, |t| self.planes[t as usize]),
+        });
+        (hit, s.normal)
+    }
+
+    /// [`Proxy::seen`] for each of `rays` (without the normals), into
+    /// `out`: the same answers, but for ties between triangles met at
+    /// exactly the same distance. Rays of one image row of a pinhole
+    /// camera are cast together ([`Scene::intersect_fan`]); the lines of
+    /// those that meet a mirror go on alone.
+    pub fn seen_many(&self, rays: &[Ray], out: &mut [Option<RaySurface>]) {
+        let mut first = vec![None; rays.len()];
+        self.scene.intersect_fan(rays, &mut first);
+        // Neighbouring rays mostly meet the same triangle from the same
+        // side: where that triangle is not unfolded, what they see differs
+        // only in distance.
+        let mut last: Option<(u32, bool, RaySurface)> = None;
+        for ((r, f), o) in rays.iter().zip(first).zip(out.iter_mut()) {
+            let Some(h) = f else {
+                *o = None;
+                continue;
+            };
+            let front = r.dir.dot(h.normal) < 0.0;
+            if let Some((tri, side, s)) = last {
+                if tri == h.triangle && side == front {
+                    *o = Some(RaySurface { t: h.t, ..s });
+                    continue;
+                }
+            }
+            let (s, direct) = unfolded_from(&self.scene, *r, Some(h), false);
+            *o = self.seen_from((s, direct)).0;
+            last = match (*o, direct) {
+                (Some(seen), Some(tri)) if tri == h.triangle && seen.t == h.t => Some((tri, front, seen)),
+                _ => None,
+            };
+        }
+    }
+
     /// Checks that the proxy lies inside the light field's box (with a
     /// margin of 1 % of its size): a proxy elsewhere belongs to another
     /// light field.
@@ -215,26 +370,36 @@ impl Proxy {
 }
 
 /// What one sample's line sees, derived from the proxy: depth from the st
-/// plane, packed surface ([`pack_surface`]), and whether the sample lies on
-/// an edge of its st image; 8 bytes (the edge flag is the depth's sign
-/// bit, depth being ≥ 0).
+/// plane, packed surface ([`pack_surface`]), the proxy's plane
+/// ([`RaySurface::plane`]), and whether the sample lies on an edge of its
+/// st image; 12 bytes (the edge flag is the depth's sign bit, depth being
+/// ≥ 0).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SeenSurface {
     /// The depth, negated for an edge sample.
     signed_depth: f32,
     surface: u32,
+    plane: u32,
 }
 
 impl SeenSurface {
-    /// What a line with this depth (≥ 0, infinite where it meets nothing)
-    /// and packed surface sees; `edge` as [`SeenSurface::edge`].
+    /// What a line with this depth (≥ 0, infinite where it meets nothing),
+    /// packed surface and plane (0 for unknown) sees; `edge` as
+    /// [`SeenSurface::edge`].
     #[inline]
-    pub fn new(depth: f32, surface: u32, edge: bool) -> SeenSurface {
+    pub fn new(depth: f32, surface: u32, plane: u32, edge: bool) -> SeenSurface {
         debug_assert!(depth >= 0.0);
         SeenSurface {
             signed_depth: if edge { -depth } else { depth },
             surface,
+            plane,
         }
+    }
+
+    /// The proxy's plane that the line meets (0 where unknown).
+    #[inline(always)]
+    pub fn plane(self) -> u32 {
+        self.plane
     }
 
     /// Depth along the sample's line (infinite where it meets nothing).
@@ -338,9 +503,12 @@ impl ProxySurfaces {
             for l in 0..g.n.y {
                 for k in 0..g.n.x {
                     let line = g.line(i as f32, j as f32, k as f32, l as f32);
-                    let s = self.proxy.surface(&line);
-                    at.push((line.origin + line.dir * s.depth, s.normal));
-                    out.push(SeenSurface::new(s.depth, pack_surface(s.key, s.normal), false));
+                    let (hit, normal) = self.proxy.seen(&line);
+                    let s = hit.map_or(SeenSurface::new(f32::INFINITY, 0, 0, false), |h| {
+                        SeenSurface::new(h.t, h.surface, h.plane, false)
+                    });
+                    at.push((line.origin + line.dir * s.depth(), normal));
+                    out.push(s);
                 }
             }
             let tau = g.depth_tolerance();
@@ -367,7 +535,7 @@ impl ProxySurfaces {
                 })
                 .collect();
             for (o, e) in out.iter_mut().zip(edges) {
-                *o = SeenSurface::new(o.depth(), o.surface(), e);
+                *o = SeenSurface::new(o.depth(), o.surface(), o.plane(), e);
             }
             out.into_boxed_slice()
         })
@@ -384,11 +552,7 @@ impl ProxySurfaces {
     #[inline(always)]
     pub fn block(&self, i: u32, j: u32, k: u32, l: u32) -> [SeenSurface; 4] {
         let n = self.geometry.n;
-        let img = self.image(i, j);
-        let base = (l * n.x + k) as usize;
-        let dk = usize::from(k + 1 < n.x);
-        let dl = if l + 1 < n.y { n.x as usize } else { 0 };
-        [img[base], img[base + dk], img[base + dl], img[base + dl + dk]]
+        crate::slab::gather_block(self.image(i, j), (l * n.x + k) as usize, n, k, l)
     }
 
     /// Bytes held by the st images computed so far.

@@ -5,7 +5,7 @@ use glam::{Vec2, Vec3};
 use lf_core::{disc_pattern, Aperture, FieldSample, Filter, RadianceField, Ray, RaySpace, Rgb, MAX_DISC_POINTS};
 
 use crate::geometry::{GridCoords, SlabGeometry, SlabId};
-use crate::proxy::{Proxy, ProxySurfaces, EDGE_WEIGHT};
+use crate::proxy::{Proxy, ProxySurfaces, RaySurface, EDGE_WEIGHT};
 use crate::SlabParams;
 
 /// One light slab in memory: its geometry and, for every sample (s_i, t_j,
@@ -118,7 +118,9 @@ struct Local {
     uv_scale: Vec2,
     uv_offset: Vec2,
     inv_uv_scale: Vec2,
+    /// τ ([`SlabGeometry::depth_tolerance`]) and 1 / τ.
     tau: f32,
+    inv_tau: f32,
     /// 1 / dir.z.
     inv_dz: f32,
     /// Ray origin and direction.
@@ -139,6 +141,7 @@ impl Local {
             uv_offset: (Vec2::ONE / n - 1.0) * g.uv_half,
             inv_uv_scale: n / (2.0 * g.uv_half),
             tau: g.depth_tolerance(),
+            inv_tau: 1.0 / g.depth_tolerance(),
             inv_dz: 1.0 / ray.dir.dot(g.normal),
             o: Vec3::new(rel.dot(g.e1), rel.dot(g.e2), rel.dot(g.normal)),
             dir: Vec3::new(ray.dir.dot(g.e1), ray.dir.dot(g.e2), ray.dir.dot(g.normal)),
@@ -326,7 +329,7 @@ pub trait SlabSamples: Sync {
     /// proxy, the proxy's surface along the ray ([`Proxy::surface`]).
     fn surface_on_ray(&self, ray: &Ray, c: &GridCoords) -> Option<f32> {
         if let Some(p) = self.proxied() {
-            return proxy_point(p.proxy(), ray).map(|(t, _)| t);
+            return p.proxy().seen(ray).0.map(|h| h.t);
         }
         if !self.has_depth() {
             return None;
@@ -364,22 +367,24 @@ pub trait SlabSamples: Sync {
     /// none). Without stored depth this is quadrilinear.
     fn reconstruct_depth_corrected(&self, ray: &Ray, c: &GridCoords) -> (Rgb, f32) {
         let surface = match self.proxied() {
-            Some(p) => proxy_point(p.proxy(), ray),
-            None => self.surface_on_ray(ray, c).map(|t| (t, 0)),
+            Some(p) => p.proxy().seen(ray).0,
+            None => self.surface_on_ray(ray, c).map(RaySurface::at),
         };
         self.reconstruct_depth_corrected_at(ray, c, surface)
     }
 
     /// [`SlabSamples::reconstruct_depth_corrected`] with the ray's surface
     /// point already found, so that slabs that blend the same ray share one
-    /// search or proxy cast: `surface` is the distance along the ray (as
-    /// [`SlabSamples::surface_on_ray`] gives it) and the packed surface
-    /// ([`pack_surface`]) the ray sees there, 0 where unknown. A known
-    /// surface (the proxy's) decides which samples are blended at edges
-    /// that depth cannot see, instead of the vote among the samples.
-    fn reconstruct_depth_corrected_at(&self, ray: &Ray, c: &GridCoords, surface: Option<(f32, u32)>) -> (Rgb, f32) {
-        let (surface, seen) = match surface {
-            Some((t, id)) => (Some(t), id),
+    /// search or proxy cast: `surface` holds the distance along the ray (as
+    /// [`SlabSamples::surface_on_ray`] gives it), and the packed surface
+    /// ([`pack_surface`]) and proxy plane the ray sees there, 0 where
+    /// unknown. A known surface (the proxy's) decides which samples are
+    /// blended at edges that depth cannot see, instead of the vote among
+    /// the samples; samples that meet the ray's plane need no depth test.
+    fn reconstruct_depth_corrected_at(&self, ray: &Ray, c: &GridCoords, surface: Option<RaySurface>) -> (Rgb, f32) {
+        let hit = surface;
+        let (surface, seen) = match hit {
+            Some(h) => (Some(h.t), h.surface),
             None => (None, 0),
         };
         if !self.has_depth() {
@@ -389,9 +394,13 @@ pub trait SlabSamples: Sync {
         let g = self.geometry();
         let loc = Local::new(g, ray);
         let p = surface.map(|t| loc.o + loc.dir * t);
+        if let (Some(px), Some(hit), true) = (self.proxied(), hit, seen != 0) {
+            if let Some(l) = proxied_depth_corrected(self, px, &loc, c, hit) {
+                return (l, surface.unwrap_or(f32::INFINITY));
+            }
+        }
         let (i0, fs) = lerp_index(c.s, g.m.x);
         let (j0, ft) = lerp_index(c.t, g.m.y);
-        let inv_tau = 1.0 / loc.tau;
         let (mut all, mut all_w) = (Rgb::ZERO, 0.0f32);
         // The 16 candidates: weight (st × uv × depth agreement), radiance,
         // surface.
@@ -404,7 +413,6 @@ pub trait SlabSamples: Sync {
         // With a proxy, its depth, surfaces and edge flags decide (for the
         // exact proxy they are the stored ones, where those are kept).
         let proxied = self.proxied();
-        let normal_local = |id: u32| surface_normal(id).map(|n| Vec3::new(n.dot(g.e1), n.dot(g.e2), n.dot(g.normal)));
         for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
             for (di, wi) in [(0, 1.0 - fs), (1, fs)] {
                 let w_st = wi * wj;
@@ -413,9 +421,9 @@ pub trait SlabSamples: Sync {
                 }
                 let (i, j) = (i0 + di, j0 + dj);
                 let st = loc.st(i, j);
-                let (uv, expected) = match p {
-                    Some(p) => (loc.uv_through(st, p), (p - st.extend(loc.d)).length()),
-                    None => (loc.uv_parallel(st), f32::INFINITY),
+                let uv = match p {
+                    Some(p) => loc.uv_through(st, p),
+                    None => loc.uv_parallel(st),
                 };
                 let Some(uv) = uv else { continue };
                 // The four bilinear uv weights sum to 1.
@@ -437,45 +445,18 @@ pub trait SlabSamples: Sync {
                 };
                 // The block's normals, decoded once where they agree (the
                 // usual case inside a face).
-                let n0 = normal_local(ids[0]);
+                let n0 = normal_local(g, ids[0]);
                 let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
                 // How well sample q of the block sees P.
                 let sees = |q: usize| {
-                    let d = depth[q];
-                    // Where the sample's surface is known, the depth its
-                    // line would have on the plane through P with that
-                    // normal (exact at grazing angles); else the distance
-                    // to P itself.
                     let nl = if ids[q] == 0 {
                         None
                     } else if ids[q] == ids[0] {
                         n0
                     } else {
-                        normal_local(ids[q])
+                        normal_local(g, ids[q])
                     };
-                    let expected = match (p, nl) {
-                        (Some(p), Some(nl)) => {
-                            let node = if q & 1 == 0 { k0 } else { (k0 + 1).min(g.n.x - 1) };
-                            let nodel = if q & 2 == 0 { l0 } else { (l0 + 1).min(g.n.y - 1) };
-                            let s3 = st.extend(loc.d);
-                            let dir = (loc.uv_local(node, nodel).extend(0.0) - s3).normalize();
-                            let den = dir.dot(nl);
-                            if den.abs() > 1e-3 {
-                                (p - s3).dot(nl) / den
-                            } else {
-                                expected
-                            }
-                        }
-                        _ => expected,
-                    };
-                    if expected.is_finite() {
-                        let x = (d - expected) * inv_tau;
-                        (1.0 - x * x).max(0.0)
-                    } else if d.is_infinite() {
-                        1.0
-                    } else {
-                        0.0
-                    }
+                    sees_point(&loc, p, st, block_node(g, k0, l0, q), depth[q], nl)
                 };
                 // Four samples of the ray's own surface, none on an edge of
                 // its st image, lie on one plane (within τ): one test
@@ -500,44 +481,16 @@ pub trait SlabSamples: Sync {
             }
         }
         let depth = surface.unwrap_or(f32::INFINITY);
-        // Where the agreeing samples see more than one surface (an emitter
-        // in its ceiling, the two faces of a box's edge, an albedo edge),
-        // the surface with the most weight is the one the ray sees, and only
-        // its samples are blended: so such edges neither bleed nor blur.
-        let winner = if seen != 0 && (0..count).any(|a| surfaces_agree(seen, cid[a])) {
-            seen
-        } else if mixed {
-            let mut best = (0.0f32, 0u32);
-            for a in 0..count {
-                if cid[a] == 0 {
-                    continue;
-                }
-                let support: f32 = (0..count)
-                    .filter(|&b| surfaces_agree(cid[a], cid[b]))
-                    .map(|b| cw[b])
-                    .sum();
-                if support > best.0 {
-                    best = (support, cid[a]);
-                }
-            }
-            best.1
-        } else {
-            0
+        let candidates = Candidates {
+            weight: &cw[..count],
+            rgb: &crgb[..count],
+            surface: &cid[..count],
+            mixed,
         };
-        let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
-        for a in 0..count {
-            if surfaces_agree(winner, cid[a]) {
-                agree += cw[a] * crgb[a];
-                agree_w += cw[a];
-            }
-        }
-        if agree_w > 0.0 {
-            (agree / agree_w, depth)
-        } else if all_w > 0.0 {
-            (all / all_w, depth)
-        } else {
-            let (l, _) = self.reconstruct(c, Filter::Linear);
-            (l, depth)
+        match candidates.blend(seen) {
+            Some(l) => (l, depth),
+            None if all_w > 0.0 => (all / all_w, depth),
+            None => (self.reconstruct(c, Filter::Linear).0, depth),
         }
     }
 
@@ -624,6 +577,216 @@ pub trait SlabSamples: Sync {
     }
 }
 
+/// A packed surface's normal ([`surface_normal`]) in the slab's frame of
+/// [`Local`].
+#[inline(always)]
+fn normal_local(g: &SlabGeometry, id: u32) -> Option<Vec3> {
+    surface_normal(id).map(|n| Vec3::new(n.dot(g.e1), n.dot(g.e2), n.dot(g.normal)))
+}
+
+/// uv node of sample `q` (in [`SlabSamples::rgb_block`] order) of the
+/// clamped block at (k0, l0).
+#[inline(always)]
+fn block_node(g: &SlabGeometry, k0: u32, l0: u32, q: usize) -> (u32, u32) {
+    (
+        if q & 1 == 0 { k0 } else { (k0 + 1).min(g.n.x - 1) },
+        if q & 2 == 0 { l0 } else { (l0 + 1).min(g.n.y - 1) },
+    )
+}
+
+/// How well a sample sees the viewing ray's point P, as the weight of
+/// [`SlabSamples::reconstruct_depth_corrected`]: max(0, 1 − ((d − e)/τ)²)
+/// for its depth `d` against the depth `e` its line (from st position `st`
+/// through uv node `node`) would have at P, 1 where both are infinite.
+/// Where the sample's surface normal `nl` (in the frame of [`Local`]) is
+/// known, e is where its line meets the plane through P with that normal
+/// (exact at grazing angles); else the distance from its st point to P.
+/// Without P (a ray that sees nothing), e is infinite.
+#[inline(always)]
+fn sees_point(loc: &Local, p: Option<Vec3>, st: Vec2, node: (u32, u32), d: f32, nl: Option<Vec3>) -> f32 {
+    let s3 = st.extend(loc.d);
+    let expected = match p {
+        None => f32::INFINITY,
+        Some(p) => {
+            let plane = nl.and_then(|nl| {
+                let dir = (loc.uv_local(node.0, node.1).extend(0.0) - s3).normalize();
+                let den = dir.dot(nl);
+                (den.abs() > 1e-3).then(|| (p - s3).dot(nl) / den)
+            });
+            plane.unwrap_or_else(|| (p - s3).length())
+        }
+    };
+    if expected.is_finite() {
+        let x = (d - expected) * loc.inv_tau;
+        (1.0 - x * x).max(0.0)
+    } else if d.is_infinite() {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+/// The samples of depth correction that see the ray's point: weight
+/// (st × uv × agreement × edge), radiance and packed surface of each, and
+/// whether they carry more than one surface.
+struct Candidates<'a> {
+    weight: &'a [f32],
+    rgb: &'a [Rgb],
+    surface: &'a [u32],
+    mixed: bool,
+}
+
+impl Candidates<'_> {
+    /// The blend of the candidates that see the winning surface: the ray's
+    /// own (`seen`, where known and some candidate agrees with it), else,
+    /// where they carry more than one surface (an emitter in its ceiling,
+    /// the two faces of a box's edge, an albedo edge), the one with the
+    /// most weight; so such edges neither bleed nor blur. `None` where no
+    /// candidate has weight.
+    fn blend(&self, seen: u32) -> Option<Rgb> {
+        let (cw, cid) = (self.weight, self.surface);
+        let winner = if seen != 0 && cid.iter().any(|&a| surfaces_agree(seen, a)) {
+            seen
+        } else if self.mixed {
+            let mut best = (0.0f32, 0u32);
+            for &a in cid {
+                if a == 0 {
+                    continue;
+                }
+                let support: f32 = cid
+                    .iter()
+                    .zip(cw)
+                    .filter(|(&b, _)| surfaces_agree(a, b))
+                    .map(|(_, &w)| w)
+                    .sum();
+                if support > best.0 {
+                    best = (support, a);
+                }
+            }
+            best.1
+        } else {
+            0
+        };
+        let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
+        for ((&id, &w), &l) in cid.iter().zip(cw).zip(self.rgb) {
+            if surfaces_agree(winner, id) {
+                agree += w * l;
+                agree_w += w;
+            }
+        }
+        (agree_w > 0.0).then(|| agree / agree_w)
+    }
+}
+
+/// [`SlabSamples::reconstruct_depth_corrected_at`] for a light field with
+/// a geometry proxy, where what the ray meets (`hit`, with a known, non-zero
+/// surface) is known: the same weights and the same answer, with the work
+/// of the common case cut down. The line from every st node through the
+/// ray's point P meets the uv plane at st + (P.xy − st)·D/(D − P.z), one
+/// division for the four nodes. A sample that meets the proxy plane of P
+/// sees P's plane, so its depth test is 1 without arithmetic (the test of
+/// [`sees_point`] would give 1 to rounding); a uv block whose four samples
+/// all see the ray's surface on its plane, none on an edge, joins the
+/// blend at once, and one whose four see the ray's surface off an edge
+/// lies on one plane, so one depth test answers for it. Only other blocks
+/// are weighed sample by sample and kept as candidates, for the vote where
+/// no sample agrees with the ray's surface. `None` where P lies in the st
+/// plane (the general code then answers).
+fn proxied_depth_corrected<S: SlabSamples + ?Sized>(
+    s: &S,
+    px: &ProxySurfaces,
+    loc: &Local,
+    c: &GridCoords,
+    hit: RaySurface,
+) -> Option<Rgb> {
+    let g = s.geometry();
+    let (seen, plane) = (hit.surface, hit.plane);
+    let p = loc.o + loc.dir * hit.t;
+    let den = loc.d - p.z;
+    if den.abs() < 1e-9 {
+        return None;
+    }
+    let scale = loc.d / den;
+    let pxy = p.truncate();
+    let seen_nl = normal_local(g, seen);
+    let (i0, fs) = lerp_index(c.s, g.m.x);
+    let (j0, ft) = lerp_index(c.t, g.m.y);
+    let (mut all, mut all_w) = (Rgb::ZERO, 0.0f32);
+    let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
+    let mut cw = [0.0f32; 16];
+    let mut crgb = [Rgb::ZERO; 16];
+    let mut cid = [0u32; 16];
+    let (mut count, mut mixed) = (0, false);
+    for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
+        for (di, wi) in [(0, 1.0 - fs), (1, fs)] {
+            let w_st = wi * wj;
+            if w_st == 0.0 {
+                continue;
+            }
+            let (i, j) = (i0 + di, j0 + dj);
+            let st = loc.st(i, j);
+            let uv = (st + (pxy - st) * scale - loc.uv_offset) * loc.inv_uv_scale;
+            all_w += w_st;
+            let (k0, fu) = lerp_index(uv.x, g.n.x);
+            let (l0, fv) = lerp_index(uv.y, g.n.y);
+            let rgb = s.rgb_block(i, j, k0, l0);
+            let b = px.block(i, j, k0, l0);
+            let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
+            let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
+            all += w_st * block;
+            if b.iter().all(|x| x.surface() == seen && !x.edge()) {
+                let sees = if plane != 0 && b.iter().all(|x| x.plane() == plane) {
+                    1.0
+                } else {
+                    sees_point(loc, Some(p), st, (k0, l0), b[0].depth(), seen_nl)
+                };
+                if sees > 0.0 {
+                    agree += (w_st * sees) * block;
+                    agree_w += w_st * sees;
+                }
+                continue;
+            }
+            for q in 0..4 {
+                let w = w_st * wq[q];
+                if w == 0.0 {
+                    continue;
+                }
+                let id = b[q].surface();
+                let sees = if plane != 0 && b[q].plane() == plane {
+                    1.0
+                } else {
+                    let nl = if id == seen { seen_nl } else { normal_local(g, id) };
+                    sees_point(loc, Some(p), st, block_node(g, k0, l0, q), b[q].depth(), nl)
+                };
+                if sees > 0.0 {
+                    let w = w * sees * if b[q].edge() { EDGE_WEIGHT } else { 1.0 };
+                    if surfaces_agree(seen, id) {
+                        agree += w * rgb[q];
+                        agree_w += w;
+                    }
+                    (cw[count], crgb[count], cid[count]) = (w, rgb[q], id);
+                    mixed |= id != cid[0];
+                    count += 1;
+                }
+            }
+        }
+    }
+    if agree_w > 0.0 {
+        return Some(agree / agree_w);
+    }
+    let candidates = Candidates {
+        weight: &cw[..count],
+        rgb: &crgb[..count],
+        surface: &cid[..count],
+        mixed,
+    };
+    Some(match candidates.blend(seen) {
+        Some(l) => l,
+        None if all_w > 0.0 => all / all_w,
+        None => s.reconstruct(c, Filter::Linear).0,
+    })
+}
+
 /// Bilinear (or nearest) radiance of st image (i, j) at continuous uv
 /// coordinates, accumulated with weight `w`.
 #[inline(always)]
@@ -642,15 +805,6 @@ fn sample_uv<S: SlabSamples + ?Sized>(s: &S, i: u32, j: u32, uv: Vec2, nearest: 
             *sum += (w * wq[q]) * rgb[q];
         }
     }
-}
-
-/// The distance along `ray` to the surface the proxy shows there (through
-/// mirrors, to the virtual image) and that surface packed
-/// ([`pack_surface`]); `None` where it shows none.
-#[inline]
-fn proxy_point(proxy: &Proxy, ray: &Ray) -> Option<(f32, u32)> {
-    let s = proxy.surface(ray);
-    (s.depth.is_finite() && s.depth > 0.0).then(|| (s.depth, pack_surface(s.key, s.normal)))
 }
 
 /// The surface estimates of the (up to) four st samples around the
@@ -737,26 +891,36 @@ fn surface_local<S: SlabSamples + ?Sized>(s: &S, loc: &Local, c: &GridCoords) ->
 }
 
 impl LightSlab {
-    /// Flat indices of a clamped 2×2 uv block.
+    /// The clamped 2×2 uv block of st image (i, j) at (k, l) in `v`, one of
+    /// the per-sample arrays.
     #[inline(always)]
-    fn block(&self, i: u32, j: u32, k: u32, l: u32) -> [usize; 4] {
+    fn block<T: Copy>(&self, v: &[T], i: u32, j: u32, k: u32, l: u32) -> [T; 4] {
         let g = &self.geometry;
-        let base = g.index(i, j, k, l);
-        let dk = usize::from(k + 1 < g.n.x);
-        let dl = if l + 1 < g.n.y { g.n.x as usize } else { 0 };
-        [base, base + dk, base + dl, base + dl + dk]
+        gather_block(v, g.index(i, j, k, l), g.n, k, l)
     }
+}
+
+/// The clamped 2×2 block at (k, l) of a row-major image of `n` samples per
+/// row whose sample (k, l) is `v[base]`, in the order of
+/// [`SlabSamples::rgb_block`], with one bounds check.
+#[inline(always)]
+pub(crate) fn gather_block<T: Copy>(v: &[T], base: usize, n: glam::UVec2, k: u32, l: u32) -> [T; 4] {
+    let dk = usize::from(k + 1 < n.x);
+    let dl = if l + 1 < n.y { n.x as usize } else { 0 };
+    let b = &v[base..base + dl + dk + 1];
+    [b[0], b[dk], b[dl], b[dl + dk]]
 }
 
 impl SlabSamples for LightSlab {
     #[inline(always)]
     fn rgb_block(&self, i: u32, j: u32, k: u32, l: u32) -> [Rgb; 4] {
-        self.block(i, j, k, l).map(|x| Rgb::from_array(self.rgb[x]))
+        let [a, b, c, d] = self.block(&self.rgb, i, j, k, l);
+        [a, b, c, d].map(Rgb::from_array)
     }
     #[inline(always)]
     fn depth_block(&self, i: u32, j: u32, k: u32, l: u32) -> [f32; 4] {
         if !self.depth.is_empty() {
-            return self.block(i, j, k, l).map(|x| self.depth[x]);
+            return self.block(&self.depth, i, j, k, l);
         }
         match &self.proxied {
             Some(p) => p.block(i, j, k, l).map(|s| s.depth()),
@@ -781,7 +945,7 @@ impl SlabSamples for LightSlab {
     #[inline(always)]
     fn surface_block(&self, i: u32, j: u32, k: u32, l: u32) -> [u32; 4] {
         if !self.surface.is_empty() {
-            return self.block(i, j, k, l).map(|x| self.surface[x]);
+            return self.block(&self.surface, i, j, k, l);
         }
         match &self.proxied {
             Some(p) => p.block(i, j, k, l).map(|s| s.surface()),
@@ -902,11 +1066,45 @@ impl LightField {
 /// Depth correction with a geometry proxy casts the ray against the proxy
 /// once, for every slab that blends it.
 pub fn blend_radiance<S: SlabSamples>(slabs: &[S], ray: &Ray, filter: Filter) -> Option<FieldSample> {
+    blend_with(slabs, ray, filter, None)
+}
+
+/// [`blend_radiance`] for each of `rays`, into `out` (of the same length).
+/// Depth correction with a geometry proxy casts all the rays against it
+/// first ([`Proxy::seen_many`]: the rays of one image row of a pinhole
+/// camera together); the answers are those of [`blend_radiance`] (but
+/// where the proxy meets two triangles at exactly the same distance).
+pub fn blend_radiance_many<S: SlabSamples>(slabs: &[S], rays: &[Ray], filter: Filter, out: &mut [Option<FieldSample>]) {
+    let proxy = slabs.first().and_then(|s| s.proxied()).map(|p| p.proxy());
+    match proxy {
+        Some(p) if filter == Filter::DepthCorrected => {
+            let mut hits = vec![None; rays.len()];
+            p.seen_many(rays, &mut hits);
+            for ((r, h), o) in rays.iter().zip(hits).zip(out.iter_mut()) {
+                *o = blend_with(slabs, r, filter, Some(h));
+            }
+        }
+        _ => {
+            for (r, o) in rays.iter().zip(out.iter_mut()) {
+                *o = blend_with(slabs, r, filter, None);
+            }
+        }
+    }
+}
+
+/// [`blend_radiance`], with what the ray meets in the proxy already found
+/// where `proxy_surface` is given.
+#[inline]
+fn blend_with<S: SlabSamples>(
+    slabs: &[S],
+    ray: &Ray,
+    filter: Filter,
+    mut proxy_surface: Option<Option<RaySurface>>,
+) -> Option<FieldSample> {
     let mut sum = Rgb::ZERO;
     let mut wsum = 0.0;
     let mut best = (0.0f32, f32::INFINITY);
     let proxy = slabs.first().and_then(|s| s.proxied()).map(|p| p.proxy());
-    let mut proxy_surface: Option<Option<(f32, u32)>> = None;
     for slab in slabs {
         let g = slab.geometry();
         let w = g.weight(ray.dir);
@@ -919,8 +1117,8 @@ pub fn blend_radiance<S: SlabSamples>(slabs: &[S], ray: &Ray, filter: Filter) ->
         }
         let (l, depth) = if filter == Filter::DepthCorrected {
             let surface = match proxy {
-                Some(p) => *proxy_surface.get_or_insert_with(|| proxy_point(p, ray)),
-                None => slab.surface_on_ray(ray, &c).map(|t| (t, 0)),
+                Some(p) => *proxy_surface.get_or_insert_with(|| p.seen(ray).0),
+                None => slab.surface_on_ray(ray, &c).map(RaySurface::at),
             };
             slab.reconstruct_depth_corrected_at(ray, &c, surface)
         } else {
@@ -970,6 +1168,10 @@ impl RadianceField for LightField {
 
     fn radiance(&self, ray: &Ray, filter: Filter) -> Option<FieldSample> {
         blend_radiance(&self.slabs, ray, filter)
+    }
+
+    fn radiance_many(&self, rays: &[Ray], filter: Filter, out: &mut [Option<FieldSample>]) {
+        blend_radiance_many(&self.slabs, rays, filter, out)
     }
 
     fn supports(&self, filter: Filter) -> bool {

@@ -170,3 +170,151 @@ fn a_damaged_proxy_is_a_named_error() {
     let e = load_err();
     assert!(e.contains("proxy triangle section"), "{e}");
 }
+
+/// Triangles share a proxy plane exactly when they lie on one plane
+/// (checked here from their vertices, either way round), in the Cornell
+/// box (walls of two triangles, two boxes whose tops are parallel to the
+/// floor) and the still life (curved, smooth-shaded objects).
+#[test]
+fn triangles_share_a_plane_id_when_they_are_coplanar() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
+    for (name, min_shared) in [("cornell-box.obj", 10), ("still-life.obj", 1)] {
+        let scene = Scene::load(&root.join(name)).unwrap();
+        let proxy = lf_slab::Proxy::of_scene(&scene, ProxyChoice::Exact).unwrap().unwrap();
+        let tris = proxy.scene().triangles();
+        let size = (proxy.scene().bounds().max - proxy.scene().bounds().min).max_element();
+        let (mut shared, mut pairs) = (0, 0);
+        for a in 0..tris.len() {
+            for b in a + 1..tris.len() {
+                let (ta, tb) = (&tris[a], &tris[b]);
+                let turn = (ta.normal - tb.normal)
+                    .abs()
+                    .max_element()
+                    .min((ta.normal + tb.normal).abs().max_element());
+                let off = tb
+                    .vertices()
+                    .iter()
+                    .map(|v| (*v - ta.v0).dot(ta.normal).abs())
+                    .fold(0.0, f32::max);
+                let coplanar = turn < 1e-6 && off < 1e-6 * size;
+                let apart = turn > 1e-4 || off > 1e-4 * size;
+                let same = proxy.plane(a as u32) == proxy.plane(b as u32);
+                assert!(proxy.plane(a as u32) != 0);
+                if apart {
+                    assert!(
+                        !same,
+                        "{name}: triangles {a} and {b} are not coplanar but share a plane"
+                    );
+                }
+                if coplanar {
+                    assert!(
+                        same,
+                        "{name}: triangles {a} and {b} are coplanar but have planes {} and {}",
+                        proxy.plane(a as u32),
+                        proxy.plane(b as u32)
+                    );
+                    shared += 1;
+                }
+                pairs += 1;
+            }
+        }
+        assert!(shared >= min_shared, "{name}: {shared} coplanar pairs of {pairs}");
+    }
+}
+
+/// What a ray sees carries the plane of the triangle it meets, and no
+/// plane (0) where its line was unfolded through a mirror (the virtual
+/// image's plane is not a triangle's).
+#[test]
+fn seen_planes_are_those_of_direct_hits_only() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
+    let scene = Scene::load(&root.join("cornell-box-mirror.obj")).unwrap();
+    let proxy = lf_slab::Proxy::of_scene(&scene, ProxyChoice::Exact).unwrap().unwrap();
+    let cam = lf_core::Camera::new(
+        &lf_core::CameraSpec::from_file(&root.join("cornell-box-mirror.camera.json"))
+            .unwrap()
+            .resolve()
+            .unwrap(),
+    );
+    let (mut direct, mut mirrored) = (0, 0);
+    let step = (cam.width / 24).max(1);
+    for y in (0..cam.height).step_by(step as usize) {
+        for x in (0..cam.width).step_by(step as usize) {
+            let ray = cam.ray(x as f32 + 0.5, y as f32 + 0.5, glam::Vec2::ZERO);
+            let Some(seen) = proxy.seen(&ray).0 else { continue };
+            let first = proxy.scene().intersect(&ray, f32::INFINITY).unwrap();
+            let mirror = matches!(proxy.scene().material_of(&first).surface, lf_scene::Surface::Mirror);
+            if mirror {
+                assert_eq!(seen.plane, 0, "({x}, {y}) seen through the mirror");
+                mirrored += 1;
+            } else {
+                assert_eq!(seen.plane, proxy.plane(first.triangle), "({x}, {y})");
+                assert_eq!(seen.t, first.t);
+                direct += 1;
+            }
+        }
+    }
+    assert!(
+        direct > 50 && mirrored > 10,
+        "{direct} direct, {mirrored} through the mirror"
+    );
+}
+
+/// Views cast against the proxy a row at a time (what `render_field` and
+/// the walk viewer do) equal views cast ray by ray, at one ray and at 2×2
+/// rays per pixel, from outside the box, in the Cornell box and through
+/// the mirror box's mirror.
+#[test]
+fn rows_cast_together_give_the_views_of_rays_cast_alone() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
+    for name in ["cornell-box", "cornell-box-mirror"] {
+        let scene = Scene::load(&root.join(format!("{name}.obj"))).unwrap();
+        let params = SlabParams {
+            st: 4,
+            uv: 16,
+            spp: 1,
+            ..SlabParams::default()
+        };
+        let (mut lf, _) = build_light_field(&scene, &params, &NoProgress).unwrap();
+        lf.keep_proxy_of(&scene, ProxyChoice::Exact, false).unwrap();
+        let spec = lf_core::CameraSpec::from_file(&root.join(format!("{name}.camera.json"))).unwrap();
+        let spec = spec.overridden_by(&lf_core::CameraSpec {
+            width: Some(48),
+            height: Some(40),
+            ..Default::default()
+        });
+        let cam = lf_core::Camera::new(&spec.resolve().unwrap());
+        for s in [1, 2] {
+            let opts = lf_core::ViewOptions {
+                filter: lf_core::Filter::DepthCorrected,
+                pixel_samples: s,
+                ..Default::default()
+            };
+            let rows = lf_core::render_field(&lf, &cam, &opts);
+            let sampler = lf_core::PixelSampler::new(&cam, &opts);
+            // Ray by ray: the field seen through a wrapper that has only
+            // `radiance`, so the default one-by-one `radiance_many` runs.
+            struct Alone<'a>(&'a lf_slab::LightField);
+            impl lf_core::RadianceField for Alone<'_> {
+                fn radiance(&self, ray: &lf_core::Ray, f: lf_core::Filter) -> Option<lf_core::FieldSample> {
+                    self.0.radiance(ray, f)
+                }
+                fn supports(&self, f: lf_core::Filter) -> bool {
+                    self.0.supports(f)
+                }
+            }
+            let mut differ = 0;
+            for y in 0..40 {
+                for x in 0..48 {
+                    let (alone, _) = sampler.sample(&Alone(&lf), x, y);
+                    if alone != rows.pixel(x, y) {
+                        differ += 1;
+                    }
+                }
+            }
+            // Only where the proxy meets two triangles at exactly the same
+            // distance (a shared edge) may the two differ.
+            assert!(differ <= 4, "{name} at {s}x{s}: {differ} of {} pixels differ", 48 * 40);
+        }
+    }
+}

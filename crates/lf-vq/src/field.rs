@@ -8,7 +8,8 @@ use glam::Vec2;
 use lf_core::{Aperture, FieldSample, Filter, RadianceField, Ray, Rgb};
 use lf_scene::Bounds;
 use lf_slab::{
-    blend_aperture, blend_radiance, LightField, LightSlab, Proxy, ProxySurfaces, SlabGeometry, SlabParams, SlabSamples,
+    blend_aperture, blend_radiance, blend_radiance_many, LightField, LightSlab, Proxy, ProxySurfaces, SlabGeometry,
+    SlabParams, SlabSamples,
 };
 use serde::{Deserialize, Serialize};
 
@@ -278,6 +279,10 @@ impl RadianceField for CompressedLightField {
         blend_radiance(&self.slabs, ray, filter)
     }
 
+    fn radiance_many(&self, rays: &[Ray], filter: Filter, out: &mut [Option<FieldSample>]) {
+        blend_radiance_many(&self.slabs, rays, filter, out)
+    }
+
     fn supports(&self, filter: Filter) -> bool {
         match filter {
             Filter::Nearest | Filter::Linear => true,
@@ -340,6 +345,12 @@ impl RadianceField for AnyLightField {
         match self {
             AnyLightField::Raw(f) => f.radiance(ray, filter),
             AnyLightField::Compressed(f) => f.radiance(ray, filter),
+        }
+    }
+    fn radiance_many(&self, rays: &[Ray], filter: Filter, out: &mut [Option<FieldSample>]) {
+        match self {
+            AnyLightField::Raw(f) => f.radiance_many(rays, filter, out),
+            AnyLightField::Compressed(f) => f.radiance_many(rays, filter, out),
         }
     }
     fn supports(&self, filter: Filter) -> bool {

@@ -55,7 +55,8 @@ impl Frame {
 /// the exposure of a PNG, rendering one pixel per `reduction`×`reduction`
 /// block.
 ///
-/// At reduction 1 every pixel is [`PixelSampler::sample`] followed by the
+/// At reduction 1 every pixel is [`PixelSampler::sample`] (row by row,
+/// [`PixelSampler::sample_row`]) followed by the
 /// PNG writer's sRGB encoding, so the frame is bit for bit the PNG that
 /// [`lf_core::render_field`] and [`lf_core::Film::write`] give for the same camera.
 /// At reduction s the field is imaged through the same camera at
@@ -86,10 +87,12 @@ pub fn render_frame<F: RadianceField + ?Sized>(
         frame.seconds = start.elapsed().as_secs_f64();
         return;
     }
+    let low_w = low.width as usize;
     frame.pixels.par_chunks_mut(w * s).enumerate().for_each(|(ly, block)| {
         let (first, rest) = block.split_at_mut(w);
-        for (lx, run) in first.chunks_mut(s).enumerate() {
-            let (rgb, _) = sampler.sample(field, lx as u32, ly as u32);
+        let mut got = vec![(Rgb::ZERO, 0.0); low_w];
+        sampler.sample_row(field, ly as u32, &mut got);
+        for (run, (rgb, _)) in first.chunks_mut(s).zip(got) {
             run.fill(pack(rgb, exposure));
         }
         for row in rest.chunks_mut(w) {
