@@ -4,11 +4,13 @@
 //! denoised). The light field is built once with both the exact proxy and
 //! the stored depth, so every comparison is on the same samples:
 //!
-//! * views at 256×256 from both bundled Cornell-box cameras with every
+//! * views at 256×256 (4×4 rays per pixel, as `lf view` images stills)
+//!   from both bundled Cornell-box cameras with every
 //!   filter, depth correction once from the stored depth and once from the
 //!   proxy, against a 4096-spp `lf render` of the same camera (cached in
 //!   `target/bench-reference/`);
-//! * frame rates at 512×512 (median of 30 frames; the proxy's first frame,
+//! * frame rates at 512×512 and one ray per pixel, as camera paths and
+//!   the walk viewer image frames (median of 30 frames; the proxy's first frame,
 //!   which derives the depth of the st images it touches, apart);
 //! * `lf compress` at several codebook sizes with the proxy (no per-sample
 //!   depth stored), with the 12-bit per-sample depth instead, and with
@@ -23,7 +25,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use lightfield::core::{render_field, Camera, Filter, NoProgress, RadianceField, ViewOptions};
+use lightfield::core::{render_field, Camera, Filter, NoProgress, RadianceField, ViewOptions, STILL_PIXEL_SAMPLES};
 use lightfield::scene::Scene;
 use lightfield::slab::{build_light_field, LightField, ProxyChoice, SlabParams};
 use lightfield::vq::{compress, VqParams};
@@ -38,26 +40,35 @@ use quality::{mean, psnr_srgb, reference};
 const SIZE: u32 = 256;
 const FPS_SIZE: u32 = 512;
 
-fn view(field: &dyn RadianceField, cam: &Camera, filter: Filter) -> lightfield::core::Film {
+/// A view at `pixel_samples`² rays per pixel.
+fn view_at(field: &dyn RadianceField, cam: &Camera, filter: Filter, pixel_samples: u32) -> lightfield::core::Film {
     render_field(
         field,
         cam,
         &ViewOptions {
             filter,
+            pixel_samples,
             ..ViewOptions::default()
         },
     )
 }
 
-/// Median frame time (s) over `frames` frames, after one frame not counted.
+/// A still as `lf view` images it (4×4 rays per pixel).
+fn view(field: &dyn RadianceField, cam: &Camera, filter: Filter) -> lightfield::core::Film {
+    view_at(field, cam, filter, STILL_PIXEL_SAMPLES)
+}
+
+/// Median frame time (s) over `frames` frames at one ray per pixel (as
+/// camera paths and the walk viewer image them), after one frame not
+/// counted.
 fn frame_time(field: &dyn RadianceField, cam: &Camera, filter: Filter, frames: usize) -> (f64, f64) {
     let t = Instant::now();
-    view(field, cam, filter);
+    view_at(field, cam, filter, 1);
     let first = t.elapsed().as_secs_f64();
     let mut times: Vec<f64> = (0..frames)
         .map(|_| {
             let t = Instant::now();
-            view(field, cam, filter);
+            view_at(field, cam, filter, 1);
             t.elapsed().as_secs_f64()
         })
         .collect();
@@ -237,7 +248,7 @@ fn main() {
         "machine": format!("{} cores", std::thread::available_parallelism().map_or(0, |n| n.get())),
         "light_field": { "st": params.st, "uv": params.uv, "spp": params.spp, "denoise": params.denoise.to_string(),
             "build_s": build_s, "proxy_triangles": proxied.proxy.as_ref().map(|p| p.scene().triangles().len()) },
-        "size": SIZE, "fps_size": FPS_SIZE, "reference_spp": ref_spp,
+        "size": SIZE, "fps_size": FPS_SIZE, "reference_spp": ref_spp, "pixel_samples": STILL_PIXEL_SAMPLES,
         "views": views, "speed": speed, "rate_distortion": rd, "tiles": tiles,
         "default_tile": VqParams::default().tile.name(),
         "uncompressed_proxy_view_psnr_srgb_db": uncompressed,
@@ -297,8 +308,8 @@ fn tiles_table(out: &serde_json::Value) -> String {
 fn views_table(out: &serde_json::Value) -> String {
     let filters = ["nearest", "quadrilinear", "depth, stored depth", "depth, proxy"];
     let mut md = format!(
-        "View PSNR (8-bit sRGB) / SSIM at {0}×{0} against a {1}-spp `lf render`; frame rates at {2}×{2}, median of the frames after the first (the proxy's first frame, which derives the depth of the st images it touches, in brackets).\n\n| camera | {3} | proxy and stored-depth views agree to |\n|---|---|---|---|---|---|\n",
-        out["size"], out["reference_spp"], out["fps_size"], filters.join(" | ")
+        "View PSNR (8-bit sRGB) / SSIM at {0}×{0} ({4}×{4} rays per pixel, as `lf view` images a still) against a {1}-spp `lf render`; frame rates at {2}×{2} and one ray per pixel (as camera paths and the walk viewer image frames), median of the frames after the first (the proxy's first frame, which derives the depth of the st images it touches, in brackets).\n\n| camera | {3} | proxy and stored-depth views agree to |\n|---|---|---|---|---|---|\n",
+        out["size"], out["reference_spp"], out["fps_size"], filters.join(" | "), out["pixel_samples"].as_u64().unwrap_or(1)
     );
     for (v, s) in out["views"]
         .as_array()

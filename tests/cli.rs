@@ -717,7 +717,7 @@ fn compress_view_info_and_decompress() {
     let info = ok(&["info", s(&lfz), "--json"]);
     let j: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
     assert_eq!(j["codebook_size"], 64);
-    assert_eq!(j["tile"], "1x2x2x2");
+    assert_eq!(j["tile"], "1x1x2x2");
     assert!(j["ratio_rgb24"].as_f64().unwrap() > 1.0);
     assert!(j["quality"]["psnr_db"].as_f64().unwrap() > 20.0);
     assert!(String::from_utf8_lossy(&ok(&["info", s(&lfz)]).stdout).contains("codebook"));

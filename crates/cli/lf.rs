@@ -126,10 +126,10 @@ struct CompressArgs {
     #[arg(long, default_value_t = 1024)]
     codebook: usize,
     /// Tile shape in samples along s, t, u, v.
-    #[arg(long, default_value = "1x2x2x2", value_parser = parse_tile)]
+    #[arg(long, default_value = "1x1x2x2", value_parser = parse_tile)]
     tile: lf_vq::TileShape,
     /// Training tiles, drawn at random (seeded) from all slabs; more (up to 16×) where they hold fewer than K distinct tiles.
-    #[arg(long, default_value_t = 65_536)]
+    #[arg(long, default_value_t = lf_vq::DEFAULT_TRAIN)]
     train: usize,
     /// Seed of the training draw.
     #[arg(long, default_value_t = 0)]

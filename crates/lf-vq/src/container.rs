@@ -14,6 +14,7 @@ use lf_trace::TraceParams;
 use serde::{Deserialize, Serialize};
 
 use crate::field::Quality;
+use crate::Transform;
 use crate::{
     Codebook, CompressedLightField, CompressedSlab, TileGrid, TileShape, VqError, DEPTH_INFINITY, DEPTH_LEVELS,
     MAX_CODEBOOK,
@@ -72,9 +73,6 @@ pub struct LfzSlab {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub surface: Option<Section>,
 }
-
-/// The training-space map of every codebook: x ↦ x/(1+x).
-pub const TRANSFORM: &str = "x/(1+x)";
 
 /// The JSON header.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -320,7 +318,7 @@ impl CompressedLightField {
             box_max: self.bounds.max.to_array(),
             tile: self.tile,
             codebook_size: self.codebook.len(),
-            transform: TRANSFORM.into(),
+            transform: self.transform.name().into(),
             codebook,
             slabs,
             quality: self.quality.clone(),
@@ -394,12 +392,14 @@ impl CompressedLightField {
                 format!("header field `proxy` is not part of version {}", h.version),
             ));
         }
-        if h.transform != TRANSFORM {
+        if Transform::parse(&h.transform).is_none() {
+            let known: Vec<String> = Transform::ALL.iter().map(|t| format!("`{}`", t.name())).collect();
             return Err(corrupt(
                 path,
                 format!(
-                    "header `transform` is `{}`; this program knows only `{TRANSFORM}`",
-                    h.transform
+                    "header `transform` is `{}`; this program knows {}",
+                    h.transform,
+                    known.join(" and ")
                 ),
             ));
         }
@@ -479,15 +479,20 @@ impl CompressedLightField {
             .chunks_exact(4)
             .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")))
             .collect();
-        // The training space x/(1+x) maps radiance in [0, ∞) to [0, 1).
+        // Every training space maps radiance in [0, ∞) to [0, 1).
+        let transform = Transform::parse(&h.transform)
+            .ok_or_else(|| corrupt(path, format!("header `transform` `{}` is not known", h.transform)))?;
         if let Some(w) = words.iter().find(|w| !(**w >= 0.0 && **w < 1.0)) {
             return Err(corrupt(
                 path,
-                format!("the codebook holds {w}, outside the training space [0, 1) of `{TRANSFORM}`"),
+                format!(
+                    "the codebook holds {w}, outside the training space [0, 1) of `{}`",
+                    transform.name()
+                ),
             ));
         }
         let codebook = Codebook { dim, words };
-        let decoded = Self::decode_codebook(&codebook, tile);
+        let decoded = Self::decode_codebook(&codebook, transform, tile);
         let mut slabs = Vec::new();
         for (s, &geometry) in h.slabs.iter().zip(&geometries) {
             let grid = TileGrid::new(tile, geometry.m, geometry.n);
@@ -556,6 +561,7 @@ impl CompressedLightField {
             bounds,
             tile,
             codebook,
+            transform,
             slabs,
             scene: h.scene,
             quality: h.quality,

@@ -13,7 +13,7 @@ use lf_slab::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::{decode_value, Codebook, TileGrid, TileShape, VqError, DEPTH_INFINITY, DEPTH_LEVELS};
+use crate::{decode_value, Codebook, TileGrid, TileShape, Transform, VqError, DEPTH_INFINITY, DEPTH_LEVELS};
 
 /// One slab of a compressed light field.
 #[derive(Debug, Clone, PartialEq)]
@@ -174,6 +174,8 @@ pub struct CompressedLightField {
     pub tile: TileShape,
     /// The codebook in the training space.
     pub codebook: Codebook,
+    /// That training space.
+    pub transform: Transform,
     /// Slabs, in the raw light field's order.
     pub slabs: Vec<CompressedSlab>,
     /// Scene it was built from.
@@ -189,13 +191,14 @@ pub struct CompressedLightField {
 }
 
 impl CompressedLightField {
-    /// Decodes a codebook into radiance per sample per codeword, at the
-    /// precision raw light fields keep.
-    pub fn decode_codebook(codebook: &Codebook, tile: TileShape) -> Arc<Vec<Rgb>> {
+    /// Decodes a codebook of training space `transform` into radiance per
+    /// sample per codeword, at the precision raw light fields keep.
+    pub fn decode_codebook(codebook: &Codebook, transform: Transform, tile: TileShape) -> Arc<Vec<Rgb>> {
+        let d = |y: f32| decode_value(transform, y);
         let words = codebook
             .words
             .chunks_exact(3)
-            .map(|c| Rgb::new(decode_value(c[0]), decode_value(c[1]), decode_value(c[2])))
+            .map(|c| Rgb::new(d(c[0]), d(c[1]), d(c[2])))
             .collect::<Vec<_>>();
         debug_assert_eq!(words.len(), codebook.len() * tile.samples());
         Arc::new(words)

@@ -55,8 +55,7 @@ use serde::{Deserialize, Serialize};
 
 pub use codebook::{train, Codebook, TrainStats, SEARCH_BLOCK};
 pub use container::{
-    Encoded, LfzHeader, LfzInfo, LfzSlab, Section, LFZ, LFZ_FORMAT, LFZ_MAGIC, LFZ_OUTPUT, LFZ_VERSION, TRANSFORM,
-    ZSTD_LEVEL,
+    Encoded, LfzHeader, LfzInfo, LfzSlab, Section, LFZ, LFZ_FORMAT, LFZ_MAGIC, LFZ_OUTPUT, LFZ_VERSION, ZSTD_LEVEL,
 };
 pub use field::{AnyLightField, CompressedLightField, CompressedSlab, Quality};
 
@@ -154,13 +153,13 @@ impl TileShape {
 }
 
 impl Default for TileShape {
-    /// 1×2×2×2: one st sample along s, two along t, 2×2 in uv. On the
-    /// quick-start light field with its geometry proxy this was the only
-    /// shape measured whose depth-corrected views stay within 1 dB of the
-    /// uncompressed ones at 100:1 or more (163:1 at K = 1024;
-    /// docs/DECISIONS.md).
+    /// 1×1×2×2: one st sample, 2×2 in uv. On the quick-start light field
+    /// with its geometry proxy, imaged as `lf view` images stills, this
+    /// was the one shape measured whose depth-corrected views stay within
+    /// 1 dB of the uncompressed ones at 100:1 or more (101:1 at K = 1024
+    /// with [`DEFAULT_TRAIN`] training tiles; docs/DECISIONS.md).
     fn default() -> Self {
-        TileShape { s: 1, t: 2, u: 2, v: 2 }
+        TileShape { s: 1, t: 1, u: 2, v: 2 }
     }
 }
 
@@ -194,7 +193,7 @@ impl Default for VqParams {
         VqParams {
             codebook: 1024,
             tile: TileShape::default(),
-            train: 65_536,
+            train: DEFAULT_TRAIN,
             seed: 0,
             iterations: 20,
             tolerance: 1e-4,
@@ -239,21 +238,69 @@ pub struct Compressed {
     pub encoded: Encoded,
 }
 
-/// The training-space map of radiance, x/(1+x) per channel: it compresses
-/// highlights (the light is 17 times brighter than the walls) so that
-/// squared distances weigh every displayable level alike.
-#[inline]
-pub fn to_training(x: f32) -> f32 {
-    let x = x.max(0.0);
-    x / (1.0 + x)
+/// The training space of a codebook: how radiance is mapped, per
+/// channel, into [0, 1) before k-means and the nearest-codeword search,
+/// recorded in the `.lfz` header as `transform` (docs/FORMAT.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Transform {
+    /// y = x/(1+x): highlights compressed (the light is 17 times brighter
+    /// than the walls), so that the codebook is not spent on the light.
+    /// What files written before the cube root was chosen hold.
+    Reinhard,
+    /// y = (x/(1+x))^(1/3): as [`Transform::Reinhard`], with the dark
+    /// levels spread apart as a display's sRGB curve spreads them, so that
+    /// squared distances weigh errors about as a viewer sees them. The
+    /// default: on the quick-start light field it gains 0.6–0.9 dB of view
+    /// PSNR at the same rate (docs/DECISIONS.md).
+    #[default]
+    ReinhardCubeRoot,
 }
 
-/// Inverse of [`to_training`].
-#[inline]
-pub fn from_training(y: f32) -> f32 {
-    let y = y.clamp(0.0, 1.0 - 1e-7);
-    y / (1.0 - y)
+impl Transform {
+    /// Every transform a reader knows.
+    pub const ALL: [Transform; 2] = [Transform::Reinhard, Transform::ReinhardCubeRoot];
+
+    /// Its name in the header.
+    pub fn name(self) -> &'static str {
+        match self {
+            Transform::Reinhard => "x/(1+x)",
+            Transform::ReinhardCubeRoot => "(x/(1+x))^(1/3)",
+        }
+    }
+
+    /// The transform named `name` in a header.
+    pub fn parse(name: &str) -> Option<Transform> {
+        Transform::ALL.into_iter().find(|t| t.name() == name)
+    }
+
+    /// Radiance `x` (negative taken as 0) in the training space.
+    #[inline]
+    pub fn encode(self, x: f32) -> f32 {
+        let y = x.max(0.0) / (1.0 + x.max(0.0));
+        match self {
+            Transform::Reinhard => y,
+            Transform::ReinhardCubeRoot => y.cbrt(),
+        }
+    }
+
+    /// The radiance of training-space value `y` (the inverse of
+    /// [`Transform::encode`]).
+    #[inline]
+    pub fn decode(self, y: f32) -> f32 {
+        let y = match self {
+            Transform::Reinhard => y,
+            Transform::ReinhardCubeRoot => y * y * y,
+        }
+        .clamp(0.0, 1.0 - 1e-7);
+        y / (1.0 - y)
+    }
 }
+
+/// Default training tiles of [`VqParams::train`]: twice the 65 536 that
+/// were the default with larger tiles, since a 4-sample tile repeats more
+/// often (the draw holds fewer distinct tiles); on the quick-start light
+/// field 0.1–0.2 dB of view PSNR for 6 s more compression.
+pub const DEFAULT_TRAIN: usize = 131_072;
 
 /// Tiles of one slab: counts along each axis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -349,11 +396,13 @@ impl TileGrid {
     }
 }
 
-/// The training-space vector of one tile of a slab.
+/// The training-space vector of one tile of a slab, in the default
+/// [`Transform`] (what [`compress`] writes).
 fn tile_vector<S: SlabSamples>(slab: &S, grid: &TileGrid, tile: usize, out: &mut Vec<f32>) {
+    let t = Transform::default();
     for (i, j, k, l) in grid.samples_of(tile) {
         let c = slab.rgb_at(i, j, k, l);
-        out.extend([to_training(c.x), to_training(c.y), to_training(c.z)]);
+        out.extend([t.encode(c.x), t.encode(c.y), t.encode(c.z)]);
     }
 }
 
@@ -537,7 +586,7 @@ pub fn compress(
     progress.finish();
     let encode_seconds = t1.elapsed().as_secs_f64();
 
-    let decoded = CompressedLightField::decode_codebook(&codebook, params.tile);
+    let decoded = CompressedLightField::decode_codebook(&codebook, Transform::default(), params.tile);
     let mut slabs = Vec::with_capacity(field.slabs.len());
     for ((slab, grid), indices) in field.slabs.iter().zip(grids).zip(slabs_idx) {
         // With a geometry proxy, depth and surfaces come from it: neither
@@ -568,6 +617,7 @@ pub fn compress(
         bounds: field.bounds,
         tile: params.tile,
         codebook,
+        transform: Transform::default(),
         slabs,
         scene: scene.to_string(),
         quality: None,
@@ -639,8 +689,9 @@ pub fn compress(
     })
 }
 
-/// Rounds a decoded radiance value to the precision raw light fields keep.
+/// The radiance of training-space value `y` of `transform`, rounded to the
+/// precision raw light fields keep.
 #[inline]
-pub(crate) fn decode_value(y: f32) -> f32 {
-    to_half_precision(from_training(y))
+pub(crate) fn decode_value(transform: Transform, y: f32) -> f32 {
+    to_half_precision(transform.decode(y))
 }

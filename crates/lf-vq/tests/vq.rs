@@ -4,7 +4,7 @@ use glam::Vec3;
 use lf_core::{render_field, Camera, CameraSpec, Filter, NoProgress, RadianceField, Rng, ViewOptions};
 use lf_scene::{Bounds, Scene};
 use lf_slab::{build_light_field, padded_box, LightField, LightSlab, SlabGeometry, SlabId, SlabParams, SlabSamples};
-use lf_vq::{compress, Compressed, CompressedLightField, TileGrid, TileShape, VqError, VqParams};
+use lf_vq::{compress, Compressed, CompressedLightField, TileGrid, TileShape, Transform, VqError, VqParams};
 
 /// A slab of M = 4, N = 8 whose tiles (of the default shape) are each one of `patterns`
 /// distinct random tiles (values exactly representable in half floats).
@@ -84,6 +84,49 @@ fn tiles_that_are_codewords_are_lossless() {
     let Compressed { field: vq, stats, .. } = compress(&field, &params(4), "test", &NoProgress).unwrap();
     assert_ne!(vq.decompress().slabs[0].rgb, field.slabs[0].rgb);
     assert!(stats.quality.psnr_db < 999.0);
+}
+
+/// Files whose codebook is in the older training space x/(1+x) are read
+/// and decoded in it: the same radiance as the same codebook in the cube
+/// root space that `compress` writes now. The header names the space.
+#[test]
+fn codebooks_in_the_older_training_space_still_decode() {
+    let field = patterned(7, 5);
+    let Compressed { field: mut vq, .. } = compress(&field, &params(7), "test", &NoProgress).unwrap();
+    assert_eq!(vq.transform, Transform::ReinhardCubeRoot);
+    let dir = tempfile::tempdir().unwrap();
+    let (new, old) = (dir.path().join("new.lfz"), dir.path().join("old.lfz"));
+    vq.save(&lf_core::fsio::Output::new(&new, lf_vq::LFZ_OUTPUT).unwrap())
+        .unwrap();
+    // The same codewords, moved into the older space.
+    for w in &mut vq.codebook.words {
+        *w = Transform::Reinhard.encode(Transform::ReinhardCubeRoot.decode(*w));
+    }
+    vq.transform = Transform::Reinhard;
+    vq.save(&lf_core::fsio::Output::new(&old, lf_vq::LFZ_OUTPUT).unwrap())
+        .unwrap();
+    let transform = |p: &std::path::Path| CompressedLightField::header(p).unwrap().transform;
+    assert_eq!(transform(&old), "x/(1+x)");
+    assert_eq!(transform(&new), "(x/(1+x))^(1/3)");
+    for path in [&new, &old] {
+        let back = CompressedLightField::load(path).unwrap().decompress();
+        assert_eq!(back.slabs[0].rgb, field.slabs[0].rgb, "{}", path.display());
+    }
+    // Both map [0, ∞) into [0, 1), increasing, and invert to f32 precision
+    // (which 1 − y loses as y nears 1).
+    for t in Transform::ALL {
+        let mut last = -1.0;
+        for x in [0.0f32, 1e-4, 0.01, 0.5, 1.0, 17.0, 1e4] {
+            let y = t.encode(x);
+            assert!((0.0..1.0).contains(&y) && y > last, "{t:?} {x}");
+            assert!(
+                (t.decode(y) - x).abs() <= 1e-3 * (1.0 + x),
+                "{t:?} {x}: {}",
+                t.decode(y)
+            );
+            last = y;
+        }
+    }
 }
 
 fn cornell(st: u32, uv: u32) -> LightField {
