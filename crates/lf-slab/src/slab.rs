@@ -680,12 +680,14 @@ impl Candidates<'_> {
 
 /// [`SlabSamples::reconstruct_depth_corrected_at`] for a light field with
 /// a geometry proxy, where what the ray meets (`hit`, with a known, non-zero
-/// surface) is known: the same weights and the same answer, with the work
+/// surface) is known: the general code's weights and blend, with the work
 /// of the common case cut down. The line from every st node through the
 /// ray's point P meets the uv plane at st + (P.xy − st)·D/(D − P.z), one
 /// division for the four nodes. A sample that meets the proxy plane of P
-/// sees P's plane, so its depth test is 1 without arithmetic (the test of
-/// [`sees_point`] would give 1 to rounding); a uv block whose four samples
+/// sees P's plane, so its depth test is 1 without arithmetic (where the
+/// test of [`sees_point`] gives 1 but for rounding, and for the error of
+/// the packed normal at grazing angles, which made it drop some such
+/// samples); a uv block whose four samples
 /// all see the ray's surface on its plane, none on an edge, joins the
 /// blend at once, and one whose four see the ray's surface off an edge
 /// lies on one plane, so one depth test answers for it. Only other blocks
