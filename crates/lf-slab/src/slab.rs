@@ -304,13 +304,11 @@ pub trait SlabSamples: Sync {
         let (j0, ft) = lerp_index(c.t, g.m.y);
         let uv = Vec2::new(c.u, c.v);
         let mut sum = Rgb::ZERO;
-        for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
-            for (di, wi) in [(0, 1.0 - fs), (1, fs)] {
-                let w = wi * wj;
-                if w != 0.0 {
-                    sample_uv(self, i0 + di, j0 + dj, uv, false, w, &mut sum);
-                }
+        for (i, j, w_st) in st_corners(i0, j0, fs, ft) {
+            if w_st == 0.0 {
+                continue;
             }
+            sample_uv(self, i, j, uv, false, w_st, &mut sum);
         }
         (sum, depth)
     }
@@ -413,70 +411,66 @@ pub trait SlabSamples: Sync {
         // With a proxy, its depth, surfaces and edge flags decide (for the
         // exact proxy they are the stored ones, where those are kept).
         let proxied = self.proxied();
-        for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
-            for (di, wi) in [(0, 1.0 - fs), (1, fs)] {
-                let w_st = wi * wj;
-                if w_st == 0.0 {
+        for (i, j, w_st) in st_corners(i0, j0, fs, ft) {
+            if w_st == 0.0 {
+                continue;
+            }
+            let st = loc.st(i, j);
+            let uv = match p {
+                Some(p) => loc.uv_through(st, p),
+                None => loc.uv_parallel(st),
+            };
+            let Some(uv) = uv else { continue };
+            // The four bilinear uv weights sum to 1.
+            all_w += w_st;
+            let (k0, fu) = lerp_index(uv.x, g.n.x);
+            let (l0, fv) = lerp_index(uv.y, g.n.y);
+            let rgb = self.rgb_block(i, j, k0, l0);
+            let (depth, ids, edges) = match proxied {
+                Some(p) => {
+                    let b = p.block(i, j, k0, l0);
+                    (b.map(|x| x.depth()), b.map(|x| x.surface()), b.map(|x| x.edge()))
+                }
+                None if surfaces => (
+                    self.depth_block(i, j, k0, l0),
+                    self.surface_block(i, j, k0, l0),
+                    [false; 4],
+                ),
+                None => (self.depth_block(i, j, k0, l0), [0; 4], [false; 4]),
+            };
+            // The block's normals, decoded once where they agree (the
+            // usual case inside a face).
+            let n0 = normal_local(g, ids[0]);
+            let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
+            // How well sample q of the block sees P.
+            let sees = |q: usize| {
+                let nl = if ids[q] == 0 {
+                    None
+                } else if ids[q] == ids[0] {
+                    n0
+                } else {
+                    normal_local(g, ids[q])
+                };
+                sees_point(&loc, p, st, block_node(g, k0, l0, q), depth[q], nl)
+            };
+            // Four samples of the ray's own surface, none on an edge of
+            // its st image, lie on one plane (within τ): one test
+            // answers for all four.
+            let shared = (seen != 0 && ids == [seen; 4] && edges == [false; 4]).then(|| sees(0));
+            for q in 0..4 {
+                let w = w_st * wq[q];
+                if w == 0.0 {
                     continue;
                 }
-                let (i, j) = (i0 + di, j0 + dj);
-                let st = loc.st(i, j);
-                let uv = match p {
-                    Some(p) => loc.uv_through(st, p),
-                    None => loc.uv_parallel(st),
-                };
-                let Some(uv) = uv else { continue };
-                // The four bilinear uv weights sum to 1.
-                all_w += w_st;
-                let (k0, fu) = lerp_index(uv.x, g.n.x);
-                let (l0, fv) = lerp_index(uv.y, g.n.y);
-                let rgb = self.rgb_block(i, j, k0, l0);
-                let (depth, ids, edges) = match proxied {
-                    Some(p) => {
-                        let b = p.block(i, j, k0, l0);
-                        (b.map(|x| x.depth()), b.map(|x| x.surface()), b.map(|x| x.edge()))
-                    }
-                    None if surfaces => (
-                        self.depth_block(i, j, k0, l0),
-                        self.surface_block(i, j, k0, l0),
-                        [false; 4],
-                    ),
-                    None => (self.depth_block(i, j, k0, l0), [0; 4], [false; 4]),
-                };
-                // The block's normals, decoded once where they agree (the
-                // usual case inside a face).
-                let n0 = normal_local(g, ids[0]);
-                let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
-                // How well sample q of the block sees P.
-                let sees = |q: usize| {
-                    let nl = if ids[q] == 0 {
-                        None
-                    } else if ids[q] == ids[0] {
-                        n0
-                    } else {
-                        normal_local(g, ids[q])
-                    };
-                    sees_point(&loc, p, st, block_node(g, k0, l0, q), depth[q], nl)
-                };
-                // Four samples of the ray's own surface, none on an edge of
-                // its st image, lie on one plane (within τ): one test
-                // answers for all four.
-                let shared = (seen != 0 && ids == [seen; 4] && edges == [false; 4]).then(|| sees(0));
-                for q in 0..4 {
-                    let w = w_st * wq[q];
-                    if w == 0.0 {
-                        continue;
-                    }
-                    let radiance = rgb[q];
-                    all += w * radiance;
-                    let sees_p = shared.unwrap_or_else(|| sees(q));
-                    if sees_p > 0.0 {
-                        cw[count] = w * sees_p * if edges[q] { EDGE_WEIGHT } else { 1.0 };
-                        crgb[count] = radiance;
-                        cid[count] = ids[q];
-                        mixed |= cid[count] != cid[0];
-                        count += 1;
-                    }
+                let radiance = rgb[q];
+                all += w * radiance;
+                let sees_p = shared.unwrap_or_else(|| sees(q));
+                if sees_p > 0.0 {
+                    cw[count] = w * sees_p * if edges[q] { EDGE_WEIGHT } else { 1.0 };
+                    crgb[count] = radiance;
+                    cid[count] = ids[q];
+                    mixed |= cid[count] != cid[0];
+                    count += 1;
                 }
             }
         }
@@ -575,6 +569,21 @@ pub trait SlabSamples: Sync {
             (wsum > 0.0).then(|| sum / wsum)
         })
     }
+}
+
+/// The four st nodes around continuous st coordinates whose base indices
+/// and fractions are (i0, fs) and (j0, ft) ([`lerp_index`]), with their
+/// bilinear weights, in the order (i0, j0), (i0+1, j0), (i0, j0+1),
+/// (i0+1, j0+1). Callers skip the nodes of weight 0 (which may lie past the
+/// grid's last node).
+#[inline(always)]
+fn st_corners(i0: u32, j0: u32, fs: f32, ft: f32) -> [(u32, u32, f32); 4] {
+    [
+        (i0, j0, (1.0 - fs) * (1.0 - ft)),
+        (i0 + 1, j0, fs * (1.0 - ft)),
+        (i0, j0 + 1, (1.0 - fs) * ft),
+        (i0 + 1, j0 + 1, fs * ft),
+    ]
 }
 
 /// A packed surface's normal ([`surface_normal`]) in the slab's frame of
@@ -719,57 +728,53 @@ fn proxied_depth_corrected<S: SlabSamples + ?Sized>(
     let mut crgb = [Rgb::ZERO; 16];
     let mut cid = [0u32; 16];
     let (mut count, mut mixed) = (0, false);
-    for (dj, wj) in [(0, 1.0 - ft), (1, ft)] {
-        for (di, wi) in [(0, 1.0 - fs), (1, fs)] {
-            let w_st = wi * wj;
-            if w_st == 0.0 {
+    for (i, j, w_st) in st_corners(i0, j0, fs, ft) {
+        if w_st == 0.0 {
+            continue;
+        }
+        let st = loc.st(i, j);
+        let uv = (st + (pxy - st) * scale - loc.uv_offset) * loc.inv_uv_scale;
+        all_w += w_st;
+        let (k0, fu) = lerp_index(uv.x, g.n.x);
+        let (l0, fv) = lerp_index(uv.y, g.n.y);
+        let rgb = s.rgb_block(i, j, k0, l0);
+        let b = px.block(i, j, k0, l0);
+        let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
+        let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
+        all += w_st * block;
+        if b.iter().all(|x| x.surface() == seen && !x.edge()) {
+            let sees = if plane != 0 && b.iter().all(|x| x.plane() == plane) {
+                1.0
+            } else {
+                sees_point(loc, Some(p), st, (k0, l0), b[0].depth(), seen_nl)
+            };
+            if sees > 0.0 {
+                agree += (w_st * sees) * block;
+                agree_w += w_st * sees;
+            }
+            continue;
+        }
+        for q in 0..4 {
+            let w = w_st * wq[q];
+            if w == 0.0 {
                 continue;
             }
-            let (i, j) = (i0 + di, j0 + dj);
-            let st = loc.st(i, j);
-            let uv = (st + (pxy - st) * scale - loc.uv_offset) * loc.inv_uv_scale;
-            all_w += w_st;
-            let (k0, fu) = lerp_index(uv.x, g.n.x);
-            let (l0, fv) = lerp_index(uv.y, g.n.y);
-            let rgb = s.rgb_block(i, j, k0, l0);
-            let b = px.block(i, j, k0, l0);
-            let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
-            let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
-            all += w_st * block;
-            if b.iter().all(|x| x.surface() == seen && !x.edge()) {
-                let sees = if plane != 0 && b.iter().all(|x| x.plane() == plane) {
-                    1.0
-                } else {
-                    sees_point(loc, Some(p), st, (k0, l0), b[0].depth(), seen_nl)
-                };
-                if sees > 0.0 {
-                    agree += (w_st * sees) * block;
-                    agree_w += w_st * sees;
+            let id = b[q].surface();
+            let sees = if plane != 0 && b[q].plane() == plane {
+                1.0
+            } else {
+                let nl = if id == seen { seen_nl } else { normal_local(g, id) };
+                sees_point(loc, Some(p), st, block_node(g, k0, l0, q), b[q].depth(), nl)
+            };
+            if sees > 0.0 {
+                let w = w * sees * if b[q].edge() { EDGE_WEIGHT } else { 1.0 };
+                if surfaces_agree(seen, id) {
+                    agree += w * rgb[q];
+                    agree_w += w;
                 }
-                continue;
-            }
-            for q in 0..4 {
-                let w = w_st * wq[q];
-                if w == 0.0 {
-                    continue;
-                }
-                let id = b[q].surface();
-                let sees = if plane != 0 && b[q].plane() == plane {
-                    1.0
-                } else {
-                    let nl = if id == seen { seen_nl } else { normal_local(g, id) };
-                    sees_point(loc, Some(p), st, block_node(g, k0, l0, q), b[q].depth(), nl)
-                };
-                if sees > 0.0 {
-                    let w = w * sees * if b[q].edge() { EDGE_WEIGHT } else { 1.0 };
-                    if surfaces_agree(seen, id) {
-                        agree += w * rgb[q];
-                        agree_w += w;
-                    }
-                    (cw[count], crgb[count], cid[count]) = (w, rgb[q], id);
-                    mixed |= id != cid[0];
-                    count += 1;
-                }
+                (cw[count], crgb[count], cid[count]) = (w, rgb[q], id);
+                mixed |= id != cid[0];
+                count += 1;
             }
         }
     }
