@@ -57,15 +57,34 @@ const fn sobol_directions() -> [[u32; 32]; 4] {
     v
 }
 
-static SOBOL: [[u32; 32]; 4] = sobol_directions();
+/// The direction numbers by bit: row k holds bit k's number of each of the
+/// four dimensions, so that one XOR of a row updates all four.
+#[repr(C, align(16))]
+struct Rows([[u32; 4]; 32]);
 
-/// Point `index` of Sobol dimension `dim` (one XOR per set bit).
+const fn sobol_rows() -> Rows {
+    let v = sobol_directions();
+    let mut rows = [[0u32; 4]; 32];
+    let mut k = 0;
+    while k < 32 {
+        rows[k] = [v[0][k], v[1][k], v[2][k], v[3][k]];
+        k += 1;
+    }
+    Rows(rows)
+}
+
+static SOBOL: Rows = sobol_rows();
+
+/// Point `index` of the four Sobol dimensions (one four-wide XOR per set
+/// bit of the index).
 #[inline]
-fn sobol(index: u32, dim: usize) -> u32 {
-    let (mut x, mut i) = (0u32, index);
-    let v = &SOBOL[dim];
+fn sobol4(index: u32) -> [u32; 4] {
+    let (mut x, mut i) = ([0u32; 4], index);
     while i != 0 {
-        x ^= v[i.trailing_zeros() as usize];
+        let row = &SOBOL.0[i.trailing_zeros() as usize];
+        for (x, r) in x.iter_mut().zip(row) {
+            *x ^= r;
+        }
         i &= i - 1;
     }
     x
@@ -157,8 +176,8 @@ impl Rng {
             Some((index, scramble, block)) if *block < QMC_BLOCKS => {
                 let seed = mix64(((*scramble as u64) << 32) | *block as u64) as u32;
                 *block += 1;
-                let i = owen(*index, seed) & INDEX_MASK;
-                let dim = |d: usize| unit(owen(sobol(i, d), seed ^ 0x9e37_79b9u32.wrapping_mul(d as u32 + 1)));
+                let x = sobol4(owen(*index, seed) & INDEX_MASK);
+                let dim = |d: usize| unit(owen(x[d], seed ^ 0x9e37_79b9u32.wrapping_mul(d as u32 + 1)));
                 [dim(0), dim(1), dim(2), dim(3)]
             }
             _ => [self.next_f32(), self.next_f32(), self.next_f32(), self.next_f32()],
@@ -253,11 +272,11 @@ mod tests {
     #[test]
     fn sobol_points_stratify_and_stay_uniform() {
         // The first dimension is the van der Corput sequence.
-        assert_eq!([0u32, 1, 2, 3].map(|i| sobol(i, 0)), [0, 1 << 31, 1 << 30, 3 << 30]);
+        assert_eq!([0u32, 1, 2, 3].map(|i| sobol4(i)[0]), [0, 1 << 31, 1 << 30, 3 << 30]);
         // Unscrambled, 2^k points put one point in every 1/2^k interval of
         // each dimension (a (0, k, 1)-net per dimension).
         for d in 0..4 {
-            let mut cells: Vec<u32> = (0..64).map(|i| sobol(i, d) >> 26).collect();
+            let mut cells: Vec<u32> = (0..64).map(|i| sobol4(i)[d] >> 26).collect();
             cells.sort();
             assert_eq!(cells, (0..64).collect::<Vec<_>>(), "dimension {d}");
         }

@@ -47,6 +47,7 @@ pub mod mirrors;
 mod scene;
 mod simplify;
 pub mod texture;
+mod traverse;
 
 pub use bsdf::Bsdf;
 pub use load::{LoadReport, SceneError};

@@ -784,10 +784,9 @@ impl Scene {
         let r = obvhs_ray(ray.origin, ray.dir, tmax);
         let mut hit = obvhs::ray::RayHit::none();
         let (o, d) = (ray.origin, ray.dir);
-        if !self
-            .bvh
-            .ray_traverse(r, &mut hit, |r, id| self.triangles[id].intersect(o, d, r.tmax))
-        {
+        if !crate::traverse::closest(&self.bvh, r, &mut hit, |r, id| {
+            self.triangles[id].intersect(o, d, r.tmax)
+        }) {
             return None;
         }
         Some(self.hit_of(ray, &hit))
@@ -951,10 +950,7 @@ impl Scene {
         let r = obvhs_ray(ray.origin, ray.dir, tmax);
         let mut hit = obvhs::ray::RayHit::none();
         let (o, d) = (ray.origin, ray.dir);
-        if !self
-            .bvh
-            .ray_traverse(r, &mut hit, |r, id| self.cutout_test(o, d, r.tmax, id))
-        {
+        if !crate::traverse::closest(&self.bvh, r, &mut hit, |r, id| self.cutout_test(o, d, r.tmax, id)) {
             return None;
         }
         Some(self.hit_of(ray, &hit))
@@ -1005,17 +1001,13 @@ impl Scene {
             return self.occluded_cutouts(origin, dir, dist);
         }
         let r = obvhs_ray(origin, dir, dist);
-        !self
-            .bvh
-            .ray_traverse_miss(r, |r, id| self.triangles[id].intersect(origin, dir, r.tmax))
+        !crate::traverse::misses(&self.bvh, r, |r, id| self.triangles[id].intersect(origin, dir, r.tmax))
     }
 
     #[inline(never)]
     fn occluded_cutouts(&self, origin: Vec3, dir: Vec3, dist: f32) -> bool {
         let r = obvhs_ray(origin, dir, dist);
-        !self
-            .bvh
-            .ray_traverse_miss(r, |r, id| self.cutout_test(origin, dir, r.tmax, id))
+        !crate::traverse::misses(&self.bvh, r, |r, id| self.cutout_test(origin, dir, r.tmax, id))
     }
 
     /// Per triangle (in the order of [`Scene::triangles`]): its unit vertex
@@ -1146,6 +1138,63 @@ mod tests {
             Vec3::new(-1.0, 1.0, z),
         );
         vec![[a, b, c], [a, c, d]]
+    }
+
+    /// The traversal that tests a node's eight children at once (on CPUs
+    /// with AVX2) gives every node obvhs's own hit mask, so the same hits
+    /// bit for bit: over a soup of random triangles of all sizes, for rays
+    /// in random directions, along the axes (where obvhs clamps the
+    /// inverse direction) and with finite and infinite ends.
+    #[test]
+    fn eight_wide_traversal_is_obvhs_traversal() {
+        let mut rng = lf_core::Rng::new(12, 0, 0);
+        let mut r3 = |s: f32| (Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0) * s;
+        let mut tris = Vec::new();
+        for k in 0..3000 {
+            let c = r3(10.0);
+            let size = if k % 10 == 0 { 4.0 } else { 0.3 };
+            tris.push([c + r3(size), c + r3(size), c + r3(size)]);
+        }
+        let n = tris.len();
+        let scene = Scene::from_triangles(tris, vec![0; n], vec![Material::default()]).unwrap();
+        let axes = [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z];
+        let mut hits = 0;
+        for i in 0..4000 {
+            let o = r3(12.0);
+            let d = if i % 8 == 0 {
+                axes[i / 8 % 6]
+            } else {
+                r3(1.0).normalize_or(Vec3::X)
+            };
+            let tmax = if i % 3 == 0 { 5.0 } else { f32::INFINITY };
+            let ray = obvhs_ray(o, d, tmax);
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                assert!(crate::traverse::node_hits_agree(&scene.bvh, &ray), "ray {i}");
+            }
+            let test = |r: &obvhs::ray::Ray, id: usize| scene.triangles[id].intersect(o, d, r.tmax);
+            let (mut a, mut b) = (obvhs::ray::RayHit::none(), obvhs::ray::RayHit::none());
+            let hit_a = crate::traverse::closest(&scene.bvh, ray, &mut a, test);
+            let hit_b = crate::traverse::closest_portable(&scene.bvh, ray, &mut b, test);
+            assert_eq!(hit_a, hit_b, "ray {i}");
+            if hit_a {
+                hits += 1;
+                assert_eq!(
+                    (a.t.to_bits(), a.primitive_id),
+                    (b.t.to_bits(), b.primitive_id),
+                    "ray {i}"
+                );
+            }
+            assert_eq!(
+                crate::traverse::misses(&scene.bvh, ray, test),
+                scene.bvh.ray_traverse_miss(ray, test),
+                "ray {i}"
+            );
+        }
+        assert!(
+            hits > 1000 && hits < 3900,
+            "{hits} of 4000 rays hit: the soup should catch some and miss some"
+        );
     }
 
     /// Every ray of every row of pinhole images, intersected as a fan,
