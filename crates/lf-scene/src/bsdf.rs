@@ -92,13 +92,15 @@ pub fn reflect(w: Vec3, n: Vec3) -> Vec3 {
     2.0 * w.dot(n) * n - w
 }
 
-/// Cosine-weighted direction around unit `n`.
+/// Cosine-weighted direction around unit `n` (unit to rounding: the disc
+/// point and its height are taken in an orthonormal frame, so no
+/// normalisation is needed).
 #[inline]
 pub fn cosine_hemisphere(n: Vec3, u: Vec2) -> Vec3 {
     let d = lf_core::concentric_disk(u);
     let z = (1.0 - d.length_squared()).max(0.0).sqrt();
     let (t, b) = lf_core::orthonormal_basis(n);
-    (d.x * t + d.y * b + z * n).normalize()
+    d.x * t + d.y * b + z * n
 }
 
 impl<'a> Bsdf<'a> {
@@ -337,6 +339,36 @@ impl<'a> Bsdf<'a> {
 mod tests {
     use super::*;
     use lf_core::Rng;
+
+    /// Without a final normalisation the directions are still unit (to a
+    /// few ulps) and above the surface, about every normal, those near the
+    /// poles where the frame's formula changes sign included; and their
+    /// mean cosine is 2/3, as for the cosine distribution.
+    #[test]
+    fn cosine_directions_are_unit_and_above_the_surface() {
+        let mut rng = Rng::new(4, 0, 0);
+        let mut normals = vec![Vec3::Z, -Vec3::Z, Vec3::X, Vec3::new(1e-4, 0.0, -1.0).normalize()];
+        for _ in 0..200 {
+            normals.push((rng.next_2d().extend(rng.next_f32()) * 2.0 - 1.0).normalize());
+        }
+        for n in normals {
+            let mut cos = 0.0f64;
+            let count = 2000;
+            for _ in 0..count {
+                let w = cosine_hemisphere(n, rng.next_2d());
+                assert!((w.length() - 1.0).abs() < 1e-5, "n {n}, |w| {}", w.length());
+                assert!(w.dot(n) >= -1e-6, "n {n}, w {w}");
+                cos += w.dot(n) as f64;
+            }
+            let mean = cos / count as f64;
+            // The cosine's standard deviation under the density is 0.236:
+            // 5 standard errors.
+            assert!(
+                (mean - 2.0 / 3.0).abs() < 5.0 * 0.236 / (count as f64).sqrt(),
+                "n {n}, mean cosine {mean}"
+            );
+        }
+    }
 
     fn frame() -> (Vec3, Vec3) {
         (Vec3::Z, Vec3::Z)
