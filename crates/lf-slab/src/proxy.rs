@@ -373,14 +373,20 @@ impl Proxy {
 /// plane, packed surface ([`pack_surface`]), the proxy's plane
 /// ([`RaySurface::plane`]), and whether the sample lies on an edge of its
 /// st image; 12 bytes (the edge flag is the depth's sign bit, depth being
-/// ≥ 0).
+/// ≥ 0, and [`SeenSurface::flat_block`] the plane's top bit).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SeenSurface {
     /// The depth, negated for an edge sample.
     signed_depth: f32,
     surface: u32,
+    /// The plane, with [`FLAT_BLOCK`] set where the block at the sample is
+    /// flat.
     plane: u32,
 }
+
+/// The bit of [`SeenSurface`]'s plane field that says its block is flat
+/// (plane ids, at most one per triangle, stay below it).
+const FLAT_BLOCK: u32 = 1 << 31;
 
 impl SeenSurface {
     /// What a line with this depth (≥ 0, infinite where it meets nothing),
@@ -399,7 +405,17 @@ impl SeenSurface {
     /// The proxy's plane that the line meets (0 where unknown).
     #[inline(always)]
     pub fn plane(self) -> u32 {
-        self.plane
+        self.plane & !FLAT_BLOCK
+    }
+
+    /// Whether the 2×2 uv block at this sample (it, the next sample along
+    /// u, the next along v and the one diagonally beyond, clamped at the
+    /// image's border: [`ProxySurfaces::block`]) is flat: all four see one
+    /// surface on one known plane (not 0), and none lies on an edge. One
+    /// read then answers for the block in depth-corrected reconstruction.
+    #[inline(always)]
+    pub fn flat_block(self) -> bool {
+        self.plane & FLAT_BLOCK != 0
     }
 
     /// Depth along the sample's line (infinite where it meets nothing).
@@ -537,6 +553,23 @@ impl ProxySurfaces {
             for (o, e) in out.iter_mut().zip(edges) {
                 *o = SeenSurface::new(o.depth(), o.surface(), o.plane(), e);
             }
+            let gn = g.n;
+            let flat: Vec<bool> = (0..n * rows)
+                .map(|me| {
+                    let (k, l) = ((me % n) as u32, (me / n) as u32);
+                    let b = crate::slab::gather_block(&out, me, gn, k, l);
+                    let first = b[0];
+                    first.plane() != 0
+                        && b.iter()
+                            .all(|x| x.surface() == first.surface() && x.plane() == first.plane() && !x.edge())
+                })
+                .collect();
+            for (o, f) in out.iter_mut().zip(flat) {
+                debug_assert!(o.plane & FLAT_BLOCK == 0, "plane ids stay below the flag bit");
+                if f {
+                    o.plane |= FLAT_BLOCK;
+                }
+            }
             out.into_boxed_slice()
         })
     }
@@ -545,6 +578,13 @@ impl ProxySurfaces {
     #[inline(always)]
     pub fn at(&self, i: u32, j: u32, k: u32, l: u32) -> SeenSurface {
         self.image(i, j)[(l * self.geometry.n.x + k) as usize]
+    }
+
+    /// The image of st image (i, j) and the index in it of sample (k, l):
+    /// its block is `block` of the same, without a second lookup.
+    #[inline(always)]
+    pub(crate) fn image_at(&self, i: u32, j: u32, k: u32, l: u32) -> (&[SeenSurface], usize) {
+        (self.image(i, j), (l * self.geometry.n.x + k) as usize)
     }
 
     /// The clamped 2×2 uv block at (k, l) of st image (i, j), in the order

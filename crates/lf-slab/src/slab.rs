@@ -719,7 +719,10 @@ fn proxied_depth_corrected<S: SlabSamples + ?Sized>(
     }
     let scale = loc.d / den;
     let pxy = p.truncate();
-    let seen_nl = normal_local(g, seen);
+    // The ray's surface normal in the slab's frame, decoded where a depth
+    // test needs it (blocks on the ray's plane need none).
+    let mut seen_nl_cache = None;
+    let mut seen_nl = || *seen_nl_cache.get_or_insert_with(|| normal_local(g, seen));
     let (i0, fs) = lerp_index(c.s, g.m.x);
     let (j0, ft) = lerp_index(c.t, g.m.y);
     let (mut all, mut all_w) = (Rgb::ZERO, 0.0f32);
@@ -738,15 +741,24 @@ fn proxied_depth_corrected<S: SlabSamples + ?Sized>(
         let (k0, fu) = lerp_index(uv.x, g.n.x);
         let (l0, fv) = lerp_index(uv.y, g.n.y);
         let rgb = s.rgb_block(i, j, k0, l0);
-        let b = px.block(i, j, k0, l0);
         let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
         let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
         all += w_st * block;
+        // A flat block on the ray's own surface and plane (the usual case
+        // inside a face) needs no more reads and no depth test.
+        let (image, at) = px.image_at(i, j, k0, l0);
+        let first = image[at];
+        if first.flat_block() && first.surface() == seen && first.plane() == plane {
+            agree += w_st * block;
+            agree_w += w_st;
+            continue;
+        }
+        let b = gather_block(image, at, g.n, k0, l0);
         if b.iter().all(|x| x.surface() == seen && !x.edge()) {
             let sees = if plane != 0 && b.iter().all(|x| x.plane() == plane) {
                 1.0
             } else {
-                sees_point(loc, Some(p), st, (k0, l0), b[0].depth(), seen_nl)
+                sees_point(loc, Some(p), st, (k0, l0), b[0].depth(), seen_nl())
             };
             if sees > 0.0 {
                 agree += (w_st * sees) * block;
@@ -763,7 +775,7 @@ fn proxied_depth_corrected<S: SlabSamples + ?Sized>(
             let sees = if plane != 0 && b[q].plane() == plane {
                 1.0
             } else {
-                let nl = if id == seen { seen_nl } else { normal_local(g, id) };
+                let nl = if id == seen { seen_nl() } else { normal_local(g, id) };
                 sees_point(loc, Some(p), st, block_node(g, k0, l0, q), b[q].depth(), nl)
             };
             if sees > 0.0 {

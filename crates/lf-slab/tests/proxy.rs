@@ -318,3 +318,47 @@ fn rows_cast_together_give_the_views_of_rays_cast_alone() {
         }
     }
 }
+
+/// Each derived sample's flat-block flag is what it says: the clamped 2×2
+/// block at it sees one surface on one known plane, none on an edge. Over
+/// two slabs of the Cornell box, whose blocks include faces (flat), the
+/// lamp in its ceiling (same plane, another surface), silhouettes and the
+/// border of each st image; both answers must occur.
+#[test]
+fn flat_blocks_are_blocks_of_one_surface_on_one_plane() {
+    let scene = cornell();
+    let params = SlabParams {
+        st: 4,
+        uv: 32,
+        spp: 1,
+        slabs: vec![SlabId::parse("+z").unwrap(), SlabId::parse("-y").unwrap()],
+        ..SlabParams::default()
+    };
+    let (mut lf, _) = build_light_field(&scene, &params, &NoProgress).unwrap();
+    lf.keep_proxy_of(&scene, ProxyChoice::Exact, false).unwrap();
+    let (mut flat, mut not) = (0, 0);
+    for slab in &lf.slabs {
+        let g = slab.geometry;
+        let p = slab.proxied.as_ref().unwrap();
+        for (j, i, l, k) in (0..g.m.y).flat_map(|j| {
+            (0..g.m.x).flat_map(move |i| (0..g.n.y).flat_map(move |l| (0..g.n.x).map(move |k| (j, i, l, k))))
+        }) {
+            let b = p.block(i, j, k, l);
+            let want = b[0].plane() != 0
+                && b.iter()
+                    .all(|x| x.surface() == b[0].surface() && x.plane() == b[0].plane() && !x.edge());
+            assert_eq!(
+                p.at(i, j, k, l).flat_block(),
+                want,
+                "{:?} ({i},{j},{k},{l}): {b:?}",
+                g.kind
+            );
+            if want {
+                flat += 1;
+            } else {
+                not += 1;
+            }
+        }
+    }
+    assert!(flat > 0 && not > 0, "{flat} flat blocks, {not} others");
+}
