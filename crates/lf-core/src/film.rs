@@ -255,21 +255,22 @@ impl Film {
 
     /// Structural similarity (SSIM, 1 = identical) of this film against
     /// `reference`, both shown as 8-bit sRGB at exposure 1, on the luma of
-    /// the displayed image (the `image-compare` crate's mean SSIM over 8×8
-    /// windows).
+    /// the displayed image (Rec. 601 weights): the mean SSIM index of Wang,
+    /// Bovik, Sheikh and Simoncelli (2004) as their reference code computes
+    /// it ([`ssim_luma`]).
     pub fn ssim(&self, reference: &Film) -> f64 {
         assert_eq!(
             (self.width, self.height),
             (reference.width, reference.height),
             "SSIM of films of different sizes"
         );
-        let luma = |f: &Film| {
-            let rgb = image::RgbImage::from_raw(f.width, f.height, f.to_srgb8(1.0)).expect("film size matches");
-            image::DynamicImage::ImageRgb8(rgb).to_luma8()
+        let luma = |f: &Film| -> Vec<f64> {
+            f.to_srgb8(1.0)
+                .chunks_exact(3)
+                .map(|p| 0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64)
+                .collect()
         };
-        image_compare::gray_similarity_structure(&image_compare::Algorithm::MSSIMSimple, &luma(self), &luma(reference))
-            .expect("same dimensions")
-            .score
+        ssim_luma(&luma(self), &luma(reference), self.width as usize, self.height as usize)
     }
 
     /// Mean squared error against `reference` on radiance clamped to [0, 1].
@@ -281,6 +282,73 @@ impl Film {
         }
         sum / (3 * self.rgb.len()) as f64
     }
+}
+
+/// The mean SSIM index (Wang, Bovik, Sheikh and Simoncelli, *Image
+/// quality assessment: from error visibility to structural similarity*,
+/// IEEE TIP 2004) of two `width`×`height` grey images with values in
+/// [0, 255], `a` against `b`: local means, variances and the covariance
+/// under an 11×11 Gaussian window of σ = 1.5 (normalised weights), at every
+/// position where the window lies inside the image, give
+/// ((2μaμb + C1)(2σab + C2)) / ((μa² + μb² + C1)(σa² + σb² + C2)) with
+/// C1 = (0.01·255)² and C2 = (0.03·255)², averaged over those positions.
+/// Images narrower than 11 pixels use the largest odd window that fits.
+///
+/// (The `image-compare` crate's "SSIM", used here before, sums the squared
+/// deviations over its 8×8 windows instead of averaging them, which weighs
+/// noise 63 times as much against C2: it scored a view 0.82 that SSIM puts
+/// at 0.97.)
+pub fn ssim_luma(a: &[f64], b: &[f64], width: usize, height: usize) -> f64 {
+    assert!(
+        a.len() == width * height && b.len() == width * height,
+        "SSIM of images of different sizes"
+    );
+    if width == 0 || height == 0 {
+        return 1.0;
+    }
+    const SIGMA: f64 = 1.5;
+    const C1: f64 = (0.01 * 255.0) * (0.01 * 255.0);
+    const C2: f64 = (0.03 * 255.0) * (0.03 * 255.0);
+    let r = 5.min((width.min(height) - 1) / 2);
+    let mut g: Vec<f64> = (0..=2 * r)
+        .map(|k| {
+            let x = k as f64 - r as f64;
+            (-x * x / (2.0 * SIGMA * SIGMA)).exp()
+        })
+        .collect();
+    let total: f64 = g.iter().sum();
+    g.iter_mut().for_each(|w| *w /= total);
+    let (ow, oh) = (width - 2 * r, height - 2 * r);
+    // The five local moments, filtered along rows and then along columns
+    // (the window is separable).
+    let moments = |f: &dyn Fn(usize) -> f64| -> Vec<f64> {
+        let mut rows = vec![0.0; ow * height];
+        for y in 0..height {
+            for x in 0..ow {
+                rows[y * ow + x] = g.iter().enumerate().map(|(k, w)| w * f(y * width + x + k)).sum();
+            }
+        }
+        let mut out = vec![0.0; ow * oh];
+        for y in 0..oh {
+            for x in 0..ow {
+                out[y * ow + x] = g.iter().enumerate().map(|(k, w)| w * rows[(y + k) * ow + x]).sum();
+            }
+        }
+        out
+    };
+    let ma = moments(&|i| a[i]);
+    let mb = moments(&|i| b[i]);
+    let saa = moments(&|i| a[i] * a[i]);
+    let sbb = moments(&|i| b[i] * b[i]);
+    let sab = moments(&|i| a[i] * b[i]);
+    let sum: f64 = (0..ow * oh)
+        .map(|i| {
+            let (mx, my) = (ma[i], mb[i]);
+            let (vx, vy, cxy) = (saa[i] - mx * mx, sbb[i] - my * my, sab[i] - mx * my);
+            ((2.0 * mx * my + C1) * (2.0 * cxy + C2)) / ((mx * mx + my * my + C1) * (vx + vy + C2))
+        })
+        .sum();
+    sum / (ow * oh) as f64
 }
 
 #[cfg(test)]
@@ -315,6 +383,44 @@ mod tests {
         }
         assert_eq!(srgb8(1.0, 1.0), 255);
         assert_eq!(srgb8(0.0, 1.0), 0);
+    }
+
+    /// Two flat images differ only in luminance: SSIM is the luminance
+    /// term alone, (2ab + C1)/(a² + b² + C1).
+    #[test]
+    fn ssim_of_flat_images_is_the_luminance_term() {
+        let (w, h) = (40, 30);
+        let (a, b) = (vec![100.0; w * h], vec![120.0; w * h]);
+        let c1 = (0.01f64 * 255.0).powi(2);
+        let want = (2.0 * 100.0 * 120.0 + c1) / (100.0f64.powi(2) + 120.0f64.powi(2) + c1);
+        assert!((ssim_luma(&a, &b, w, h) - want).abs() < 1e-12);
+        assert!((ssim_luma(&a, &a, w, h) - 1.0).abs() < 1e-12);
+    }
+
+    /// Noise of variance σ² over a flat image: each window's variance is
+    /// about σ²(1 − Σw²) (the weighted variance of independent samples;
+    /// Σw² ≈ 1/(4π·1.5²) for the Gaussian window), the covariance with the
+    /// flat image 0, so SSIM ≈ C2 / (σ²(1 − Σw²) + C2) — averaged over
+    /// windows, slightly above it (1/x is convex). A score that summed the
+    /// squared deviations over the window instead of averaging them (as
+    /// `image-compare`'s does) would come out near 0.02.
+    #[test]
+    fn ssim_of_noise_on_a_flat_image_is_c2_over_the_noise_variance() {
+        let (w, h) = (128, 128);
+        let mut rng = crate::Rng::new(7, 0, 0);
+        let flat = vec![128.0; w * h];
+        for sd in [2.0f64, 8.0] {
+            // Uniform noise on [−√3σ, √3σ] has variance σ².
+            let noisy: Vec<f64> = flat
+                .iter()
+                .map(|v| v + sd * 3f64.sqrt() * (2.0 * rng.next_f32() as f64 - 1.0))
+                .collect();
+            let c2 = (0.03f64 * 255.0).powi(2);
+            let sum_w2 = 1.0 / (4.0 * std::f64::consts::PI * 1.5 * 1.5);
+            let want = c2 / (sd * sd * (1.0 - sum_w2) + c2);
+            let got = ssim_luma(&noisy, &flat, w, h);
+            assert!((got - want).abs() < 0.01, "σ {sd}: SSIM {got}, expected about {want}");
+        }
     }
 
     #[test]

@@ -75,8 +75,8 @@ pub use field::{
     MAX_DISC_POINTS, MAX_PIXEL_SAMPLES, STILL_PIXEL_SAMPLES,
 };
 pub use film::{
-    check_exposure, check_image_memory, image_memory_bytes, srgb8, srgb_decode, srgb_encode, write_png_rgb8, Film,
-    ImageFormat,
+    check_exposure, check_image_memory, image_memory_bytes, srgb8, srgb_decode, srgb_encode, ssim_luma, write_png_rgb8,
+    Film, ImageFormat,
 };
 pub use memory::{available_memory, check_memory};
 pub use octahedral::{oct_decode, oct_encode};
