@@ -385,6 +385,8 @@ pub struct Scene {
     cutouts: bool,
     materials: Vec<Material>,
     bvh: CwBvh,
+    /// The triangles again, laid out for the eight-wide triangle test.
+    lanes: crate::traverse::TriangleLanes,
     bounds: Bounds,
     /// Emissive triangle indices and their cumulative power distribution.
     emitters: Vec<u32>,
@@ -650,7 +652,9 @@ impl Scene {
             &materials,
             (bounds.max - bounds.min).max_element(),
         );
+        let lanes = crate::traverse::TriangleLanes::new(&triangles);
         Ok(Scene {
+            lanes,
             triangles,
             corners,
             objects,
@@ -784,9 +788,7 @@ impl Scene {
         let r = obvhs_ray(ray.origin, ray.dir, tmax);
         let mut hit = obvhs::ray::RayHit::none();
         let (o, d) = (ray.origin, ray.dir);
-        if !crate::traverse::closest(&self.bvh, r, &mut hit, |r, id| {
-            self.triangles[id].intersect(o, d, r.tmax)
-        }) {
+        if !crate::traverse::closest_triangle(&self.bvh, &self.triangles, &self.lanes, o, d, r, &mut hit) {
             return None;
         }
         Some(self.hit_of(ray, &hit))
@@ -1001,7 +1003,7 @@ impl Scene {
             return self.occluded_cutouts(origin, dir, dist);
         }
         let r = obvhs_ray(origin, dir, dist);
-        !crate::traverse::misses(&self.bvh, r, |r, id| self.triangles[id].intersect(origin, dir, r.tmax))
+        !crate::traverse::misses_triangles(&self.bvh, &self.triangles, &self.lanes, origin, dir, r)
     }
 
     #[inline(never)]
@@ -1188,6 +1190,19 @@ mod tests {
             assert_eq!(
                 crate::traverse::misses(&scene.bvh, ray, test),
                 scene.bvh.ray_traverse_miss(ray, test),
+                "ray {i}"
+            );
+            // The scene's own queries, whose triangles are tested eight at
+            // a time: the same hit, bit for bit, and the same occlusion.
+            let lf_ray = Ray { origin: o, dir: d };
+            let own = scene.intersect(&lf_ray, tmax);
+            assert_eq!(own.is_some(), hit_b, "ray {i}");
+            if let Some(h) = own {
+                assert_eq!((h.t.to_bits(), h.triangle), (b.t.to_bits(), b.primitive_id), "ray {i}");
+            }
+            assert_eq!(
+                scene.occluded(o, d, tmax),
+                !scene.bvh.ray_traverse_miss(ray, test),
                 "ray {i}"
             );
         }

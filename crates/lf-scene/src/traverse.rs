@@ -16,6 +16,85 @@
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray, RayHit};
 
+use crate::Triangle;
+
+/// The triangles' first vertices and edges in BVH slot order, one array
+/// per coordinate (v0.x, v0.y, v0.z, e1.x, …, e2.z), padded with
+/// degenerate triangles so that the 24 slots from any leaf's first can be
+/// loaded eight at a time: the layout the AVX2 triangle test reads.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct TriangleLanes {
+    c: [Vec<f32>; 9],
+}
+
+/// Slots a CWBVH node's leaves can span (obvhs: offsets 0..24 from the
+/// node's first primitive).
+const NODE_SLOTS: usize = 24;
+
+impl TriangleLanes {
+    /// The lanes of `triangles` (in slot order).
+    pub(crate) fn new(triangles: &[Triangle]) -> TriangleLanes {
+        let mut c: [Vec<f32>; 9] = Default::default();
+        for t in triangles {
+            for (k, v) in [t.v0, t.e1, t.e2].into_iter().enumerate() {
+                c[3 * k].push(v.x);
+                c[3 * k + 1].push(v.y);
+                c[3 * k + 2].push(v.z);
+            }
+        }
+        for lane in &mut c {
+            lane.resize(triangles.len() + NODE_SLOTS, 0.0);
+        }
+        TriangleLanes { c }
+    }
+}
+
+/// [`closest`] with the scene's own triangle test (Möller–Trumbore, as
+/// [`Triangle::intersect`], both sides) for a ray from `o` along `d`
+/// (`ray` is the same ray in obvhs's form): on CPUs with AVX2 the triangles
+/// of all the leaves of a node that the ray enters are tested together,
+/// eight at a time, with the same arithmetic, so the hit is bit for bit
+/// the one-by-one test's (the first of equals in the order obvhs visits).
+#[inline(always)]
+pub(crate) fn closest_triangle(
+    bvh: &CwBvh,
+    triangles: &[Triangle],
+    lanes: &TriangleLanes,
+    o: glam::Vec3,
+    d: glam::Vec3,
+    ray: Ray,
+    hit: &mut RayHit,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2; the lanes hold every slot of the BVH
+        // plus the padding the loads need.
+        return unsafe { x86::closest_lanes(bvh, lanes, o, d, ray, hit) };
+    }
+    let _ = lanes;
+    bvh.ray_traverse(ray, hit, |r, id| triangles[id].intersect(o, d, r.tmax))
+}
+
+/// [`misses`] with the scene's own triangle test, as
+/// [`closest_triangle`].
+#[inline(always)]
+pub(crate) fn misses_triangles(
+    bvh: &CwBvh,
+    triangles: &[Triangle],
+    lanes: &TriangleLanes,
+    o: glam::Vec3,
+    d: glam::Vec3,
+    ray: Ray,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: as in `closest_triangle`.
+        return unsafe { x86::misses_lanes(bvh, lanes, o, d, ray) };
+    }
+    let _ = lanes;
+    bvh.ray_traverse_miss(ray, |r, id| triangles[id].intersect(o, d, r.tmax))
+}
+
 /// The closest hit along `ray` among the primitives for which `test`
 /// (given the ray, whose `tmax` shrinks to each hit, and the primitive's
 /// slot) returns a distance below `tmax`; into `hit`. Whether any was hit.
@@ -129,6 +208,163 @@ mod x86 {
                 if test(&ray, state.primitive_id as usize) < ray.tmax {
                     miss = false;
                     break 'outer;
+                }
+            });
+        }
+        miss
+    }
+
+    /// Eight triangles from slot `first` against the ray from `o` along
+    /// `d` (splatted): their distances and the mask of those hit within
+    /// (0, `tmax`), by [`Triangle::intersect_bary`]'s operations in its
+    /// order (so the distances are bit for bit its own).
+    ///
+    /// # Safety
+    /// `first + 8` must not pass the end of the lanes.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn triangles8(l: &TriangleLanes, first: usize, o: [__m256; 3], d: [__m256; 3], tmax: f32) -> (__m256, u32) {
+        // SAFETY: the caller keeps `first + 8` within every lane.
+        let ld = |k: usize| unsafe { _mm256_loadu_ps(l.c[k].as_ptr().add(first)) };
+        let (mul, sub, add) = (_mm256_mul_ps, _mm256_sub_ps, _mm256_add_ps);
+        let (v0x, v0y, v0z) = (ld(0), ld(1), ld(2));
+        let (e1x, e1y, e1z) = (ld(3), ld(4), ld(5));
+        let (e2x, e2y, e2z) = (ld(6), ld(7), ld(8));
+        let [dx, dy, dz] = d;
+        // p = d × e2, det = e1 · p (glam's cross and dot, term by term).
+        let px = sub(mul(dy, e2z), mul(e2y, dz));
+        let py = sub(mul(dz, e2x), mul(e2z, dx));
+        let pz = sub(mul(dx, e2y), mul(e2x, dy));
+        let det = add(add(mul(e1x, px), mul(e1y, py)), mul(e1z, pz));
+        let inv = _mm256_div_ps(_mm256_set1_ps(1.0), det);
+        let (sx, sy, sz) = (sub(o[0], v0x), sub(o[1], v0y), sub(o[2], v0z));
+        let u = mul(add(add(mul(sx, px), mul(sy, py)), mul(sz, pz)), inv);
+        // q = s × e1.
+        let qx = sub(mul(sy, e1z), mul(e1y, sz));
+        let qy = sub(mul(sz, e1x), mul(e1z, sx));
+        let qz = sub(mul(sx, e1y), mul(e1x, sy));
+        let v = mul(add(add(mul(dx, qx), mul(dy, qy)), mul(dz, qz)), inv);
+        let t = mul(add(add(mul(e2x, qx), mul(e2y, qy)), mul(e2z, qz)), inv);
+        // The scalar test's rejections, NaN included: |det| < 1e-12,
+        // u outside [0, 1], v < 0, u + v > 1, t outside (0, tmax).
+        let abs_det = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
+        let (zero, one) = (_mm256_setzero_ps(), _mm256_set1_ps(1.0));
+        let ok = _mm256_and_ps(
+            _mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_NLT_UQ>(abs_det, _mm256_set1_ps(1e-12)),
+                _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_GE_OQ>(u, zero),
+                    _mm256_cmp_ps::<_CMP_LE_OQ>(u, one),
+                ),
+            ),
+            _mm256_and_ps(
+                _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_NLT_UQ>(v, zero),
+                    _mm256_cmp_ps::<_CMP_NGT_UQ>(add(u, v), one),
+                ),
+                _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_GT_OQ>(t, zero),
+                    _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tmax)),
+                ),
+            ),
+        );
+        (t, _mm256_movemask_ps(ok) as u32)
+    }
+
+    /// The primitives the traversal hands over at once: the one it names
+    /// (`id`, the highest) and the rest of the group (`rest`, offsets from
+    /// `base`), as a mask of offsets from `base`.
+    #[inline(always)]
+    fn group(id: u32, base: u32, rest: u32) -> u32 {
+        rest | (1 << (id - base))
+    }
+
+    fn splat(v: glam::Vec3) -> [__m256; 3] {
+        // SAFETY: AVX is implied by the AVX2 the callers require.
+        unsafe { [_mm256_set1_ps(v.x), _mm256_set1_ps(v.y), _mm256_set1_ps(v.z)] }
+    }
+
+    /// [`super::closest_triangle`] on a CPU with AVX2.
+    ///
+    /// # Safety
+    /// The lanes must be those of the BVH's triangles (with their padding).
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn closest_lanes(
+        bvh: &CwBvh,
+        lanes: &TriangleLanes,
+        o: glam::Vec3,
+        d: glam::Vec3,
+        ray: Ray,
+        hit: &mut RayHit,
+    ) -> bool {
+        let (o8, d8) = (splat(o), splat(d));
+        let mut traverse_ray = ray;
+        let mut state = bvh.new_traversal(ray.direction);
+        let mut node;
+        obvhs::traverse!(bvh, node, state, node_hits(node, &traverse_ray, state.oct_inv4), {
+            let base = state.primitive_group.x;
+            let bits = group(state.primitive_id, base, state.primitive_group.y);
+            state.primitive_group.y = 0;
+            // Eight slots at a time, highest first, and within each from
+            // the highest: the order in which obvhs hands them one by one,
+            // so that of equal distances the same one wins.
+            for c in (0..3).rev() {
+                let m = (bits >> (8 * c)) & 0xff;
+                if m == 0 {
+                    continue;
+                }
+                let first = base + 8 * c;
+                // SAFETY: `first` + 8 ≤ the last slot + 24, within the
+                // padding.
+                let (t, ok) = unsafe { triangles8(lanes, first as usize, o8, d8, traverse_ray.tmax) };
+                let mut found = ok & m;
+                if found != 0 {
+                    let mut ts = [0.0f32; 8];
+                    // SAFETY: eight floats into eight floats.
+                    unsafe { _mm256_storeu_ps(ts.as_mut_ptr(), t) };
+                    while found != 0 {
+                        let b = 31 - found.leading_zeros();
+                        found &= !(1 << b);
+                        if ts[b as usize] < traverse_ray.tmax {
+                            hit.primitive_id = first + b;
+                            hit.t = ts[b as usize];
+                            traverse_ray.tmax = hit.t;
+                        }
+                    }
+                }
+            }
+        });
+        hit.t < ray.tmax
+    }
+
+    /// [`super::misses_triangles`] on a CPU with AVX2.
+    ///
+    /// # Safety
+    /// As [`closest_lanes`].
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn misses_lanes(
+        bvh: &CwBvh,
+        lanes: &TriangleLanes,
+        o: glam::Vec3,
+        d: glam::Vec3,
+        ray: Ray,
+    ) -> bool {
+        let (o8, d8) = (splat(o), splat(d));
+        let mut state = bvh.new_traversal(ray.direction);
+        let mut node;
+        let mut miss = true;
+        'outer: {
+            obvhs::traverse!(bvh, node, state, node_hits(node, &ray, state.oct_inv4), {
+                let base = state.primitive_group.x;
+                let bits = group(state.primitive_id, base, state.primitive_group.y);
+                state.primitive_group.y = 0;
+                for c in 0..3 {
+                    let m = (bits >> (8 * c)) & 0xff;
+                    // SAFETY: as in `closest_lanes`.
+                    if m != 0 && unsafe { triangles8(lanes, (base + 8 * c) as usize, o8, d8, ray.tmax) }.1 & m != 0 {
+                        miss = false;
+                        break 'outer;
+                    }
                 }
             });
         }
