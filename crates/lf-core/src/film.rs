@@ -296,7 +296,7 @@ impl Film {
 ///
 /// (The `image-compare` crate's "SSIM", used here before, sums the squared
 /// deviations over its 8×8 windows instead of averaging them, which weighs
-/// noise 63 times as much against C2: it scored a view 0.82 that SSIM puts
+/// noise 64 times as much against C2: it scored a view 0.82 that SSIM puts
 /// at 0.97.)
 pub fn ssim_luma(a: &[f64], b: &[f64], width: usize, height: usize) -> f64 {
     assert!(
