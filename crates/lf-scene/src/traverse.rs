@@ -11,7 +11,10 @@
 //! operation (no fused multiply-adds, the same operand order in every
 //! minimum and maximum), so the hit masks, the order of traversal and the
 //! hits are bit for bit those of obvhs's own traversal, which runs on every
-//! other CPU.
+//! other CPU. For the scene's own triangles ([`closest_triangle`],
+//! [`misses_triangles`]) the leaves of a node are then tested together,
+//! eight triangles at a time from [`TriangleLanes`], with the scalar
+//! Möller–Trumbore test's operations in its order.
 
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray, RayHit};
