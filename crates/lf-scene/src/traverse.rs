@@ -25,7 +25,7 @@ use crate::Triangle;
 /// per coordinate (v0.x, v0.y, v0.z, e1.x, …, e2.z), padded with
 /// degenerate triangles so that the 24 slots from any leaf's first can be
 /// loaded eight at a time: the layout the AVX2 triangle test reads.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub(crate) struct TriangleLanes {
     c: [Vec<f32>; 9],
 }
@@ -282,9 +282,11 @@ mod x86 {
         rest | (1 << (id - base))
     }
 
+    /// Each coordinate of `v` in all eight lanes.
+    #[target_feature(enable = "avx2")]
+    #[inline]
     fn splat(v: glam::Vec3) -> [__m256; 3] {
-        // SAFETY: AVX is implied by the AVX2 the callers require.
-        unsafe { [_mm256_set1_ps(v.x), _mm256_set1_ps(v.y), _mm256_set1_ps(v.z)] }
+        [_mm256_set1_ps(v.x), _mm256_set1_ps(v.y), _mm256_set1_ps(v.z)]
     }
 
     /// [`super::closest_triangle`] on a CPU with AVX2.
