@@ -381,111 +381,25 @@ pub trait SlabSamples: Sync {
     /// the samples; samples that meet the ray's plane need no depth test.
     fn reconstruct_depth_corrected_at(&self, ray: &Ray, c: &GridCoords, surface: Option<RaySurface>) -> (Rgb, f32) {
         let hit = surface;
-        let (surface, seen) = match hit {
-            Some(h) => (Some(h.t), h.surface),
-            None => (None, 0),
-        };
         if !self.has_depth() {
             let (l, d) = self.reconstruct(c, Filter::Linear);
             return (l, c.t_st + d);
         }
-        let g = self.geometry();
-        let loc = Local::new(g, ray);
-        let p = surface.map(|t| loc.o + loc.dir * t);
-        if let (Some(px), Some(hit), true) = (self.proxied(), hit, seen != 0) {
-            if let Some(l) = proxied_depth_corrected(self, px, &loc, c, hit) {
-                return (l, surface.unwrap_or(f32::INFINITY));
-            }
-        }
-        let (i0, fs) = lerp_index(c.s, g.m.x);
-        let (j0, ft) = lerp_index(c.t, g.m.y);
-        let (mut all, mut all_w) = (Rgb::ZERO, 0.0f32);
-        // The 16 candidates: weight (st × uv × depth agreement), radiance,
-        // surface.
-        let mut cw = [0.0f32; 16];
-        let mut crgb = [Rgb::ZERO; 16];
-        let mut cid = [0u32; 16];
-        let mut count = 0;
-        let mut mixed = false;
-        let surfaces = self.has_surface();
-        // With a proxy, its depth, surfaces and edge flags decide (for the
-        // exact proxy they are the stored ones, where those are kept).
-        let proxied = self.proxied();
-        for (i, j, w_st) in st_corners(i0, j0, fs, ft) {
-            if w_st == 0.0 {
-                continue;
-            }
-            let st = loc.st(i, j);
-            let uv = match p {
-                Some(p) => loc.uv_through(st, p),
-                None => loc.uv_parallel(st),
-            };
-            let Some(uv) = uv else { continue };
-            // The four bilinear uv weights sum to 1.
-            all_w += w_st;
-            let (k0, fu) = lerp_index(uv.x, g.n.x);
-            let (l0, fv) = lerp_index(uv.y, g.n.y);
-            let rgb = self.rgb_block(i, j, k0, l0);
-            let (depth, ids, edges) = match proxied {
-                Some(p) => {
-                    let b = p.block(i, j, k0, l0);
-                    (b.map(|x| x.depth()), b.map(|x| x.surface()), b.map(|x| x.edge()))
-                }
-                None if surfaces => (
-                    self.depth_block(i, j, k0, l0),
-                    self.surface_block(i, j, k0, l0),
-                    [false; 4],
-                ),
-                None => (self.depth_block(i, j, k0, l0), [0; 4], [false; 4]),
-            };
-            // The block's normals, decoded once where they agree (the
-            // usual case inside a face).
-            let n0 = normal_local(g, ids[0]);
-            let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
-            // How well sample q of the block sees P.
-            let sees = |q: usize| {
-                let nl = if ids[q] == 0 {
-                    None
-                } else if ids[q] == ids[0] {
-                    n0
-                } else {
-                    normal_local(g, ids[q])
-                };
-                sees_point(&loc, p, st, block_node(g, k0, l0, q), depth[q], nl)
-            };
-            // Four samples of the ray's own surface, none on an edge of
-            // its st image, lie on one plane (within τ): one test
-            // answers for all four.
-            let shared = (seen != 0 && ids == [seen; 4] && edges == [false; 4]).then(|| sees(0));
-            for q in 0..4 {
-                let w = w_st * wq[q];
-                if w == 0.0 {
-                    continue;
-                }
-                let radiance = rgb[q];
-                all += w * radiance;
-                let sees_p = shared.unwrap_or_else(|| sees(q));
-                if sees_p > 0.0 {
-                    cw[count] = w * sees_p * if edges[q] { EDGE_WEIGHT } else { 1.0 };
-                    crgb[count] = radiance;
-                    cid[count] = ids[q];
-                    mixed |= cid[count] != cid[0];
-                    count += 1;
+        let loc = Local::new(self.geometry(), ray);
+        match (self.proxied(), hit) {
+            (Some(px), Some(hit)) if hit.surface != 0 => {
+                if let Some(l) = proxied_depth_corrected(self, px, &loc, c, hit) {
+                    return (l, hit.t);
                 }
             }
+            (Some(px), None) => {
+                if let Some(l) = proxied_miss(self, px, &loc, c) {
+                    return (l, f32::INFINITY);
+                }
+            }
+            _ => {}
         }
-        let depth = surface.unwrap_or(f32::INFINITY);
-        let candidates = Candidates {
-            weight: &cw[..count],
-            rgb: &crgb[..count],
-            surface: &cid[..count],
-            mixed,
-        };
-        match candidates.blend(seen) {
-            Some(l) => (l, depth),
-            None if all_w > 0.0 => (all / all_w, depth),
-            None => (self.reconstruct(c, Filter::Linear).0, depth),
-        }
+        depth_corrected_general(self, &loc, c, hit)
     }
 
     /// Radiance through a thin lens (the synthetic aperture of Isaksen,
@@ -804,6 +718,153 @@ fn proxied_depth_corrected<S: SlabSamples + ?Sized>(
         None if all_w > 0.0 => all / all_w,
         None => s.reconstruct(c, Filter::Linear).0,
     })
+}
+
+/// The general code of [`SlabSamples::reconstruct_depth_corrected_at`]
+/// (the method's documentation describes it), which the fast paths of a
+/// light field with a proxy ([`proxied_depth_corrected`],
+/// [`proxied_miss`]) leave the rest to.
+fn depth_corrected_general<S: SlabSamples + ?Sized>(
+    s: &S,
+    loc: &Local,
+    c: &GridCoords,
+    hit: Option<RaySurface>,
+) -> (Rgb, f32) {
+    let g = s.geometry();
+    let (surface, seen) = match hit {
+        Some(h) => (Some(h.t), h.surface),
+        None => (None, 0),
+    };
+    let p = surface.map(|t| loc.o + loc.dir * t);
+    let (i0, fs) = lerp_index(c.s, g.m.x);
+    let (j0, ft) = lerp_index(c.t, g.m.y);
+    let (mut all, mut all_w) = (Rgb::ZERO, 0.0f32);
+    // The 16 candidates: weight (st × uv × depth agreement), radiance,
+    // surface.
+    let mut cw = [0.0f32; 16];
+    let mut crgb = [Rgb::ZERO; 16];
+    let mut cid = [0u32; 16];
+    let mut count = 0;
+    let mut mixed = false;
+    let surfaces = s.has_surface();
+    // With a proxy, its depth, surfaces and edge flags decide (for the
+    // exact proxy they are the stored ones, where those are kept).
+    let proxied = s.proxied();
+    for (i, j, w_st) in st_corners(i0, j0, fs, ft) {
+        if w_st == 0.0 {
+            continue;
+        }
+        let st = loc.st(i, j);
+        let uv = match p {
+            Some(p) => loc.uv_through(st, p),
+            None => loc.uv_parallel(st),
+        };
+        let Some(uv) = uv else { continue };
+        // The four bilinear uv weights sum to 1.
+        all_w += w_st;
+        let (k0, fu) = lerp_index(uv.x, g.n.x);
+        let (l0, fv) = lerp_index(uv.y, g.n.y);
+        let rgb = s.rgb_block(i, j, k0, l0);
+        let (depth, ids, edges) = match proxied {
+            Some(p) => {
+                let b = p.block(i, j, k0, l0);
+                (b.map(|x| x.depth()), b.map(|x| x.surface()), b.map(|x| x.edge()))
+            }
+            None if surfaces => (s.depth_block(i, j, k0, l0), s.surface_block(i, j, k0, l0), [false; 4]),
+            None => (s.depth_block(i, j, k0, l0), [0; 4], [false; 4]),
+        };
+        // The block's normals, decoded once where they agree (the
+        // usual case inside a face).
+        let n0 = normal_local(g, ids[0]);
+        let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
+        // How well sample q of the block sees P.
+        let sees = |q: usize| {
+            let nl = if ids[q] == 0 {
+                None
+            } else if ids[q] == ids[0] {
+                n0
+            } else {
+                normal_local(g, ids[q])
+            };
+            sees_point(loc, p, st, block_node(g, k0, l0, q), depth[q], nl)
+        };
+        // Four samples of the ray's own surface, none on an edge of
+        // its st image, lie on one plane (within τ): one test
+        // answers for all four.
+        let shared = (seen != 0 && ids == [seen; 4] && edges == [false; 4]).then(|| sees(0));
+        for q in 0..4 {
+            let w = w_st * wq[q];
+            if w == 0.0 {
+                continue;
+            }
+            let radiance = rgb[q];
+            all += w * radiance;
+            let sees_p = shared.unwrap_or_else(|| sees(q));
+            if sees_p > 0.0 {
+                cw[count] = w * sees_p * if edges[q] { EDGE_WEIGHT } else { 1.0 };
+                crgb[count] = radiance;
+                cid[count] = ids[q];
+                mixed |= cid[count] != cid[0];
+                count += 1;
+            }
+        }
+    }
+    let depth = surface.unwrap_or(f32::INFINITY);
+    let candidates = Candidates {
+        weight: &cw[..count],
+        rgb: &crgb[..count],
+        surface: &cid[..count],
+        mixed,
+    };
+    match candidates.blend(seen) {
+        Some(l) => (l, depth),
+        None if all_w > 0.0 => (all / all_w, depth),
+        None => (s.reconstruct(c, Filter::Linear).0, depth),
+    }
+}
+
+/// [`SlabSamples::reconstruct_depth_corrected_at`] for a light field with
+/// a geometry proxy where the ray meets nothing in the proxy (it leaves
+/// the scene through an opening): the general code's answer, without its
+/// per-sample depth tests. There every sample whose own line meets
+/// something fails the test, and the others (lines parallel to the ray
+/// through each st node, which meet nothing either) all pass it and carry
+/// no surface, so the answer is their blend, edge samples weighed by
+/// [`EDGE_WEIGHT`], in the general code's order. `None` where the general
+/// code must answer: no sample sees nothing (it then falls back to all
+/// the samples), a line parallel to the planes, or a sample that sees
+/// nothing but carries a surface.
+fn proxied_miss<S: SlabSamples + ?Sized>(s: &S, px: &ProxySurfaces, loc: &Local, c: &GridCoords) -> Option<Rgb> {
+    let g = s.geometry();
+    let (i0, fs) = lerp_index(c.s, g.m.x);
+    let (j0, ft) = lerp_index(c.t, g.m.y);
+    let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
+    for (i, j, w_st) in st_corners(i0, j0, fs, ft) {
+        if w_st == 0.0 {
+            continue;
+        }
+        let uv = loc.uv_parallel(loc.st(i, j))?;
+        let (k0, fu) = lerp_index(uv.x, g.n.x);
+        let (l0, fv) = lerp_index(uv.y, g.n.y);
+        let (image, at) = px.image_at(i, j, k0, l0);
+        let b = gather_block(image, at, g.n, k0, l0);
+        let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
+        let mut rgb = None;
+        for q in 0..4 {
+            let w = w_st * wq[q];
+            if w == 0.0 || !b[q].depth().is_infinite() {
+                continue;
+            }
+            if b[q].surface() != 0 {
+                return None;
+            }
+            let rgb = rgb.get_or_insert_with(|| s.rgb_block(i, j, k0, l0));
+            let w = w * if b[q].edge() { EDGE_WEIGHT } else { 1.0 };
+            agree += w * rgb[q];
+            agree_w += w;
+        }
+    }
+    (agree_w > 0.0).then(|| agree / agree_w)
 }
 
 /// Bilinear (or nearest) radiance of st image (i, j) at continuous uv
@@ -1408,5 +1469,57 @@ mod tests {
         };
         assert_eq!(field.nearest(&field.ray(r)), Some(r));
         assert_eq!(field.ray_count(), 25 * 81);
+    }
+
+    /// Rays that meet nothing in the proxy (out through the Cornell box's
+    /// open front, or past its outside) get from the fast path of
+    /// [`proxied_miss`] exactly the general code's answer, bit for bit; and
+    /// the fast path answers most of them (it leaves the rest to the
+    /// general code).
+    #[test]
+    fn rays_that_meet_nothing_get_the_general_answer() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
+        let scene = lf_scene::Scene::load(&root.join("cornell-box.obj")).unwrap();
+        let params = crate::SlabParams {
+            st: 8,
+            uv: 32,
+            spp: 1,
+            slabs: vec![SlabId::parse("+z").unwrap(), SlabId::parse("-z").unwrap()],
+            ..crate::SlabParams::default()
+        };
+        let (mut lf, _) = crate::build_light_field(&scene, &params, &lf_core::NoProgress).unwrap();
+        lf.keep_proxy_of(&scene, crate::ProxyChoice::Exact, false).unwrap();
+        let mut rng = Rng::new(3, 0, 0);
+        let (mut checked, mut fast) = (0, 0);
+        for _ in 0..20_000 {
+            let mut r3 = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
+            let ray = Ray::new(r3() * 0.8, r3());
+            for slab in &lf.slabs {
+                let px = slab.proxied().unwrap();
+                if px.proxy().seen(&ray).0.is_some() {
+                    continue;
+                }
+                let Some(c) = slab.geometry.coords(&ray) else { continue };
+                if !slab.contains(&c) {
+                    continue;
+                }
+                let loc = Local::new(&slab.geometry, &ray);
+                let (general, depth) = depth_corrected_general(slab, &loc, &c, None);
+                assert_eq!(depth, f32::INFINITY);
+                checked += 1;
+                if let Some(l) = proxied_miss(slab, px, &loc, &c) {
+                    fast += 1;
+                    assert_eq!(
+                        l.to_array().map(f32::to_bits),
+                        general.to_array().map(f32::to_bits),
+                        "{ray:?}"
+                    );
+                }
+            }
+        }
+        assert!(
+            checked > 1000 && fast * 5 > checked * 4,
+            "{fast} of {checked} by the fast path"
+        );
     }
 }
