@@ -388,7 +388,9 @@ pub trait SlabSamples: Sync {
         let loc = Local::new(self.geometry(), ray);
         match (self.proxied(), hit) {
             (Some(px), Some(hit)) if hit.surface != 0 => {
-                if let Some(l) = proxied_depth_corrected(self, px, &loc, c, hit) {
+                if let Some(l) =
+                    proxied_flat(self, px, &loc, c, hit).or_else(|| proxied_depth_corrected(self, px, &loc, c, hit))
+                {
                     return (l, hit.t);
                 }
             }
@@ -601,6 +603,55 @@ impl Candidates<'_> {
     }
 }
 
+/// The usual case of [`proxied_depth_corrected`], in a loop small enough
+/// to keep its values in registers: every st sample around the ray (of
+/// non-zero weight) finds a flat block ([`SeenSurface::flat_block`]) of
+/// the ray's own surface and plane where its line through the ray's point
+/// meets the uv plane, so the answer is the blend of those blocks'
+/// bilinear radiance with the st weights, as there. `None` at the first
+/// other block (and where P lies in the st plane): the general code then
+/// answers.
+#[inline(always)]
+fn proxied_flat<S: SlabSamples + ?Sized>(
+    s: &S,
+    px: &ProxySurfaces,
+    loc: &Local,
+    c: &GridCoords,
+    hit: RaySurface,
+) -> Option<Rgb> {
+    let g = s.geometry();
+    let p = loc.o + loc.dir * hit.t;
+    let den = loc.d - p.z;
+    if den.abs() < 1e-9 {
+        return None;
+    }
+    let scale = loc.d / den;
+    let pxy = p.truncate();
+    let (i0, fs) = lerp_index(c.s, g.m.x);
+    let (j0, ft) = lerp_index(c.t, g.m.y);
+    let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
+    for (i, j, w_st) in st_corners(i0, j0, fs, ft) {
+        if w_st == 0.0 {
+            continue;
+        }
+        let st = loc.st(i, j);
+        let uv = (st + (pxy - st) * scale - loc.uv_offset) * loc.inv_uv_scale;
+        let (k0, fu) = lerp_index(uv.x, g.n.x);
+        let (l0, fv) = lerp_index(uv.y, g.n.y);
+        let (image, at) = px.image_at(i, j, k0, l0);
+        let first = image[at];
+        if !(first.flat_block() && first.surface() == hit.surface && first.plane() == hit.plane) {
+            return None;
+        }
+        let rgb = s.rgb_block(i, j, k0, l0);
+        let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
+        let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
+        agree += w_st * block;
+        agree_w += w_st;
+    }
+    (agree_w > 0.0).then(|| agree / agree_w)
+}
+
 /// [`SlabSamples::reconstruct_depth_corrected_at`] for a light field with
 /// a geometry proxy, where what the ray meets (`hit`, with a known, non-zero
 /// surface) is known: the general code's weights and blend, with the work
@@ -617,6 +668,7 @@ impl Candidates<'_> {
 /// are weighed sample by sample and kept as candidates, for the vote where
 /// no sample agrees with the ray's surface. `None` where P lies in the st
 /// plane (the general code then answers).
+#[inline(never)]
 fn proxied_depth_corrected<S: SlabSamples + ?Sized>(
     s: &S,
     px: &ProxySurfaces,
@@ -1471,13 +1523,9 @@ mod tests {
         assert_eq!(field.ray_count(), 25 * 81);
     }
 
-    /// Rays that meet nothing in the proxy (out through the Cornell box's
-    /// open front, or past its outside) get from the fast path of
-    /// [`proxied_miss`] exactly the general code's answer, bit for bit; and
-    /// the fast path answers most of them (it leaves the rest to the
-    /// general code).
-    #[test]
-    fn rays_that_meet_nothing_get_the_general_answer() {
+    /// The Cornell box at st 8, uv 32, in its +z and -z slabs, with its
+    /// exact proxy and no stored depth.
+    fn proxied_cornell() -> crate::LightField {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
         let scene = lf_scene::Scene::load(&root.join("cornell-box.obj")).unwrap();
         let params = crate::SlabParams {
@@ -1489,37 +1537,87 @@ mod tests {
         };
         let (mut lf, _) = crate::build_light_field(&scene, &params, &lf_core::NoProgress).unwrap();
         lf.keep_proxy_of(&scene, crate::ProxyChoice::Exact, false).unwrap();
+        lf
+    }
+
+    /// Random rays through the box's region, with what each meets in the
+    /// proxy, and the slabs whose rectangles hold them.
+    fn rays_in_slabs(lf: &crate::LightField, mut each: impl FnMut(&LightSlab, &Ray, Option<RaySurface>, &GridCoords)) {
         let mut rng = Rng::new(3, 0, 0);
-        let (mut checked, mut fast) = (0, 0);
         for _ in 0..20_000 {
             let mut r3 = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
             let ray = Ray::new(r3() * 0.8, r3());
             for slab in &lf.slabs {
-                let px = slab.proxied().unwrap();
-                if px.proxy().seen(&ray).0.is_some() {
-                    continue;
-                }
+                let hit = slab.proxied().unwrap().proxy().seen(&ray).0;
                 let Some(c) = slab.geometry.coords(&ray) else { continue };
-                if !slab.contains(&c) {
-                    continue;
-                }
-                let loc = Local::new(&slab.geometry, &ray);
-                let (general, depth) = depth_corrected_general(slab, &loc, &c, None);
-                assert_eq!(depth, f32::INFINITY);
-                checked += 1;
-                if let Some(l) = proxied_miss(slab, px, &loc, &c) {
-                    fast += 1;
-                    assert_eq!(
-                        l.to_array().map(f32::to_bits),
-                        general.to_array().map(f32::to_bits),
-                        "{ray:?}"
-                    );
+                if slab.contains(&c) {
+                    each(slab, &ray, hit, &c);
                 }
             }
         }
+    }
+
+    /// Rays that meet nothing in the proxy (out through the Cornell box's
+    /// open front, or past its outside) get from the fast path of
+    /// [`proxied_miss`] exactly the general code's answer, bit for bit; and
+    /// the fast path answers most of them (it leaves the rest to the
+    /// general code).
+    #[test]
+    fn rays_that_meet_nothing_get_the_general_answer() {
+        let lf = proxied_cornell();
+        let (mut checked, mut fast) = (0, 0);
+        rays_in_slabs(&lf, |slab, ray, hit, c| {
+            if hit.is_some() {
+                return;
+            }
+            let loc = Local::new(&slab.geometry, ray);
+            let (general, depth) = depth_corrected_general(slab, &loc, c, None);
+            assert_eq!(depth, f32::INFINITY);
+            checked += 1;
+            if let Some(l) = proxied_miss(slab, slab.proxied().unwrap(), &loc, c) {
+                fast += 1;
+                assert_eq!(
+                    l.to_array().map(f32::to_bits),
+                    general.to_array().map(f32::to_bits),
+                    "{ray:?}"
+                );
+            }
+        });
         assert!(
             checked > 1000 && fast * 5 > checked * 4,
             "{fast} of {checked} by the fast path"
+        );
+    }
+
+    /// Rays that meet a surface of the proxy where every st sample around
+    /// them sees a flat block of it get from the short loop of
+    /// [`proxied_flat`] exactly the answer of [`proxied_depth_corrected`],
+    /// bit for bit; both answers occur.
+    #[test]
+    fn flat_blocks_take_the_short_loop_to_the_same_answer() {
+        let lf = proxied_cornell();
+        let (mut checked, mut fast) = (0, 0);
+        rays_in_slabs(&lf, |slab, ray, hit, c| {
+            let Some(hit) = hit.filter(|h| h.surface != 0) else {
+                return;
+            };
+            let (px, loc) = (slab.proxied().unwrap(), Local::new(&slab.geometry, ray));
+            let Some(full) = proxied_depth_corrected(slab, px, &loc, c, hit) else {
+                return;
+            };
+            checked += 1;
+            if let Some(l) = proxied_flat(slab, px, &loc, c, hit) {
+                fast += 1;
+                assert_eq!(
+                    l.to_array().map(f32::to_bits),
+                    full.to_array().map(f32::to_bits),
+                    "{ray:?}"
+                );
+            }
+        });
+        assert!(
+            checked > 1000 && fast * 10 > checked && fast < checked,
+            "{fast} of {checked} by the short loop"
         );
     }
 }
