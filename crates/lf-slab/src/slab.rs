@@ -605,12 +605,13 @@ impl Candidates<'_> {
 
 /// The usual case of [`proxied_depth_corrected`], in a loop small enough
 /// to keep its values in registers: every st sample around the ray (of
-/// non-zero weight) finds a flat block ([`SeenSurface::flat_block`]) of
-/// the ray's own surface and plane where its line through the ray's point
-/// meets the uv plane, so the answer is the blend of those blocks'
-/// bilinear radiance with the st weights, as there. `None` at the first
-/// other block (and where P lies in the st plane): the general code then
-/// answers.
+/// non-zero weight) finds a block of the ray's own surface and plane where
+/// its line through the ray's point meets the uv plane, so that every
+/// sample of it passes the depth test and agrees with the ray's surface.
+/// A flat block ([`SeenSurface::flat_block`]) joins with its bilinear
+/// radiance and the st weight, one with edge samples sample by sample,
+/// as there. `None` at the first other block (and where P lies in the st
+/// plane): the full code then answers.
 #[inline(always)]
 fn proxied_flat<S: SlabSamples + ?Sized>(
     s: &S,
@@ -640,14 +641,31 @@ fn proxied_flat<S: SlabSamples + ?Sized>(
         let (l0, fv) = lerp_index(uv.y, g.n.y);
         let (image, at) = px.image_at(i, j, k0, l0);
         let first = image[at];
-        if !(first.flat_block() && first.surface() == hit.surface && first.plane() == hit.plane) {
+        let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
+        if first.flat_block() && first.surface() == hit.surface && first.plane() == hit.plane {
+            let rgb = s.rgb_block(i, j, k0, l0);
+            let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
+            agree += w_st * block;
+            agree_w += w_st;
+            continue;
+        }
+        // A block of the ray's surface and plane with edge samples (just
+        // inside the border of a face): each sample joins with its own
+        // weight, as in the full code.
+        let b = gather_block(image, at, g.n, k0, l0);
+        if hit.plane == 0 || !b.iter().all(|x| x.surface() == hit.surface && x.plane() == hit.plane) {
             return None;
         }
         let rgb = s.rgb_block(i, j, k0, l0);
-        let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
-        let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
-        agree += w_st * block;
-        agree_w += w_st;
+        for q in 0..4 {
+            let w = w_st * wq[q];
+            if w == 0.0 {
+                continue;
+            }
+            let w = w * if b[q].edge() { EDGE_WEIGHT } else { 1.0 };
+            agree += w * rgb[q];
+            agree_w += w;
+        }
     }
     (agree_w > 0.0).then(|| agree / agree_w)
 }
