@@ -389,7 +389,7 @@ pub trait SlabSamples: Sync {
         match (self.proxied(), hit) {
             (Some(px), Some(hit)) if hit.surface != 0 => {
                 if let Some(l) =
-                    proxied_flat(self, px, &loc, c, hit).or_else(|| proxied_depth_corrected(self, px, &loc, c, hit))
+                    proxied_agreeing(self, px, &loc, c, hit).or_else(|| proxied_depth_corrected(self, px, &loc, c, hit))
                 {
                     return (l, hit.t);
                 }
@@ -603,17 +603,14 @@ impl Candidates<'_> {
     }
 }
 
-/// The usual case of [`proxied_depth_corrected`], in a loop small enough
-/// to keep its values in registers: every st sample around the ray (of
-/// non-zero weight) finds a block of the ray's own surface and plane where
-/// its line through the ray's point meets the uv plane, so that every
-/// sample of it passes the depth test and agrees with the ray's surface.
-/// A flat block ([`SeenSurface::flat_block`]) joins with its bilinear
-/// radiance and the st weight, one with edge samples sample by sample,
-/// as there. `None` at the first other block (and where P lies in the st
-/// plane): the full code then answers.
+/// [`proxied_depth_corrected`] where some sample agrees with the ray's
+/// surface (the usual case): its weights and blend, without the
+/// bookkeeping for the vote among candidates and the plain mean that only
+/// answer where none does, and so in a loop small enough to keep its
+/// values in registers. `None` where no sample agrees (and where P lies in
+/// the st plane): the full code then answers.
 #[inline(always)]
-fn proxied_flat<S: SlabSamples + ?Sized>(
+fn proxied_agreeing<S: SlabSamples + ?Sized>(
     s: &S,
     px: &ProxySurfaces,
     loc: &Local,
@@ -621,6 +618,7 @@ fn proxied_flat<S: SlabSamples + ?Sized>(
     hit: RaySurface,
 ) -> Option<Rgb> {
     let g = s.geometry();
+    let (seen, plane) = (hit.surface, hit.plane);
     let p = loc.o + loc.dir * hit.t;
     let den = loc.d - p.z;
     if den.abs() < 1e-9 {
@@ -628,6 +626,8 @@ fn proxied_flat<S: SlabSamples + ?Sized>(
     }
     let scale = loc.d / den;
     let pxy = p.truncate();
+    let mut seen_nl_cache = None;
+    let mut seen_nl = || *seen_nl_cache.get_or_insert_with(|| normal_local(g, seen));
     let (i0, fs) = lerp_index(c.s, g.m.x);
     let (j0, ft) = lerp_index(c.t, g.m.y);
     let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
@@ -641,30 +641,45 @@ fn proxied_flat<S: SlabSamples + ?Sized>(
         let (l0, fv) = lerp_index(uv.y, g.n.y);
         let (image, at) = px.image_at(i, j, k0, l0);
         let first = image[at];
+        let rgb = s.rgb_block(i, j, k0, l0);
         let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
-        if first.flat_block() && first.surface() == hit.surface && first.plane() == hit.plane {
-            let rgb = s.rgb_block(i, j, k0, l0);
+        if first.flat_block() && first.surface() == seen && first.plane() == plane {
             let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
             agree += w_st * block;
             agree_w += w_st;
             continue;
         }
-        // A block of the ray's surface and plane with edge samples (just
-        // inside the border of a face): each sample joins with its own
-        // weight, as in the full code.
         let b = gather_block(image, at, g.n, k0, l0);
-        if hit.plane == 0 || !b.iter().all(|x| x.surface() == hit.surface && x.plane() == hit.plane) {
-            return None;
+        if b.iter().all(|x| x.surface() == seen && !x.edge()) {
+            let sees = if plane != 0 && b.iter().all(|x| x.plane() == plane) {
+                1.0
+            } else {
+                sees_point(loc, Some(p), st, (k0, l0), b[0].depth(), seen_nl())
+            };
+            if sees > 0.0 {
+                let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
+                agree += (w_st * sees) * block;
+                agree_w += w_st * sees;
+            }
+            continue;
         }
-        let rgb = s.rgb_block(i, j, k0, l0);
         for q in 0..4 {
             let w = w_st * wq[q];
-            if w == 0.0 {
+            let id = b[q].surface();
+            if w == 0.0 || !surfaces_agree(seen, id) {
                 continue;
             }
-            let w = w * if b[q].edge() { EDGE_WEIGHT } else { 1.0 };
-            agree += w * rgb[q];
-            agree_w += w;
+            let sees = if plane != 0 && b[q].plane() == plane {
+                1.0
+            } else {
+                let nl = if id == seen { seen_nl() } else { normal_local(g, id) };
+                sees_point(loc, Some(p), st, block_node(g, k0, l0, q), b[q].depth(), nl)
+            };
+            if sees > 0.0 {
+                let w = w * sees * if b[q].edge() { EDGE_WEIGHT } else { 1.0 };
+                agree += w * rgb[q];
+                agree_w += w;
+            }
         }
     }
     (agree_w > 0.0).then(|| agree / agree_w)
@@ -1607,12 +1622,12 @@ mod tests {
         );
     }
 
-    /// Rays that meet a surface of the proxy where every st sample around
-    /// them sees a flat block of it get from the short loop of
-    /// [`proxied_flat`] exactly the answer of [`proxied_depth_corrected`],
-    /// bit for bit; both answers occur.
+    /// Rays that meet a surface of the proxy where some sample agrees with
+    /// it get from the short loop of [`proxied_agreeing`] exactly the
+    /// answer of [`proxied_depth_corrected`], bit for bit; both answers
+    /// occur.
     #[test]
-    fn flat_blocks_take_the_short_loop_to_the_same_answer() {
+    fn agreeing_samples_take_the_short_loop_to_the_same_answer() {
         let lf = proxied_cornell();
         let (mut checked, mut fast) = (0, 0);
         rays_in_slabs(&lf, |slab, ray, hit, c| {
@@ -1624,7 +1639,7 @@ mod tests {
                 return;
             };
             checked += 1;
-            if let Some(l) = proxied_flat(slab, px, &loc, c, hit) {
+            if let Some(l) = proxied_agreeing(slab, px, &loc, c, hit) {
                 fast += 1;
                 assert_eq!(
                     l.to_array().map(f32::to_bits),
@@ -1634,7 +1649,7 @@ mod tests {
             }
         });
         assert!(
-            checked > 1000 && fast * 10 > checked && fast < checked,
+            checked > 1000 && fast * 2 > checked && fast < checked,
             "{fast} of {checked} by the short loop"
         );
     }
