@@ -807,8 +807,8 @@ fn proxied_depth_corrected<S: SlabSamples + ?Sized>(
 
 /// The general code of [`SlabSamples::reconstruct_depth_corrected_at`]
 /// (the method's documentation describes it), which the fast paths of a
-/// light field with a proxy ([`proxied_depth_corrected`],
-/// [`proxied_miss`]) leave the rest to.
+/// light field with a proxy ([`proxied_agreeing`],
+/// [`proxied_depth_corrected`], [`proxied_miss`]) leave the rest to.
 fn depth_corrected_general<S: SlabSamples + ?Sized>(
     s: &S,
     loc: &Local,
