@@ -603,6 +603,65 @@ impl Candidates<'_> {
     }
 }
 
+/// One st sample around a viewing ray that meets the proxy at P: its node
+/// (i, j), st weight (not 0) and plane position, and where its line through
+/// P meets the uv grid, as the base node and fractions of its bilinear
+/// block.
+struct ThroughPoint {
+    i: u32,
+    j: u32,
+    w_st: f32,
+    st: Vec2,
+    k0: u32,
+    fu: f32,
+    l0: u32,
+    fv: f32,
+}
+
+/// P, at distance `t` along the ray, and the st samples around the ray
+/// (those of non-zero weight, in [`st_corners`] order) with the uv of
+/// their lines through P: st + (P.xy − st)·D/(D − P.z), one division for
+/// all four. `None` where P lies in the st plane.
+#[inline(always)]
+fn through_point(
+    g: &SlabGeometry,
+    loc: &Local,
+    c: &GridCoords,
+    t: f32,
+) -> Option<(Vec3, impl Iterator<Item = ThroughPoint>)> {
+    let p = loc.o + loc.dir * t;
+    let den = loc.d - p.z;
+    if den.abs() < 1e-9 {
+        return None;
+    }
+    let scale = loc.d / den;
+    let pxy = p.truncate();
+    let (i0, fs) = lerp_index(c.s, g.m.x);
+    let (j0, ft) = lerp_index(c.t, g.m.y);
+    let (n, st_scale, st_offset, uv_offset, inv_uv_scale) =
+        (g.n, loc.st_scale, loc.st_offset, loc.uv_offset, loc.inv_uv_scale);
+    let corners = st_corners(i0, j0, fs, ft)
+        .into_iter()
+        .filter(|c| c.2 != 0.0)
+        .map(move |(i, j, w_st)| {
+            let st = Vec2::new(i as f32, j as f32) * st_scale + st_offset;
+            let uv = (st + (pxy - st) * scale - uv_offset) * inv_uv_scale;
+            let (k0, fu) = lerp_index(uv.x, n.x);
+            let (l0, fv) = lerp_index(uv.y, n.y);
+            ThroughPoint {
+                i,
+                j,
+                w_st,
+                st,
+                k0,
+                fu,
+                l0,
+                fv,
+            }
+        });
+    Some((p, corners))
+}
+
 /// [`proxied_depth_corrected`] where some sample agrees with the ray's
 /// surface (the usual case): its weights and blend, without the
 /// bookkeeping for the vote among candidates and the plain mean that only
@@ -619,26 +678,21 @@ fn proxied_agreeing<S: SlabSamples + ?Sized>(
 ) -> Option<Rgb> {
     let g = s.geometry();
     let (seen, plane) = (hit.surface, hit.plane);
-    let p = loc.o + loc.dir * hit.t;
-    let den = loc.d - p.z;
-    if den.abs() < 1e-9 {
-        return None;
-    }
-    let scale = loc.d / den;
-    let pxy = p.truncate();
+    let (p, corners) = through_point(g, loc, c, hit.t)?;
     let mut seen_nl_cache = None;
     let mut seen_nl = || *seen_nl_cache.get_or_insert_with(|| normal_local(g, seen));
-    let (i0, fs) = lerp_index(c.s, g.m.x);
-    let (j0, ft) = lerp_index(c.t, g.m.y);
     let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
-    for (i, j, w_st) in st_corners(i0, j0, fs, ft) {
-        if w_st == 0.0 {
-            continue;
-        }
-        let st = loc.st(i, j);
-        let uv = (st + (pxy - st) * scale - loc.uv_offset) * loc.inv_uv_scale;
-        let (k0, fu) = lerp_index(uv.x, g.n.x);
-        let (l0, fv) = lerp_index(uv.y, g.n.y);
+    for ThroughPoint {
+        i,
+        j,
+        w_st,
+        st,
+        k0,
+        fu,
+        l0,
+        fv,
+    } in corners
+    {
         let (image, at) = px.image_at(i, j, k0, l0);
         let first = image[at];
         let rgb = s.rgb_block(i, j, k0, l0);
@@ -711,34 +765,29 @@ fn proxied_depth_corrected<S: SlabSamples + ?Sized>(
 ) -> Option<Rgb> {
     let g = s.geometry();
     let (seen, plane) = (hit.surface, hit.plane);
-    let p = loc.o + loc.dir * hit.t;
-    let den = loc.d - p.z;
-    if den.abs() < 1e-9 {
-        return None;
-    }
-    let scale = loc.d / den;
-    let pxy = p.truncate();
+    let (p, corners) = through_point(g, loc, c, hit.t)?;
     // The ray's surface normal in the slab's frame, decoded where a depth
     // test needs it (blocks on the ray's plane need none).
     let mut seen_nl_cache = None;
     let mut seen_nl = || *seen_nl_cache.get_or_insert_with(|| normal_local(g, seen));
-    let (i0, fs) = lerp_index(c.s, g.m.x);
-    let (j0, ft) = lerp_index(c.t, g.m.y);
     let (mut all, mut all_w) = (Rgb::ZERO, 0.0f32);
     let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
     let mut cw = [0.0f32; 16];
     let mut crgb = [Rgb::ZERO; 16];
     let mut cid = [0u32; 16];
     let (mut count, mut mixed) = (0, false);
-    for (i, j, w_st) in st_corners(i0, j0, fs, ft) {
-        if w_st == 0.0 {
-            continue;
-        }
-        let st = loc.st(i, j);
-        let uv = (st + (pxy - st) * scale - loc.uv_offset) * loc.inv_uv_scale;
+    for ThroughPoint {
+        i,
+        j,
+        w_st,
+        st,
+        k0,
+        fu,
+        l0,
+        fv,
+    } in corners
+    {
         all_w += w_st;
-        let (k0, fu) = lerp_index(uv.x, g.n.x);
-        let (l0, fv) = lerp_index(uv.y, g.n.y);
         let rgb = s.rgb_block(i, j, k0, l0);
         let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
         let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
