@@ -56,6 +56,7 @@ mod denoise;
 mod geometry;
 pub mod import;
 mod io;
+mod packet;
 mod proxy;
 pub mod shard;
 mod slab;

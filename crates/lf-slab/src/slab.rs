@@ -5,7 +5,7 @@ use glam::{Vec2, Vec3};
 use lf_core::{disc_pattern, Aperture, FieldSample, Filter, RadianceField, Ray, RaySpace, Rgb, MAX_DISC_POINTS};
 
 use crate::geometry::{GridCoords, SlabGeometry, SlabId};
-use crate::proxy::{Proxy, ProxySurfaces, RaySurface, EDGE_WEIGHT};
+use crate::proxy::{Proxy, ProxySurfaces, RaySurface, SeenSurface, EDGE_WEIGHT};
 use crate::SlabParams;
 
 /// One light slab in memory: its geometry and, for every sample (s_i, t_j,
@@ -71,7 +71,7 @@ pub fn surfaces_agree(a: u32, b: u32) -> bool {
 /// Base index and fraction for linear interpolation at continuous grid
 /// coordinate `x` over `n` samples (clamped to the outermost samples).
 #[inline(always)]
-fn lerp_index(x: f32, n: u32) -> (u32, f32) {
+pub(crate) fn lerp_index(x: f32, n: u32) -> (u32, f32) {
     if n < 2 {
         return (0, 0.0);
     }
@@ -110,7 +110,7 @@ thread_local! {
 /// coordinates, and the affine maps between plane positions and grid
 /// coordinates. Lines from an st point through a point P then meet the uv
 /// plane at st + (P.xy − st)·D/(D − P.z): no normalisation, one division.
-struct Local {
+pub(crate) struct Local {
     /// st distance D.
     d: f32,
     st_scale: Vec2,
@@ -124,13 +124,13 @@ struct Local {
     /// 1 / dir.z.
     inv_dz: f32,
     /// Ray origin and direction.
-    o: Vec3,
-    dir: Vec3,
+    pub(crate) o: Vec3,
+    pub(crate) dir: Vec3,
 }
 
 impl Local {
     #[inline]
-    fn new(g: &SlabGeometry, ray: &Ray) -> Local {
+    pub(crate) fn new(g: &SlabGeometry, ray: &Ray) -> Local {
         let (m, n) = (g.m.as_vec2(), g.n.as_vec2());
         let rel = ray.origin - g.center;
         Local {
@@ -505,7 +505,7 @@ fn st_corners(i0: u32, j0: u32, fs: f32, ft: f32) -> [(u32, u32, f32); 4] {
 /// A packed surface's normal ([`surface_normal`]) in the slab's frame of
 /// [`Local`].
 #[inline(always)]
-fn normal_local(g: &SlabGeometry, id: u32) -> Option<Vec3> {
+pub(crate) fn normal_local(g: &SlabGeometry, id: u32) -> Option<Vec3> {
     surface_normal(id).map(|n| Vec3::new(n.dot(g.e1), n.dot(g.e2), n.dot(g.normal)))
 }
 
@@ -677,10 +677,9 @@ fn proxied_agreeing<S: SlabSamples + ?Sized>(
     hit: RaySurface,
 ) -> Option<Rgb> {
     let g = s.geometry();
-    let (seen, plane) = (hit.surface, hit.plane);
     let (p, corners) = through_point(g, loc, c, hit.t)?;
     let mut seen_nl_cache = None;
-    let mut seen_nl = || *seen_nl_cache.get_or_insert_with(|| normal_local(g, seen));
+    let mut seen_nl = || *seen_nl_cache.get_or_insert_with(|| normal_local(g, hit.surface));
     let (mut agree, mut agree_w) = (Rgb::ZERO, 0.0f32);
     for ThroughPoint {
         i,
@@ -697,25 +696,72 @@ fn proxied_agreeing<S: SlabSamples + ?Sized>(
         let first = image[at];
         let rgb = s.rgb_block(i, j, k0, l0);
         let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
-        if first.flat_block() && first.surface() == seen && first.plane() == plane {
+        if first.flat_block() && first.surface() == hit.surface && first.plane() == hit.plane {
             let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
             agree += w_st * block;
             agree_w += w_st;
             continue;
         }
         let b = gather_block(image, at, g.n, k0, l0);
+        let block = AgreeingBlock {
+            st,
+            node: (k0, l0),
+            w_st,
+            wq,
+            samples: b,
+            rgb,
+        };
+        block.add_to(g, loc, p, hit, &mut seen_nl, (&mut agree, &mut agree_w));
+    }
+    (agree_w > 0.0).then(|| agree / agree_w)
+}
+
+/// One st sample's uv block in [`proxied_agreeing`] that is not flat on
+/// the ray's own surface and plane: its st position and base uv node, st
+/// and bilinear weights, and what its four samples see, with their
+/// radiance.
+pub(crate) struct AgreeingBlock {
+    pub(crate) st: Vec2,
+    pub(crate) node: (u32, u32),
+    pub(crate) w_st: f32,
+    pub(crate) wq: [f32; 4],
+    pub(crate) samples: [SeenSurface; 4],
+    pub(crate) rgb: [Rgb; 4],
+}
+
+impl AgreeingBlock {
+    /// Adds the block's samples that see the ray's point `p` on its surface
+    /// `hit` to the blend (`agree`, of weight `agree_w`), in order:
+    /// samples on the ray's surface off an edge lie on one plane, so one
+    /// depth test answers for the block (none where all four meet the
+    /// ray's plane); others are tested one by one, edge samples weighed by
+    /// [`EDGE_WEIGHT`]. `seen_nl` gives the ray's surface normal in the
+    /// slab's frame (`Local`).
+    #[inline(always)]
+    pub(crate) fn add_to(
+        &self,
+        g: &SlabGeometry,
+        loc: &Local,
+        p: Vec3,
+        hit: RaySurface,
+        seen_nl: &mut impl FnMut() -> Option<Vec3>,
+        (agree, agree_w): (&mut Rgb, &mut f32),
+    ) {
+        let (seen, plane) = (hit.surface, hit.plane);
+        let (b, rgb, wq, w_st) = (&self.samples, &self.rgb, &self.wq, self.w_st);
+        let (k0, l0) = self.node;
         if b.iter().all(|x| x.surface() == seen && !x.edge()) {
             let sees = if plane != 0 && b.iter().all(|x| x.plane() == plane) {
                 1.0
             } else {
-                sees_point(loc, Some(p), st, (k0, l0), b[0].depth(), seen_nl())
+                sees_point(loc, Some(p), self.st, (k0, l0), b[0].depth(), seen_nl())
             };
             if sees > 0.0 {
                 let block = wq[0] * rgb[0] + wq[1] * rgb[1] + wq[2] * rgb[2] + wq[3] * rgb[3];
-                agree += (w_st * sees) * block;
-                agree_w += w_st * sees;
+                *agree += (w_st * sees) * block;
+                *agree_w += w_st * sees;
             }
-            continue;
+            return;
         }
         for q in 0..4 {
             let w = w_st * wq[q];
@@ -727,16 +773,15 @@ fn proxied_agreeing<S: SlabSamples + ?Sized>(
                 1.0
             } else {
                 let nl = if id == seen { seen_nl() } else { normal_local(g, id) };
-                sees_point(loc, Some(p), st, block_node(g, k0, l0, q), b[q].depth(), nl)
+                sees_point(loc, Some(p), self.st, block_node(g, k0, l0, q), b[q].depth(), nl)
             };
             if sees > 0.0 {
                 let w = w * sees * if b[q].edge() { EDGE_WEIGHT } else { 1.0 };
-                agree += w * rgb[q];
-                agree_w += w;
+                *agree += w * rgb[q];
+                *agree_w += w;
             }
         }
     }
-    (agree_w > 0.0).then(|| agree / agree_w)
 }
 
 /// [`SlabSamples::reconstruct_depth_corrected_at`] for a light field with
@@ -980,25 +1025,46 @@ fn proxied_miss<S: SlabSamples + ?Sized>(s: &S, px: &ProxySurfaces, loc: &Local,
         let uv = loc.uv_parallel(loc.st(i, j))?;
         let (k0, fu) = lerp_index(uv.x, g.n.x);
         let (l0, fv) = lerp_index(uv.y, g.n.y);
-        let (image, at) = px.image_at(i, j, k0, l0);
-        let b = gather_block(image, at, g.n, k0, l0);
-        let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
-        let mut rgb = None;
-        for q in 0..4 {
-            let w = w_st * wq[q];
-            if w == 0.0 || !b[q].depth().is_infinite() {
-                continue;
-            }
-            if b[q].surface() != 0 {
-                return None;
-            }
-            let rgb = rgb.get_or_insert_with(|| s.rgb_block(i, j, k0, l0));
-            let w = w * if b[q].edge() { EDGE_WEIGHT } else { 1.0 };
-            agree += w * rgb[q];
-            agree_w += w;
+        if !miss_block(s, px, (i, j, k0, l0), w_st, (fu, fv), &mut agree, &mut agree_w) {
+            return None;
         }
     }
     (agree_w > 0.0).then(|| agree / agree_w)
+}
+
+/// One st sample's part in [`proxied_miss`]: of the uv block at `node`
+/// (i, j, k0, l0) with st weight `w_st` and uv fractions (fu, fv), the
+/// samples that see nothing join the blend (`agree`, of weight
+/// `agree_w`). False where the general code must answer (a sample that
+/// sees nothing but carries a surface).
+#[inline(always)]
+pub(crate) fn miss_block<S: SlabSamples + ?Sized>(
+    s: &S,
+    px: &ProxySurfaces,
+    (i, j, k0, l0): (u32, u32, u32, u32),
+    w_st: f32,
+    (fu, fv): (f32, f32),
+    agree: &mut Rgb,
+    agree_w: &mut f32,
+) -> bool {
+    let (image, at) = px.image_at(i, j, k0, l0);
+    let b = gather_block(image, at, s.geometry().n, k0, l0);
+    let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
+    let mut rgb = None;
+    for q in 0..4 {
+        let w = w_st * wq[q];
+        if w == 0.0 || !b[q].depth().is_infinite() {
+            continue;
+        }
+        if b[q].surface() != 0 {
+            return false;
+        }
+        let rgb = rgb.get_or_insert_with(|| s.rgb_block(i, j, k0, l0));
+        let w = w * if b[q].edge() { EDGE_WEIGHT } else { 1.0 };
+        *agree += w * rgb[q];
+        *agree_w += w;
+    }
+    true
 }
 
 /// Bilinear (or nearest) radiance of st image (i, j) at continuous uv
@@ -1286,17 +1352,16 @@ pub fn blend_radiance<S: SlabSamples>(slabs: &[S], ray: &Ray, filter: Filter) ->
 /// [`blend_radiance`] for each of `rays`, into `out` (of the same length).
 /// Depth correction with a geometry proxy casts all the rays against it
 /// first ([`Proxy::seen_many`]: the rays of one image row of a pinhole
-/// camera together); the answers are those of [`blend_radiance`] (but
-/// where the proxy meets two triangles at exactly the same distance).
+/// camera together), then reconstructs them eight at a time where the CPU
+/// has AVX2; the answers are those of [`blend_radiance`] (but where the
+/// proxy meets two triangles at exactly the same distance).
 pub fn blend_radiance_many<S: SlabSamples>(slabs: &[S], rays: &[Ray], filter: Filter, out: &mut [Option<FieldSample>]) {
     let proxy = slabs.first().and_then(|s| s.proxied()).map(|p| p.proxy());
     match proxy {
         Some(p) if filter == Filter::DepthCorrected => {
             let mut hits = vec![None; rays.len()];
             p.seen_many(rays, &mut hits);
-            for ((r, h), o) in rays.iter().zip(hits).zip(out.iter_mut()) {
-                *o = blend_with(slabs, r, filter, Some(h));
-            }
+            crate::packet::depth_corrected_rows(slabs, rays, &hits, out);
         }
         _ => {
             for (r, o) in rays.iter().zip(out.iter_mut()) {
@@ -1309,7 +1374,7 @@ pub fn blend_radiance_many<S: SlabSamples>(slabs: &[S], rays: &[Ray], filter: Fi
 /// [`blend_radiance`], with what the ray meets in the proxy already found
 /// where `proxy_surface` is given.
 #[inline]
-fn blend_with<S: SlabSamples>(
+pub(crate) fn blend_with<S: SlabSamples>(
     slabs: &[S],
     ray: &Ray,
     filter: Filter,

@@ -1,0 +1,566 @@
+//! Depth-corrected reconstruction with a geometry proxy, eight rays at a
+//! time: the usual cases of [`crate::blend_radiance_many`] (neighbouring
+//! pixels of a row that one slab weighs, whose rays meet the proxy or leave
+//! the scene) with their arithmetic done on eight rays at once, in the
+//! lanes of AVX2 registers.
+//!
+//! The lanes run the scalar code's operations in its order (no fused
+//! multiply-adds, the same operands to each addition, the same clamps), so
+//! each ray's answer is bit for bit the one [`crate::blend_radiance`] gives
+//! it. In the lanes: which of the box's slabs weigh each ray, with their
+//! weights and grid coordinates; the proxy point P in the slab's frame;
+//! the st samples around each ray and their weights; the uv of each
+//! sample's line through P (or, for a ray that meets nothing, parallel to
+//! it). The samples are then read lane by lane: a uv block flat on the
+//! ray's own surface and plane (the usual case inside a face) is blended
+//! in the lanes, any other block there and then by the scalar code's tests
+//! (`AgreeingBlock`, `miss_block`). A ray the packet cannot answer (two
+//! slabs weigh it, or another slab than the packet's; its surface is
+//! unknown; P lies in the st plane; no sample agrees with its surface) is
+//! answered by the scalar code, as are all rays on CPUs without AVX2
+//! (checked once per row, by the standard library's cached feature test).
+
+use lf_core::{FieldSample, Filter, Ray};
+
+use crate::proxy::RaySurface;
+use crate::slab::{blend_with, SlabSamples};
+
+/// Rays to a packet.
+const LANES: usize = 8;
+
+/// How many rays the packets answered, of those that meet the proxy and
+/// of those that meet nothing in it, and how many of the former had a
+/// block weighed by the scalar code's tests: the rest went to the scalar
+/// code.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(crate) struct Answered {
+    pub(crate) hits: usize,
+    pub(crate) misses: usize,
+    pub(crate) tested: usize,
+}
+
+/// [`crate::blend_radiance_many`] for depth correction with a proxy, once
+/// every ray's proxy hit (`hits`) is known.
+pub(crate) fn depth_corrected_rows<S: SlabSamples>(
+    slabs: &[S],
+    rays: &[Ray],
+    hits: &[Option<RaySurface>],
+    out: &mut [Option<FieldSample>],
+) -> Answered {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, the only feature the function enables.
+        return unsafe { x86::rows(slabs, rays, hits, out) };
+    }
+    for ((r, h), o) in rays.iter().zip(hits).zip(out) {
+        *o = blend_with(slabs, r, Filter::DepthCorrected, Some(*h));
+    }
+    Answered::default()
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use std::arch::x86_64::*;
+
+    use glam::{Vec2, Vec3};
+    use lf_core::{FieldSample, Filter, Ray, Rgb};
+
+    use super::{Answered, LANES};
+    use crate::geometry::{SlabKind, BLEND_SLOPE};
+    use crate::proxy::{RaySurface, SeenSurface};
+    use crate::slab::{blend_with, gather_block, miss_block, normal_local, AgreeingBlock, Local, SlabSamples};
+
+    type Lanes = [f32; LANES];
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn load(a: &Lanes) -> __m256 {
+        // SAFETY: eight floats, read unaligned.
+        unsafe { _mm256_loadu_ps(a.as_ptr()) }
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn store(v: __m256) -> Lanes {
+        let mut a = [0.0; LANES];
+        // SAFETY: eight floats, written unaligned.
+        unsafe { _mm256_storeu_ps(a.as_mut_ptr(), v) };
+        a
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn store_i(v: __m256i) -> [u32; LANES] {
+        let mut a = [0u32; LANES];
+        // SAFETY: eight 32-bit integers, written unaligned.
+        unsafe { _mm256_storeu_si256(a.as_mut_ptr().cast(), v) };
+        a
+    }
+
+    /// The mask of the lanes in `bits` (bit k for lane k).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn lanes_of(bits: u32) -> __m256 {
+        let bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+        let on = _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(bits as i32), bit), bit);
+        _mm256_castsi256_ps(on)
+    }
+
+    /// `f32::clamp(x, lo, hi)`, NaN kept, −0 kept.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn clamp(x: __m256, lo: f32, hi: f32) -> __m256 {
+        let (lo, hi) = (_mm256_set1_ps(lo), _mm256_set1_ps(hi));
+        let x = _mm256_blendv_ps(x, lo, _mm256_cmp_ps::<_CMP_LT_OQ>(x, lo));
+        _mm256_blendv_ps(x, hi, _mm256_cmp_ps::<_CMP_GT_OQ>(x, hi))
+    }
+
+    /// `lerp_index` in every lane: base index and fraction at `x` over `n`
+    /// samples (`n` ≥ 2; the caller drops lanes where `x` is NaN).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn lerp(x: __m256, n: u32) -> (__m256i, __m256) {
+        let x = clamp(x, 0.0, (n - 1) as f32);
+        let i = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(n as i32 - 2));
+        (i, _mm256_sub_ps(x, _mm256_cvtepi32_ps(i)))
+    }
+
+    /// The scalar dot product `(a.x·b.x + a.y·b.y) + a.z·b.z` of lanes `a`
+    /// with the constant `b`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn dot(a: [__m256; 3], b: Vec3) -> __m256 {
+        let (mul, add) = (_mm256_mul_ps, _mm256_add_ps);
+        add(
+            add(mul(a[0], _mm256_set1_ps(b.x)), mul(a[1], _mm256_set1_ps(b.y))),
+            mul(a[2], _mm256_set1_ps(b.z)),
+        )
+    }
+
+    /// [`super::depth_corrected_rows`] on a CPU with AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn rows<S: SlabSamples>(
+        slabs: &[S],
+        rays: &[Ray],
+        hits: &[Option<RaySurface>],
+        out: &mut [Option<FieldSample>],
+    ) -> Answered {
+        let mut counts = Answered::default();
+        let whole = rays.len() - rays.len() % LANES;
+        for at in (0..whole).step_by(LANES) {
+            let r: &[Ray; LANES] = rays[at..at + LANES].try_into().expect("a packet");
+            let h: &[Option<RaySurface>; LANES] = hits[at..at + LANES].try_into().expect("a packet");
+            let o = &mut out[at..at + LANES];
+            let answered = packet(slabs, r, h, o, &mut counts);
+            for lane in 0..LANES {
+                if answered & (1 << lane) == 0 {
+                    o[lane] = blend_with(slabs, &r[lane], Filter::DepthCorrected, Some(h[lane]));
+                }
+            }
+        }
+        for ((r, h), o) in rays[whole..].iter().zip(&hits[whole..]).zip(&mut out[whole..]) {
+            *o = blend_with(slabs, r, Filter::DepthCorrected, Some(*h));
+        }
+        counts
+    }
+
+    /// The rays of one packet that take the usual case, answered into
+    /// `out`: the bit mask of those answered (the others are left to the
+    /// scalar code). A ray takes it where one slab alone weighs it (the
+    /// same for the whole packet) and it either meets a known surface of
+    /// the proxy, away from the st plane, that some sample agrees with, or
+    /// meets nothing in the proxy and some sample sees nothing either.
+    /// `counts` gains the rays answered.
+    #[target_feature(enable = "avx2")]
+    fn packet<S: SlabSamples>(
+        slabs: &[S],
+        rays: &[Ray; LANES],
+        hits: &[Option<RaySurface>; LANES],
+        out: &mut [Option<FieldSample>],
+        counts: &mut Answered,
+    ) -> u32 {
+        let (mul, add, sub, div) = (_mm256_mul_ps, _mm256_add_ps, _mm256_sub_ps, _mm256_div_ps);
+        let splat = _mm256_set1_ps;
+        let (zero, one) = (_mm256_setzero_ps(), splat(1.0));
+        let neg = |x: __m256| _mm256_xor_ps(x, splat(-0.0));
+        let abs = |x: __m256| _mm256_andnot_ps(splat(-0.0), x);
+        let ordered = |x: __m256| _mm256_cmp_ps::<_CMP_ORD_Q>(x, x);
+        let coord = |f: &dyn Fn(&Ray) -> f32| load(&std::array::from_fn(|lane| f(&rays[lane])));
+        let origin = [coord(&|r| r.origin.x), coord(&|r| r.origin.y), coord(&|r| r.origin.z)];
+        let dir = [coord(&|r| r.dir.x), coord(&|r| r.dir.y), coord(&|r| r.dir.z)];
+        let (mut hit, mut miss) = (0u32, 0u32);
+        for (lane, h) in hits.iter().enumerate() {
+            match h {
+                Some(h) if h.surface != 0 => hit |= 1 << lane,
+                Some(_) => {}
+                None => miss |= 1 << lane,
+            }
+        }
+        let all = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+        let finite = (0..3).fold(all, |m, c| {
+            _mm256_and_ps(m, _mm256_and_ps(ordered(origin[c]), ordered(dir[c])))
+        });
+
+        // Which slabs weigh each ray, with their weights and grid
+        // coordinates (the slab loop of the scalar code, all six slabs of a
+        // box in the lanes).
+        const MAX_SLABS: usize = 6;
+        if slabs.len() > MAX_SLABS {
+            return 0;
+        }
+        let mut weighed = [0u32; MAX_SLABS];
+        let mut at_slab = [(zero, zero, zero); MAX_SLABS];
+        for (k, slab) in slabs.iter().enumerate() {
+            let g = slab.geometry();
+            let SlabKind::Box(id) = g.kind else { return 0 };
+            // `SlabGeometry::weight`.
+            let a = id.axis as usize;
+            let da = mul(neg(dir[a]), splat(if id.positive { 1.0 } else { -1.0 }));
+            if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(da, zero)) == 0 {
+                // The slab faces away from every ray (rays with NaN
+                // coordinates are left to the scalar code below).
+                continue;
+            }
+            let other = _mm256_max_ps(abs(dir[(a + 1) % 3]), abs(dir[(a + 2) % 3]));
+            let (lo, hi) = (1.0 / BLEND_SLOPE, BLEND_SLOPE);
+            let x = clamp(div(sub(div(da, other), splat(lo)), splat(hi - lo)), 0.0, 1.0);
+            let w = mul(mul(x, x), sub(splat(3.0), mul(splat(2.0), x)));
+            let w = _mm256_blendv_ps(w, one, _mm256_cmp_ps::<_CMP_EQ_OQ>(other, zero));
+            let w = _mm256_blendv_ps(w, zero, _mm256_cmp_ps::<_CMP_LE_OQ>(da, zero));
+            let mut ok = _mm256_cmp_ps::<_CMP_NLE_UQ>(w, zero);
+            // `SlabGeometry::coords`, and the bounds of the grid, where the
+            // slab weighs some ray.
+            let dn = dot(dir, g.normal);
+            ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_NGE_UQ>(dn, zero));
+            if _mm256_movemask_ps(ok) == 0 {
+                continue;
+            }
+            let rel = [
+                sub(origin[0], splat(g.center.x)),
+                sub(origin[1], splat(g.center.y)),
+                sub(origin[2], splat(g.center.z)),
+            ];
+            let on = dot(rel, g.normal);
+            let t_st = div(sub(splat(g.st_distance), on), dn);
+            let t_uv = div(neg(on), dn);
+            let p_st: [__m256; 3] = std::array::from_fn(|c| add(rel[c], mul(dir[c], t_st)));
+            let p_uv: [__m256; 3] = std::array::from_fn(|c| add(rel[c], mul(dir[c], t_uv)));
+            let grid = |p: [__m256; 3], e: Vec3, half: f32, res: u32| {
+                sub(
+                    mul(
+                        mul(add(div(dot(p, e), splat(half)), one), splat(0.5)),
+                        splat(res as f32),
+                    ),
+                    splat(0.5),
+                )
+            };
+            let (m, n) = (g.m, g.n);
+            let s = grid(p_st, g.e1, g.st_half.x, m.x);
+            let t = grid(p_st, g.e2, g.st_half.y, m.y);
+            let u = grid(p_uv, g.e1, g.uv_half.x, n.x);
+            let v = grid(p_uv, g.e2, g.uv_half.y, n.y);
+            // `SlabSamples::contains`.
+            for (x, res) in [(s, m.x), (t, m.y), (u, n.x), (v, n.y)] {
+                let inside = _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_GE_OQ>(x, splat(-0.5)),
+                    _mm256_cmp_ps::<_CMP_LE_OQ>(x, splat(res as f32 - 0.5)),
+                );
+                ok = _mm256_and_ps(ok, inside);
+            }
+            weighed[k] = _mm256_movemask_ps(ok) as u32;
+            at_slab[k] = (w, s, t);
+        }
+        // Rays that one slab alone weighs, and the slab most of them share.
+        let (mut once, mut twice) = (0u32, 0u32);
+        for &b in &weighed[..slabs.len()] {
+            twice |= once & b;
+            once |= b;
+        }
+        let alone = once & !twice & (hit | miss) & _mm256_movemask_ps(finite) as u32;
+        let Some(which) = (0..slabs.len()).max_by_key(|&k| (weighed[k] & alone).count_ones()) else {
+            return 0;
+        };
+        let mut live = weighed[which] & alone;
+        if live == 0 {
+            return 0;
+        }
+        let slab = &slabs[which];
+        let (Some(px), true) = (slab.proxied(), slab.has_depth()) else {
+            return 0;
+        };
+        let g = slab.geometry();
+        if g.m.x < 2 || g.m.y < 2 || g.n.x < 2 || g.n.y < 2 {
+            return 0;
+        }
+        let (w, s, t) = at_slab[which];
+
+        // The slab's frame, as `Local` holds it, and the rays in it.
+        let (m, n) = (g.m.as_vec2(), g.n.as_vec2());
+        let d = g.st_distance;
+        let st_scale = 2.0 * g.st_half / m;
+        let st_offset = (Vec2::ONE / m - 1.0) * g.st_half;
+        let uv_offset = (Vec2::ONE / n - 1.0) * g.uv_half;
+        let inv_uv_scale = n / (2.0 * g.uv_half);
+        let rel = [
+            sub(origin[0], splat(g.center.x)),
+            sub(origin[1], splat(g.center.y)),
+            sub(origin[2], splat(g.center.z)),
+        ];
+        let o = [dot(rel, g.e1), dot(rel, g.e2), dot(rel, g.normal)];
+        let dl = [dot(dir, g.e1), dot(dir, g.e2), dot(dir, g.normal)];
+        let hit_t: Lanes = std::array::from_fn(|lane| hits[lane].map_or(0.0, |h| h.t));
+        let is_hit = lanes_of(hit);
+        // P, for rays that meet the proxy: the lines through it from st
+        // position x meet the uv plane at x + (P.xy − x)·scale.
+        let th = load(&hit_t);
+        let p: [__m256; 3] = std::array::from_fn(|c| add(o[c], mul(dl[c], th)));
+        let den = sub(splat(d), p[2]);
+        let scale = div(splat(d), den);
+        let mut keep = _mm256_or_ps(
+            _mm256_andnot_ps(is_hit, _mm256_cmp_ps::<_CMP_NLT_UQ>(abs(dl[2]), splat(1e-12))),
+            _mm256_and_ps(is_hit, _mm256_cmp_ps::<_CMP_NLT_UQ>(abs(den), splat(1e-9))),
+        );
+        // For rays that meet nothing, the lines parallel to the ray: from
+        // st position x, x + dir.xy·(−D / dir.z).
+        let along = mul(neg(splat(d)), div(one, dot(dir, g.normal)));
+        // The st samples around each ray.
+        keep = _mm256_and_ps(keep, _mm256_and_ps(ordered(s), ordered(t)));
+        let (i0, fs) = lerp(s, g.m.x);
+        let (j0, ft) = lerp(t, g.m.y);
+        let (gs, gt) = (sub(one, fs), sub(one, ft));
+        let corners = [
+            (0, 0, mul(gs, gt)),
+            (1, 0, mul(fs, gt)),
+            (0, 1, mul(gs, ft)),
+            (1, 1, mul(fs, ft)),
+        ];
+        // The uv of each sample's line, for all four samples before any
+        // is read (lanes with NaN there go to the scalar code).
+        let mut through = [(_mm256_setzero_si256(), _mm256_setzero_si256(), one, one, one, one); 4];
+        for (c, &(di, dj, _)) in corners.iter().enumerate() {
+            let i = _mm256_add_epi32(i0, _mm256_set1_epi32(di));
+            let j = _mm256_add_epi32(j0, _mm256_set1_epi32(dj));
+            let st_x = add(mul(_mm256_cvtepi32_ps(i), splat(st_scale.x)), splat(st_offset.x));
+            let st_y = add(mul(_mm256_cvtepi32_ps(j), splat(st_scale.y)), splat(st_offset.y));
+            let x = _mm256_blendv_ps(
+                add(st_x, mul(dl[0], along)),
+                add(st_x, mul(sub(p[0], st_x), scale)),
+                is_hit,
+            );
+            let y = _mm256_blendv_ps(
+                add(st_y, mul(dl[1], along)),
+                add(st_y, mul(sub(p[1], st_y), scale)),
+                is_hit,
+            );
+            let u = mul(sub(x, splat(uv_offset.x)), splat(inv_uv_scale.x));
+            let v = mul(sub(y, splat(uv_offset.y)), splat(inv_uv_scale.y));
+            keep = _mm256_and_ps(keep, _mm256_and_ps(ordered(u), ordered(v)));
+            let (k0, fu) = lerp(u, g.n.x);
+            let (l0, fv) = lerp(v, g.n.y);
+            through[c] = (k0, l0, fu, fv, st_x, st_y);
+        }
+        live &= _mm256_movemask_ps(keep) as u32;
+        let (i0, j0) = (store_i(i0), store_i(j0));
+
+        let mut agree = [[0.0f32; LANES]; 4];
+        let mut seen_nl: [Option<Option<Vec3>>; LANES] = [None; LANES];
+        let mut tested = 0u32;
+        for (c, &(di, dj, w_st)) in corners.iter().enumerate() {
+            let (k0, l0, fu, fv, st_x, st_y) = through[c];
+            let (k0, l0, w_st_a) = (store_i(k0), store_i(l0), store(w_st));
+            let (fu_a, fv_a, st_xa, st_ya) = (store(fu), store(fv), store(st_x), store(st_y));
+            // The samples, lane by lane; a block that is not flat on the
+            // ray's surface and plane joins the blend at once, by the
+            // scalar code's tests.
+            let mut rgb = [[0.0f32; LANES]; 12];
+            let mut flat = 0u32;
+            // Neighbouring rays mostly share their st samples: each st
+            // image is looked up once for a run of them.
+            let mut image_of: Option<((u32, u32), &[SeenSurface])> = None;
+            let mut todo = live & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_NEQ_UQ>(w_st, zero)) as u32;
+            while todo != 0 {
+                let lane = todo.trailing_zeros() as usize;
+                todo &= todo - 1;
+                let (i, j, k, l) = (i0[lane] + di as u32, j0[lane] + dj as u32, k0[lane], l0[lane]);
+                let Some(h) = hits[lane] else {
+                    let (fu, fv) = (fu_a[lane], fv_a[lane]);
+                    let mut sum = Rgb::new(agree[0][lane], agree[1][lane], agree[2][lane]);
+                    let mut sum_w = agree[3][lane];
+                    if !miss_block(slab, px, (i, j, k, l), w_st_a[lane], (fu, fv), &mut sum, &mut sum_w) {
+                        live &= !(1 << lane);
+                    }
+                    (agree[0][lane], agree[1][lane], agree[2][lane], agree[3][lane]) = (sum.x, sum.y, sum.z, sum_w);
+                    continue;
+                };
+                let image = match image_of {
+                    Some((ij, image)) if ij == (i, j) => image,
+                    _ => image_of.insert(((i, j), px.image(i, j))).1,
+                };
+                let at = (l * g.n.x + k) as usize;
+                let first = image[at];
+                let block = slab.rgb_block(i, j, k, l);
+                if first.flat_block() && first.surface() == h.surface && first.plane() == h.plane {
+                    for (q, x) in block.iter().enumerate() {
+                        (rgb[3 * q][lane], rgb[3 * q + 1][lane], rgb[3 * q + 2][lane]) = (x.x, x.y, x.z);
+                    }
+                    flat |= 1 << lane;
+                    continue;
+                }
+                tested |= 1 << lane;
+                let loc = Local::new(g, &rays[lane]);
+                let p = loc.o + loc.dir * h.t;
+                let (fu, fv) = (fu_a[lane], fv_a[lane]);
+                let sample = AgreeingBlock {
+                    st: Vec2::new(st_xa[lane], st_ya[lane]),
+                    node: (k, l),
+                    w_st: w_st_a[lane],
+                    wq: [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv],
+                    samples: gather_block(image, at, g.n, k, l),
+                    rgb: block,
+                };
+                let mut sum = Rgb::new(agree[0][lane], agree[1][lane], agree[2][lane]);
+                let mut sum_w = agree[3][lane];
+                let nl = &mut seen_nl[lane];
+                sample.add_to(
+                    g,
+                    &loc,
+                    p,
+                    h,
+                    &mut || *nl.get_or_insert_with(|| normal_local(g, h.surface)),
+                    (&mut sum, &mut sum_w),
+                );
+                (agree[0][lane], agree[1][lane], agree[2][lane], agree[3][lane]) = (sum.x, sum.y, sum.z, sum_w);
+            }
+            if flat == 0 {
+                continue;
+            }
+            let on = lanes_of(flat);
+            // The bilinear blend of each flat block, in the lanes.
+            let (gu, gv) = (sub(one, fu), sub(one, fv));
+            let wq = [mul(gu, gv), mul(fu, gv), mul(gu, fv), mul(fu, fv)];
+            for ch in 0..3 {
+                let x = |q: usize| mul(wq[q], load(&rgb[3 * q + ch]));
+                let block = add(add(add(x(0), x(1)), x(2)), x(3));
+                let sum = load(&agree[ch]);
+                agree[ch] = store(_mm256_blendv_ps(sum, add(sum, mul(w_st, block)), on));
+            }
+            let sum_w = load(&agree[3]);
+            agree[3] = store(_mm256_blendv_ps(sum_w, add(sum_w, w_st), on));
+        }
+
+        // Each answered ray's radiance, through the slab blend's arithmetic
+        // (one slab of weight w: (0 + w·L) / (0 + w)).
+        let w = store(w);
+        for lane in 0..LANES {
+            if live & (1 << lane) == 0 {
+                continue;
+            }
+            if agree[3][lane] > 0.0 {
+                let l = Rgb::new(agree[0][lane], agree[1][lane], agree[2][lane]) / agree[3][lane];
+                let (sum, wsum) = (Rgb::ZERO + w[lane] * l, 0.0 + w[lane]);
+                out[lane] = Some(FieldSample {
+                    radiance: sum / wsum,
+                    depth: hits[lane].map_or(f32::INFINITY, |h| h.t),
+                });
+            } else {
+                live &= !(1 << lane);
+            }
+        }
+        counts.hits += (live & hit).count_ones() as usize;
+        counts.misses += (live & miss).count_ones() as usize;
+        counts.tested += (live & tested).count_ones() as usize;
+        live
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+    use lf_core::{Camera, CameraSpec, Rng};
+
+    /// The Cornell box's light field at st 8, uv 32 (all six slabs), with
+    /// its exact proxy and no stored depth.
+    fn cornell() -> crate::LightField {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
+        let scene = lf_scene::Scene::load(&root.join("cornell-box.obj")).unwrap();
+        let params = crate::SlabParams {
+            st: 8,
+            uv: 32,
+            spp: 1,
+            ..crate::SlabParams::default()
+        };
+        let (mut lf, _) = crate::build_light_field(&scene, &params, &lf_core::NoProgress).unwrap();
+        lf.keep_proxy_of(&scene, crate::ProxyChoice::Exact, false).unwrap();
+        lf
+    }
+
+    fn bits(s: &Option<FieldSample>) -> Option<[u32; 4]> {
+        s.map(|s| [s.radiance.x, s.radiance.y, s.radiance.z, s.depth].map(f32::to_bits))
+    }
+
+    /// Rows of pinhole cameras around, inside and at the open side of the
+    /// box (whose rays cross slab borders and leave the box through the
+    /// opening), and rows of rays of scattered origins and directions: each
+    /// ray's answer from the packets is bit for bit the scalar code's, and
+    /// the packets answer most of them, rays that meet the proxy, rays that
+    /// meet nothing and rays with a block weighed sample by sample alike.
+    #[test]
+    fn packets_answer_bit_for_bit_as_the_scalar_code() {
+        let lf = cornell();
+        let proxy = lf.slabs[0].proxied().unwrap().proxy().clone();
+        let (mut answered, mut rays_in) = (Answered::default(), 0);
+        let mut check = |rays: &[Ray]| {
+            let mut hits = vec![None; rays.len()];
+            proxy.seen_many(rays, &mut hits);
+            let mut out = vec![None; rays.len()];
+            let a = depth_corrected_rows(&lf.slabs, rays, &hits, &mut out);
+            (answered.hits, answered.misses, answered.tested) = (
+                answered.hits + a.hits,
+                answered.misses + a.misses,
+                answered.tested + a.tested,
+            );
+            rays_in += rays.len();
+            for ((r, h), o) in rays.iter().zip(&hits).zip(&out) {
+                let want = blend_with(&lf.slabs, r, Filter::DepthCorrected, Some(*h));
+                assert_eq!(bits(o), bits(&want), "ray {r:?}, proxy {h:?}");
+            }
+        };
+        let cameras = [
+            ([0.0, 0.0, 2.4], [0.0, 0.0, 0.0]),
+            ([1.3, 0.6, 1.6], [0.0, -0.1, 0.0]),
+            ([0.1, 0.05, 0.2], [-0.4, -0.3, -0.5]),
+            ([0.0, 0.2, 0.9], [0.3, -0.2, -1.0]),
+            ([-2.0, -1.5, -0.3], [0.0, 0.0, 0.0]),
+        ];
+        for (eye, target) in cameras {
+            let spec = CameraSpec {
+                eye: Some(eye),
+                target: Some(target),
+                width: Some(61),
+                height: Some(40),
+                vfov_deg: Some(60.0),
+                ..CameraSpec::default()
+            };
+            let camera = Camera::new(&spec.resolve().unwrap());
+            for y in 0..camera.height {
+                let rays: Vec<Ray> = (0..camera.width)
+                    .map(|x| camera.ray(x as f32 + 0.5, y as f32 + 0.5, glam::Vec2::ZERO))
+                    .collect();
+                check(&rays);
+            }
+        }
+        let mut rng = Rng::new(5, 0, 0);
+        for _ in 0..200 {
+            let mut r3 = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
+            let rays: Vec<Ray> = (0..24).map(|_| Ray::new(r3() * 0.8, r3())).collect();
+            check(&rays);
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            let share = (answered.hits + answered.misses) as f64 / rays_in as f64;
+            assert!(share > 0.4, "packets answered {answered:?} of {rays_in} rays");
+            assert!(answered.misses > 100 && answered.tested > 100, "{answered:?}");
+        }
+    }
+}
