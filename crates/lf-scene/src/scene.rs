@@ -907,7 +907,8 @@ impl Scene {
                 }
             );
         }
-        let mut best = vec![(f32::INFINITY, u32::MAX); n];
+        let (mut best_t, mut best_id) = (vec![f32::INFINITY; n], vec![u32::MAX; n]);
+        let dirs = crate::traverse::FanDirections::new(rays.iter().map(|r| r.dir));
         for &id in &candidates {
             let tri = &self.triangles[id as usize];
             let Some((lo, hi)) = fan_span(tri.vertices(), o, pn, ea, eb, slab) else {
@@ -922,14 +923,9 @@ impl Scene {
             } else {
                 (0, n)
             };
-            for i in lo..hi {
-                let t = tri.intersect(o, rays[i].dir, best[i].0);
-                if t < best[i].0 {
-                    best[i] = (t, id);
-                }
-            }
+            crate::traverse::fan_triangle(tri, id, o, &dirs, (lo, hi), &mut best_t, &mut best_id);
         }
-        for ((r, o), (t, id)) in rays.iter().zip(out.iter_mut()).zip(best) {
+        for ((r, o), (t, id)) in rays.iter().zip(out.iter_mut()).zip(best_t.into_iter().zip(best_id)) {
             *o = (id != u32::MAX).then(|| {
                 self.hit_of(
                     r,

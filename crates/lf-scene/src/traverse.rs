@@ -14,7 +14,10 @@
 //! other CPU. For the scene's own triangles ([`closest_triangle`],
 //! [`misses_triangles`]) the leaves of a node are then tested together,
 //! eight triangles at a time from [`TriangleLanes`], with the scalar
-//! Möller–Trumbore test's operations in its order.
+//! Möller–Trumbore test's operations in its order; and a fan of rays from
+//! one point (a pinhole image's row, [`crate::Scene::intersect_fan`]) is
+//! tested against each of its candidate triangles eight rays at a time
+//! ([`fan_triangle`]), with the same operations.
 
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray, RayHit};
@@ -121,6 +124,66 @@ pub(crate) fn misses<F: FnMut(&Ray, usize) -> f32>(bvh: &CwBvh, ray: Ray, test: 
         return unsafe { x86::misses(bvh, ray, test) };
     }
     bvh.ray_traverse_miss(ray, test)
+}
+
+/// Directions of a fan of rays, one array per coordinate, padded with
+/// zeros to a whole number of eight-ray groups (plus one), as
+/// [`fan_triangle`] reads them.
+pub(crate) struct FanDirections {
+    c: [Vec<f32>; 3],
+}
+
+impl FanDirections {
+    /// The directions of `dirs`.
+    pub(crate) fn new(dirs: impl ExactSizeIterator<Item = glam::Vec3>) -> FanDirections {
+        let n = dirs.len();
+        let mut c: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(n + 16));
+        for d in dirs {
+            c[0].push(d.x);
+            c[1].push(d.y);
+            c[2].push(d.z);
+        }
+        for v in &mut c {
+            v.resize(n.next_multiple_of(8) + 8, 0.0);
+        }
+        FanDirections { c }
+    }
+
+    #[inline(always)]
+    fn get(&self, i: usize) -> glam::Vec3 {
+        glam::Vec3::new(self.c[0][i], self.c[1][i], self.c[2][i])
+    }
+}
+
+/// For rays `lo..hi` of a fan from `o` (directions `dirs`), triangle `id`
+/// (`tri`) where it is nearer than each ray's nearest so far (`best_t`,
+/// `best_id`, updated): [`Triangle::intersect`] with `best_t` as the
+/// bound, ray by ray, or on CPUs with AVX2 eight rays at a time with its
+/// operations in its order (so the distances are bit for bit its own).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn fan_triangle(
+    tri: &Triangle,
+    id: u32,
+    o: glam::Vec3,
+    dirs: &FanDirections,
+    (lo, hi): (usize, usize),
+    best_t: &mut [f32],
+    best_id: &mut [u32],
+) {
+    assert!(hi <= best_t.len() && hi <= best_id.len() && best_t.len() + 8 <= dirs.c[0].len());
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2; the directions are padded past every
+        // group of eight the range starts, and `best_t` holds `hi` rays.
+        return unsafe { x86::fan_triangle(tri, id, o, dirs, (lo, hi), best_t, best_id) };
+    }
+    for i in lo..hi {
+        let t = tri.intersect(o, dirs.get(i), best_t[i]);
+        if t < best_t[i] {
+            (best_t[i], best_id[i]) = (t, id);
+        }
+    }
 }
 
 /// obvhs's own traversal, whatever the CPU: what the AVX2 one is tested
@@ -272,6 +335,87 @@ mod x86 {
             ),
         );
         (t, _mm256_movemask_ps(ok) as u32)
+    }
+
+    /// [`super::fan_triangle`] on a CPU with AVX2.
+    ///
+    /// # Safety
+    /// `best_t` and `best_id` hold at least `hi` rays, and the directions
+    /// are padded for loads of eight from any ray below `hi`.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn fan_triangle(
+        tri: &Triangle,
+        id: u32,
+        o: glam::Vec3,
+        dirs: &super::FanDirections,
+        (lo, hi): (usize, usize),
+        best_t: &mut [f32],
+        best_id: &mut [u32],
+    ) {
+        let (mul, sub, add) = (_mm256_mul_ps, _mm256_sub_ps, _mm256_add_ps);
+        let [e1x, e1y, e1z] = splat(tri.e1);
+        let [e2x, e2y, e2z] = splat(tri.e2);
+        // The ray-independent parts: s = o − v0, q = s × e1, e2 · q.
+        let s = o - tri.v0;
+        let q = s.cross(tri.e1);
+        let e2q = _mm256_set1_ps(tri.e2.dot(q));
+        let [sx, sy, sz] = splat(s);
+        let [qx, qy, qz] = splat(q);
+        let (zero, one) = (_mm256_setzero_ps(), _mm256_set1_ps(1.0));
+        let mut i = lo;
+        while i < hi {
+            // SAFETY: the caller pads the directions for eight from `i`.
+            let ld = |k: usize| unsafe { _mm256_loadu_ps(dirs.c[k].as_ptr().add(i)) };
+            let (dx, dy, dz) = (ld(0), ld(1), ld(2));
+            let n = (hi - i).min(8);
+            let mut tmax = [f32::INFINITY; 8];
+            tmax[..n].copy_from_slice(&best_t[i..i + n]);
+            // SAFETY: eight floats.
+            let tmax_v = unsafe { _mm256_loadu_ps(tmax.as_ptr()) };
+            // p = d × e2, det = e1 · p (glam's cross and dot, term by term).
+            let px = sub(mul(dy, e2z), mul(e2y, dz));
+            let py = sub(mul(dz, e2x), mul(e2z, dx));
+            let pz = sub(mul(dx, e2y), mul(e2x, dy));
+            let det = add(add(mul(e1x, px), mul(e1y, py)), mul(e1z, pz));
+            let inv = _mm256_div_ps(one, det);
+            let u = mul(add(add(mul(sx, px), mul(sy, py)), mul(sz, pz)), inv);
+            let v = mul(add(add(mul(dx, qx), mul(dy, qy)), mul(dz, qz)), inv);
+            let t = mul(e2q, inv);
+            // The scalar test's rejections, NaN included, as in
+            // `triangles8`.
+            let abs_det = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
+            let ok = _mm256_and_ps(
+                _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_NLT_UQ>(abs_det, _mm256_set1_ps(1e-12)),
+                    _mm256_and_ps(
+                        _mm256_cmp_ps::<_CMP_GE_OQ>(u, zero),
+                        _mm256_cmp_ps::<_CMP_LE_OQ>(u, one),
+                    ),
+                ),
+                _mm256_and_ps(
+                    _mm256_and_ps(
+                        _mm256_cmp_ps::<_CMP_NLT_UQ>(v, zero),
+                        _mm256_cmp_ps::<_CMP_NGT_UQ>(add(u, v), one),
+                    ),
+                    _mm256_and_ps(
+                        _mm256_cmp_ps::<_CMP_GT_OQ>(t, zero),
+                        _mm256_cmp_ps::<_CMP_LT_OQ>(t, tmax_v),
+                    ),
+                ),
+            );
+            let mut hits = _mm256_movemask_ps(ok) as u32 & ((1u32 << n) - 1);
+            if hits != 0 {
+                let mut ts = [0.0f32; 8];
+                // SAFETY: eight floats.
+                unsafe { _mm256_storeu_ps(ts.as_mut_ptr(), t) };
+                while hits != 0 {
+                    let k = hits.trailing_zeros() as usize;
+                    hits &= hits - 1;
+                    (best_t[i + k], best_id[i + k]) = (ts[k], id);
+                }
+            }
+            i += 8;
+        }
     }
 
     /// The primitives the traversal hands over at once: the one it names
