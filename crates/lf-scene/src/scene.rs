@@ -908,7 +908,7 @@ impl Scene {
             );
         }
         let (mut best_t, mut best_id) = (vec![f32::INFINITY; n], vec![u32::MAX; n]);
-        let dirs = crate::traverse::FanDirections::new(rays.iter().map(|r| r.dir));
+        let dirs = crate::traverse::FanDirections::new(rays);
         for &id in &candidates {
             let tri = &self.triangles[id as usize];
             let Some((lo, hi)) = fan_span(tri.vertices(), o, pn, ea, eb, slab) else {

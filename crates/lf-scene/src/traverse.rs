@@ -134,18 +134,15 @@ pub(crate) struct FanDirections {
 }
 
 impl FanDirections {
-    /// The directions of `dirs`.
-    pub(crate) fn new(dirs: impl ExactSizeIterator<Item = glam::Vec3>) -> FanDirections {
-        let n = dirs.len();
-        let mut c: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(n + 16));
-        for d in dirs {
-            c[0].push(d.x);
-            c[1].push(d.y);
-            c[2].push(d.z);
-        }
-        for v in &mut c {
-            v.resize(n.next_multiple_of(8) + 8, 0.0);
-        }
+    /// The directions of `rays`.
+    pub(crate) fn new(rays: &[lf_core::Ray]) -> FanDirections {
+        let len = rays.len().next_multiple_of(8) + 8;
+        let coords: [fn(&lf_core::Ray) -> f32; 3] = [|r| r.dir.x, |r| r.dir.y, |r| r.dir.z];
+        let c = coords.map(|f| {
+            let mut v: Vec<f32> = rays.iter().map(f).collect();
+            v.resize(len, 0.0);
+            v
+        });
         FanDirections { c }
     }
 

@@ -1,8 +1,8 @@
 //! Depth-corrected reconstruction with a geometry proxy, eight rays at a
 //! time: the usual cases of [`crate::blend_radiance_many`] (neighbouring
-//! pixels of a row that one slab weighs, whose rays meet the proxy or leave
-//! the scene) with their arithmetic done on eight rays at once, in the
-//! lanes of AVX2 registers.
+//! pixels of a row that one or two slabs weigh, whose rays meet the proxy
+//! or leave the scene) with their arithmetic done on eight rays at once,
+//! in the lanes of AVX2 registers.
 //!
 //! The lanes run the scalar code's operations in its order (no fused
 //! multiply-adds, the same operands to each addition, the same clamps), so
@@ -14,11 +14,13 @@
 //! it). The samples are then read lane by lane: a uv block flat on the
 //! ray's own surface and plane (the usual case inside a face) is blended
 //! in the lanes, any other block there and then by the scalar code's tests
-//! (`AgreeingBlock`, `miss_block`). A ray the packet cannot answer (two
-//! slabs weigh it, or another slab than the packet's; its surface is
-//! unknown; P lies in the st plane; no sample agrees with its surface) is
-//! answered by the scalar code, as are all rays on CPUs without AVX2
-//! (checked once per row, by the standard library's cached feature test).
+//! (`AgreeingBlock`, `miss_block`); a ray two slabs weigh is reconstructed
+//! in both and blended as the scalar code blends slabs. A ray the packet
+//! cannot answer (three slabs weigh it, or others than the packet's two;
+//! its surface is unknown; P lies in the st plane; no sample agrees with
+//! its surface) is answered by the scalar code, as are all rays on CPUs
+//! without AVX2 (checked once per row, by the standard library's cached
+//! feature test).
 
 use lf_core::{FieldSample, Filter, Ray};
 
@@ -29,14 +31,15 @@ use crate::slab::{blend_with, SlabSamples};
 const LANES: usize = 8;
 
 /// How many rays the packets answered, of those that meet the proxy and
-/// of those that meet nothing in it, and how many of the former had a
-/// block weighed by the scalar code's tests: the rest went to the scalar
-/// code.
+/// of those that meet nothing in it, and how many of them had a block
+/// weighed by the scalar code's tests and how many two slabs blend: the
+/// rest went to the scalar code.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub(crate) struct Answered {
     pub(crate) hits: usize,
     pub(crate) misses: usize,
     pub(crate) tested: usize,
+    pub(crate) pairs: usize,
 }
 
 /// [`crate::blend_radiance_many`] for depth correction with a proxy, once
@@ -166,11 +169,13 @@ mod x86 {
 
     /// The rays of one packet that take the usual case, answered into
     /// `out`: the bit mask of those answered (the others are left to the
-    /// scalar code). A ray takes it where one slab alone weighs it (the
-    /// same for the whole packet) and it either meets a known surface of
-    /// the proxy, away from the st plane, that some sample agrees with, or
-    /// meets nothing in the proxy and some sample sees nothing either.
-    /// `counts` gains the rays answered.
+    /// scalar code). A ray takes it where one slab alone weighs it, or two
+    /// (the packet's slabs: the one most of its rays share, and the one
+    /// most of those two slabs weigh share with it), and, in each, it
+    /// either meets a known surface of the proxy, away from the st plane,
+    /// that some sample agrees with, or meets nothing in the proxy and some
+    /// sample sees nothing either (`slab_lanes`). `counts` gains the rays
+    /// answered.
     #[target_feature(enable = "avx2")]
     fn packet<S: SlabSamples>(
         slabs: &[S],
@@ -270,29 +275,126 @@ mod x86 {
             weighed[k] = _mm256_movemask_ps(ok) as u32;
             at_slab[k] = (w, s, t);
         }
-        // Rays that one slab alone weighs, and the slab most of them share.
-        let (mut once, mut twice) = (0u32, 0u32);
+        // Rays that one or two slabs weigh; the slab most of them share
+        // (A), and of those two slabs weigh with A, the other slab most of
+        // them share (B).
+        let (mut once, mut twice, mut thrice) = (0u32, 0u32, 0u32);
         for &b in &weighed[..slabs.len()] {
+            thrice |= twice & b;
             twice |= once & b;
             once |= b;
         }
-        let alone = once & !twice & (hit | miss) & _mm256_movemask_ps(finite) as u32;
-        let Some(which) = (0..slabs.len()).max_by_key(|&k| (weighed[k] & alone).count_ones()) else {
+        let fit = (hit | miss) & _mm256_movemask_ps(finite) as u32;
+        let (alone, pair) = (once & !twice & fit, twice & !thrice & fit);
+        let most = |lanes: u32, not: usize| {
+            (0..slabs.len())
+                .filter(|&k| k != not)
+                .max_by_key(|&k| (weighed[k] & lanes).count_ones())
+        };
+        let Some(a) = most(alone | pair, usize::MAX) else {
             return 0;
         };
-        let mut live = weighed[which] & alone;
-        if live == 0 {
+        let b = most(pair & weighed[a], a).unwrap_or(a);
+        let in_b = if b == a { 0 } else { pair & weighed[a] & weighed[b] };
+        let in_a = weighed[a] & alone | in_b;
+        if in_a == 0 {
             return 0;
         }
-        let slab = &slabs[which];
+        let ray_lanes = RayLanes {
+            rays,
+            hits,
+            origin,
+            dir,
+            hit,
+        };
+        let (agree_a, mut live, tested) = slab_lanes(&slabs[a], &ray_lanes, at_slab[a], in_a);
+        let (agree_b, live_b, tested_b) = if in_b == 0 {
+            ([[0.0; LANES]; 4], 0, 0)
+        } else {
+            slab_lanes(&slabs[b], &ray_lanes, at_slab[b], in_b & live)
+        };
+        live &= !in_b | live_b;
+        let tested = tested | tested_b;
+
+        // Each answered ray's radiance, through the slab blend's arithmetic:
+        // sum w·L and w over its slabs in their order, from 0, then divide.
+        let (w_a, w_b) = (store(at_slab[a].0), store(at_slab[b].0));
+        for lane in 0..LANES {
+            if live & (1 << lane) == 0 {
+                continue;
+            }
+            let l_a = Rgb::new(agree_a[0][lane], agree_a[1][lane], agree_a[2][lane]) / agree_a[3][lane];
+            let (sum, wsum) = if in_b & (1 << lane) == 0 {
+                (Rgb::ZERO + w_a[lane] * l_a, 0.0 + w_a[lane])
+            } else {
+                let l_b = Rgb::new(agree_b[0][lane], agree_b[1][lane], agree_b[2][lane]) / agree_b[3][lane];
+                let (first, second) = if a < b {
+                    ((w_a[lane], l_a), (w_b[lane], l_b))
+                } else {
+                    ((w_b[lane], l_b), (w_a[lane], l_a))
+                };
+                (
+                    Rgb::ZERO + first.0 * first.1 + second.0 * second.1,
+                    0.0 + first.0 + second.0,
+                )
+            };
+            out[lane] = Some(FieldSample {
+                radiance: sum / wsum,
+                depth: hits[lane].map_or(f32::INFINITY, |h| h.t),
+            });
+        }
+        counts.hits += (live & hit).count_ones() as usize;
+        counts.misses += (live & miss).count_ones() as usize;
+        counts.tested += (live & tested).count_ones() as usize;
+        counts.pairs += (live & in_b).count_ones() as usize;
+        live
+    }
+
+    /// A packet's rays, with their origins and directions in lanes and the
+    /// mask of those that meet a known surface of the proxy.
+    struct RayLanes<'a> {
+        rays: &'a [Ray; LANES],
+        hits: &'a [Option<RaySurface>; LANES],
+        origin: [__m256; 3],
+        dir: [__m256; 3],
+        hit: u32,
+    }
+
+    /// Depth correction in one slab for the rays `live` of a packet, whose
+    /// weights and grid coordinates in it are `(w, s, t)`: each ray's
+    /// blend (radiance sums and weight, before the division), the mask of
+    /// the rays answered (those not answered are left to the scalar code:
+    /// P in the st plane, NaN, no sample that agrees with the ray's
+    /// surface or sees nothing with it, a sample that sees nothing but
+    /// carries a surface), and of those with a block weighed sample by
+    /// sample.
+    #[target_feature(enable = "avx2")]
+    fn slab_lanes<S: SlabSamples>(
+        slab: &S,
+        rays: &RayLanes,
+        (_, s, t): (__m256, __m256, __m256),
+        mut live: u32,
+    ) -> ([Lanes; 4], u32, u32) {
+        let (mul, add, sub, div) = (_mm256_mul_ps, _mm256_add_ps, _mm256_sub_ps, _mm256_div_ps);
+        let splat = _mm256_set1_ps;
+        let (zero, one) = (_mm256_setzero_ps(), splat(1.0));
+        let neg = |x: __m256| _mm256_xor_ps(x, splat(-0.0));
+        let abs = |x: __m256| _mm256_andnot_ps(splat(-0.0), x);
+        let ordered = |x: __m256| _mm256_cmp_ps::<_CMP_ORD_Q>(x, x);
+        let RayLanes {
+            rays,
+            hits,
+            origin,
+            dir,
+            hit,
+        } = *rays;
         let (Some(px), true) = (slab.proxied(), slab.has_depth()) else {
-            return 0;
+            return ([[0.0; LANES]; 4], 0, 0);
         };
         let g = slab.geometry();
         if g.m.x < 2 || g.m.y < 2 || g.n.x < 2 || g.n.y < 2 {
-            return 0;
+            return ([[0.0; LANES]; 4], 0, 0);
         }
-        let (w, s, t) = at_slab[which];
 
         // The slab's frame, as `Local` holds it, and the rays in it.
         let (m, n) = (g.m.as_vec2(), g.n.as_vec2());
@@ -447,29 +549,9 @@ mod x86 {
             let sum_w = load(&agree[3]);
             agree[3] = store(_mm256_blendv_ps(sum_w, add(sum_w, w_st), on));
         }
-
-        // Each answered ray's radiance, through the slab blend's arithmetic
-        // (one slab of weight w: (0 + w·L) / (0 + w)).
-        let w = store(w);
-        for lane in 0..LANES {
-            if live & (1 << lane) == 0 {
-                continue;
-            }
-            if agree[3][lane] > 0.0 {
-                let l = Rgb::new(agree[0][lane], agree[1][lane], agree[2][lane]) / agree[3][lane];
-                let (sum, wsum) = (Rgb::ZERO + w[lane] * l, 0.0 + w[lane]);
-                out[lane] = Some(FieldSample {
-                    radiance: sum / wsum,
-                    depth: hits[lane].map_or(f32::INFINITY, |h| h.t),
-                });
-            } else {
-                live &= !(1 << lane);
-            }
-        }
-        counts.hits += (live & hit).count_ones() as usize;
-        counts.misses += (live & miss).count_ones() as usize;
-        counts.tested += (live & tested).count_ones() as usize;
-        live
+        // A blend of no weight (or NaN) is the scalar code's to answer.
+        live &= _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(load(&agree[3]), zero)) as u32;
+        (agree, live, tested & live)
     }
 }
 
@@ -503,23 +585,23 @@ mod tests {
     /// box (whose rays cross slab borders and leave the box through the
     /// opening), and rows of rays of scattered origins and directions: each
     /// ray's answer from the packets is bit for bit the scalar code's, and
-    /// the packets answer most of them, rays that meet the proxy, rays that
-    /// meet nothing and rays with a block weighed sample by sample alike.
+    /// the packets answer most of them: rays that meet the proxy, rays that
+    /// meet nothing, rays with a block weighed sample by sample and rays
+    /// two slabs blend alike.
     #[test]
     fn packets_answer_bit_for_bit_as_the_scalar_code() {
         let lf = cornell();
         let proxy = lf.slabs[0].proxied().unwrap().proxy().clone();
         let (mut answered, mut rays_in) = (Answered::default(), 0);
-        let mut check = |rays: &[Ray]| {
+        let mut check = |rays: &[Ray], answered: &mut Answered| {
             let mut hits = vec![None; rays.len()];
             proxy.seen_many(rays, &mut hits);
             let mut out = vec![None; rays.len()];
             let a = depth_corrected_rows(&lf.slabs, rays, &hits, &mut out);
-            (answered.hits, answered.misses, answered.tested) = (
-                answered.hits + a.hits,
-                answered.misses + a.misses,
-                answered.tested + a.tested,
-            );
+            answered.hits += a.hits;
+            answered.misses += a.misses;
+            answered.tested += a.tested;
+            answered.pairs += a.pairs;
             rays_in += rays.len();
             for ((r, h), o) in rays.iter().zip(&hits).zip(&out) {
                 let want = blend_with(&lf.slabs, r, Filter::DepthCorrected, Some(*h));
@@ -547,20 +629,30 @@ mod tests {
                 let rays: Vec<Ray> = (0..camera.width)
                     .map(|x| camera.ray(x as f32 + 0.5, y as f32 + 0.5, glam::Vec2::ZERO))
                     .collect();
-                check(&rays);
+                check(&rays, &mut answered);
             }
         }
+        let mut scattered = Answered::default();
         let mut rng = Rng::new(5, 0, 0);
         for _ in 0..200 {
             let mut r3 = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
             let rays: Vec<Ray> = (0..24).map(|_| Ray::new(r3() * 0.8, r3())).collect();
-            check(&rays);
+            check(&rays, &mut scattered);
         }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
-            let share = (answered.hits + answered.misses) as f64 / rays_in as f64;
-            assert!(share > 0.4, "packets answered {answered:?} of {rays_in} rays");
-            assert!(answered.misses > 100 && answered.tested > 100, "{answered:?}");
+            // Most of the cameras' rays (those two slabs blend too; the
+            // last 5 of each row of 61 go to the scalar code); few of the
+            // scattered ones, which rarely share a slab.
+            let camera_rays = 5 * 61 * 40;
+            let share = (answered.hits + answered.misses) as f64 / camera_rays as f64;
+            assert!(share > 0.6, "packets answered {answered:?} of {camera_rays} rays");
+            eprintln!("packets answered {answered:?} of {camera_rays} rays, {scattered:?} of the scattered");
+            assert!(
+                answered.misses > 100 && answered.tested > 100 && answered.pairs > 100,
+                "{answered:?}"
+            );
+            assert!(scattered.hits > 0, "{scattered:?}");
         }
     }
 }
