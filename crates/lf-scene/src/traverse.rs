@@ -137,13 +137,11 @@ impl FanDirections {
     /// The directions of `rays`.
     pub(crate) fn new(rays: &[lf_core::Ray]) -> FanDirections {
         let len = rays.len().next_multiple_of(8) + 8;
-        let coords: [fn(&lf_core::Ray) -> f32; 3] = [|r| r.dir.x, |r| r.dir.y, |r| r.dir.z];
-        let c = coords.map(|f| {
-            let mut v: Vec<f32> = rays.iter().map(f).collect();
-            v.resize(len, 0.0);
-            v
-        });
-        FanDirections { c }
+        let (mut x, mut y, mut z) = (vec![0.0; len], vec![0.0; len], vec![0.0; len]);
+        for (((r, x), y), z) in rays.iter().zip(&mut x).zip(&mut y).zip(&mut z) {
+            (*x, *y, *z) = (r.dir.x, r.dir.y, r.dir.z);
+        }
+        FanDirections { c: [x, y, z] }
     }
 
     #[inline(always)]
