@@ -11,9 +11,9 @@
 //! weights and grid coordinates; the proxy point P in the slab's frame;
 //! the st samples around each ray and their weights; the uv of each
 //! sample's line through P (or, for a ray that meets nothing, parallel to
-//! it). The samples are then read lane by lane: a uv block flat on the
-//! ray's own surface and plane (the usual case inside a face) is blended
-//! in the lanes, any other block there and then by the scalar code's tests
+//! it). The samples are then read and blended lane by lane: a uv block flat
+//! on the ray's own surface and plane (the usual case inside a face) by its
+//! bilinear weights, any other block by the scalar code's tests
 //! (`AgreeingBlock`, `miss_block`); a ray two slabs weigh is reconstructed
 //! in both and blended as the scalar code blends slabs. A ray the packet
 //! cannot answer (three slabs weigh it, or others than the packet's two;
@@ -471,11 +471,9 @@ mod x86 {
             let (k0, l0, fu, fv, st_x, st_y) = through[c];
             let (k0, l0, w_st_a) = (store_i(k0), store_i(l0), store(w_st));
             let (fu_a, fv_a, st_xa, st_ya) = (store(fu), store(fv), store(st_x), store(st_y));
-            // The samples, lane by lane; a block that is not flat on the
-            // ray's surface and plane joins the blend at once, by the
-            // scalar code's tests.
-            let mut rgb = [[0.0f32; LANES]; 12];
-            let mut flat = 0u32;
+            // The samples, lane by lane, each block joining its ray's blend
+            // as it is read: one flat on the ray's surface and plane by
+            // its bilinear weights, any other by the scalar code's tests.
             // Neighbouring rays mostly share their st samples: each st
             // image is looked up once for a run of them.
             let mut image_of: Option<((u32, u32), &[SeenSurface])> = None;
@@ -502,10 +500,14 @@ mod x86 {
                 let first = image[at];
                 let block = slab.rgb_block(i, j, k, l);
                 if first.flat_block() && first.surface() == h.surface && first.plane() == h.plane {
-                    for (q, x) in block.iter().enumerate() {
-                        (rgb[3 * q][lane], rgb[3 * q + 1][lane], rgb[3 * q + 2][lane]) = (x.x, x.y, x.z);
-                    }
-                    flat |= 1 << lane;
+                    let (fu, fv) = (fu_a[lane], fv_a[lane]);
+                    let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
+                    let b = wq[0] * block[0] + wq[1] * block[1] + wq[2] * block[2] + wq[3] * block[3];
+                    let w = w_st_a[lane];
+                    agree[0][lane] += w * b.x;
+                    agree[1][lane] += w * b.y;
+                    agree[2][lane] += w * b.z;
+                    agree[3][lane] += w;
                     continue;
                 }
                 tested |= 1 << lane;
@@ -533,21 +535,6 @@ mod x86 {
                 );
                 (agree[0][lane], agree[1][lane], agree[2][lane], agree[3][lane]) = (sum.x, sum.y, sum.z, sum_w);
             }
-            if flat == 0 {
-                continue;
-            }
-            let on = lanes_of(flat);
-            // The bilinear blend of each flat block, in the lanes.
-            let (gu, gv) = (sub(one, fu), sub(one, fv));
-            let wq = [mul(gu, gv), mul(fu, gv), mul(gu, fv), mul(fu, fv)];
-            for ch in 0..3 {
-                let x = |q: usize| mul(wq[q], load(&rgb[3 * q + ch]));
-                let block = add(add(add(x(0), x(1)), x(2)), x(3));
-                let sum = load(&agree[ch]);
-                agree[ch] = store(_mm256_blendv_ps(sum, add(sum, mul(w_st, block)), on));
-            }
-            let sum_w = load(&agree[3]);
-            agree[3] = store(_mm256_blendv_ps(sum_w, add(sum_w, w_st), on));
         }
         // A blend of no weight (or NaN) is the scalar code's to answer.
         live &= _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(load(&agree[3]), zero)) as u32;
