@@ -156,7 +156,6 @@ impl FanDirections {
 /// bound, ray by ray, or on CPUs with AVX2 eight rays at a time with its
 /// operations in its order (so the distances are bit for bit its own).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn fan_triangle(
     tri: &Triangle,
     id: u32,
