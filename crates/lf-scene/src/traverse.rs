@@ -305,11 +305,21 @@ mod x86 {
         let qz = sub(mul(sx, e1y), mul(e1x, sy));
         let v = mul(add(add(mul(dx, qx), mul(dy, qy)), mul(dz, qz)), inv);
         let t = mul(add(add(mul(e2x, qx), mul(e2y, qy)), mul(e2z, qz)), inv);
-        // The scalar test's rejections, NaN included: |det| < 1e-12,
-        // u outside [0, 1], v < 0, u + v > 1, t outside (0, tmax).
+        (
+            t,
+            _mm256_movemask_ps(accepted(det, u, v, t, _mm256_set1_ps(tmax))) as u32,
+        )
+    }
+
+    /// The lanes the scalar Möller–Trumbore test accepts, NaN included as
+    /// it treats NaN: not |det| < 1e-12, u in [0, 1], not v < 0, not
+    /// u + v > 1, t in (0, tmax).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn accepted(det: __m256, u: __m256, v: __m256, t: __m256, tmax: __m256) -> __m256 {
         let abs_det = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
         let (zero, one) = (_mm256_setzero_ps(), _mm256_set1_ps(1.0));
-        let ok = _mm256_and_ps(
+        _mm256_and_ps(
             _mm256_and_ps(
                 _mm256_cmp_ps::<_CMP_NLT_UQ>(abs_det, _mm256_set1_ps(1e-12)),
                 _mm256_and_ps(
@@ -320,15 +330,14 @@ mod x86 {
             _mm256_and_ps(
                 _mm256_and_ps(
                     _mm256_cmp_ps::<_CMP_NLT_UQ>(v, zero),
-                    _mm256_cmp_ps::<_CMP_NGT_UQ>(add(u, v), one),
+                    _mm256_cmp_ps::<_CMP_NGT_UQ>(_mm256_add_ps(u, v), one),
                 ),
                 _mm256_and_ps(
                     _mm256_cmp_ps::<_CMP_GT_OQ>(t, zero),
-                    _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tmax)),
+                    _mm256_cmp_ps::<_CMP_LT_OQ>(t, tmax),
                 ),
             ),
-        );
-        (t, _mm256_movemask_ps(ok) as u32)
+        )
     }
 
     /// [`super::fan_triangle`] on a CPU with AVX2.
@@ -355,7 +364,7 @@ mod x86 {
         let e2q = _mm256_set1_ps(tri.e2.dot(q));
         let [sx, sy, sz] = splat(s);
         let [qx, qy, qz] = splat(q);
-        let (zero, one) = (_mm256_setzero_ps(), _mm256_set1_ps(1.0));
+        let one = _mm256_set1_ps(1.0);
         let mut i = lo;
         while i < hi {
             // SAFETY: the caller pads the directions for eight from `i`.
@@ -375,28 +384,7 @@ mod x86 {
             let u = mul(add(add(mul(sx, px), mul(sy, py)), mul(sz, pz)), inv);
             let v = mul(add(add(mul(dx, qx), mul(dy, qy)), mul(dz, qz)), inv);
             let t = mul(e2q, inv);
-            // The scalar test's rejections, NaN included, as in
-            // `triangles8`.
-            let abs_det = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
-            let ok = _mm256_and_ps(
-                _mm256_and_ps(
-                    _mm256_cmp_ps::<_CMP_NLT_UQ>(abs_det, _mm256_set1_ps(1e-12)),
-                    _mm256_and_ps(
-                        _mm256_cmp_ps::<_CMP_GE_OQ>(u, zero),
-                        _mm256_cmp_ps::<_CMP_LE_OQ>(u, one),
-                    ),
-                ),
-                _mm256_and_ps(
-                    _mm256_and_ps(
-                        _mm256_cmp_ps::<_CMP_NLT_UQ>(v, zero),
-                        _mm256_cmp_ps::<_CMP_NGT_UQ>(add(u, v), one),
-                    ),
-                    _mm256_and_ps(
-                        _mm256_cmp_ps::<_CMP_GT_OQ>(t, zero),
-                        _mm256_cmp_ps::<_CMP_LT_OQ>(t, tmax_v),
-                    ),
-                ),
-            );
+            let ok = accepted(det, u, v, t, tmax_v);
             let mut hits = _mm256_movemask_ps(ok) as u32 & ((1u32 << n) - 1);
             if hits != 0 {
                 let mut ts = [0.0f32; 8];

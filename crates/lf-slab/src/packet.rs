@@ -55,10 +55,16 @@ pub(crate) fn depth_corrected_rows<S: SlabSamples>(
         // SAFETY: the CPU has AVX2, the only feature the function enables.
         return unsafe { x86::rows(slabs, rays, hits, out) };
     }
+    scalar(slabs, rays, hits, out);
+    Answered::default()
+}
+
+/// The scalar code for each of `rays`.
+#[inline]
+fn scalar<S: SlabSamples>(slabs: &[S], rays: &[Ray], hits: &[Option<RaySurface>], out: &mut [Option<FieldSample>]) {
     for ((r, h), o) in rays.iter().zip(hits).zip(out) {
         *o = blend_with(slabs, r, Filter::DepthCorrected, Some(*h));
     }
-    Answered::default()
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -161,9 +167,7 @@ mod x86 {
                 }
             }
         }
-        for ((r, h), o) in rays[whole..].iter().zip(&hits[whole..]).zip(&mut out[whole..]) {
-            *o = blend_with(slabs, r, Filter::DepthCorrected, Some(*h));
-        }
+        super::scalar(slabs, &rays[whole..], &hits[whole..], &mut out[whole..]);
         counts
     }
 
@@ -548,27 +552,12 @@ mod tests {
     use glam::Vec3;
     use lf_core::{Camera, CameraSpec, Rng};
 
-    /// The Cornell box's light field at st 8, uv 32 (all six slabs), with
-    /// its exact proxy and no stored depth.
-    fn cornell() -> crate::LightField {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
-        let scene = lf_scene::Scene::load(&root.join("cornell-box.obj")).unwrap();
-        let params = crate::SlabParams {
-            st: 8,
-            uv: 32,
-            spp: 1,
-            ..crate::SlabParams::default()
-        };
-        let (mut lf, _) = crate::build_light_field(&scene, &params, &lf_core::NoProgress).unwrap();
-        lf.keep_proxy_of(&scene, crate::ProxyChoice::Exact, false).unwrap();
-        lf
-    }
-
     fn bits(s: &Option<FieldSample>) -> Option<[u32; 4]> {
         s.map(|s| [s.radiance.x, s.radiance.y, s.radiance.z, s.depth].map(f32::to_bits))
     }
 
-    /// Rows of pinhole cameras around, inside and at the open side of the
+    /// Over the Cornell box's light field at st 8, uv 32, in all six slabs:
+    /// rows of pinhole cameras around, inside and at the open side of the
     /// box (whose rays cross slab borders and leave the box through the
     /// opening), and rows of rays of scattered origins and directions: each
     /// ray's answer from the packets is bit for bit the scalar code's, and
@@ -577,7 +566,7 @@ mod tests {
     /// two slabs blend alike.
     #[test]
     fn packets_answer_bit_for_bit_as_the_scalar_code() {
-        let lf = cornell();
+        let lf = crate::slab::tests::proxied_cornell_in(crate::SlabId::ALL.to_vec());
         let proxy = lf.slabs[0].proxied().unwrap().proxy().clone();
         let (mut answered, mut rays_in) = (Answered::default(), 0);
         let mut check = |rays: &[Ray], answered: &mut Answered| {

@@ -1506,7 +1506,7 @@ impl RaySpace for LightField {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::geometry::padded_box;
     use glam::Vec3;
@@ -1670,21 +1670,26 @@ mod tests {
         assert_eq!(field.ray_count(), 25 * 81);
     }
 
-    /// The Cornell box at st 8, uv 32, in its +z and -z slabs, with its
-    /// exact proxy and no stored depth.
-    fn proxied_cornell() -> crate::LightField {
+    /// The Cornell box at st 8, uv 32, in `slabs`, with its exact proxy
+    /// and no stored depth.
+    pub(crate) fn proxied_cornell_in(slabs: Vec<SlabId>) -> crate::LightField {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
         let scene = lf_scene::Scene::load(&root.join("cornell-box.obj")).unwrap();
         let params = crate::SlabParams {
             st: 8,
             uv: 32,
             spp: 1,
-            slabs: vec![SlabId::parse("+z").unwrap(), SlabId::parse("-z").unwrap()],
+            slabs,
             ..crate::SlabParams::default()
         };
         let (mut lf, _) = crate::build_light_field(&scene, &params, &lf_core::NoProgress).unwrap();
         lf.keep_proxy_of(&scene, crate::ProxyChoice::Exact, false).unwrap();
         lf
+    }
+
+    /// [`proxied_cornell_in`] its +z and -z slabs.
+    fn proxied_cornell() -> crate::LightField {
+        proxied_cornell_in(vec![SlabId::parse("+z").unwrap(), SlabId::parse("-z").unwrap()])
     }
 
     /// Random rays through the box's region, with what each meets in the
