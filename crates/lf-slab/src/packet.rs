@@ -469,7 +469,10 @@ mod x86 {
         let (i0, j0) = (store_i(i0), store_i(j0));
 
         let mut agree = [[0.0f32; LANES]; 4];
+        // Each ray's frame and surface normal for the scalar code's tests,
+        // made the first time one of its blocks needs them.
         let mut seen_nl: [Option<Option<Vec3>>; LANES] = [None; LANES];
+        let mut frames: [Option<(Local, Vec3)>; LANES] = std::array::from_fn(|_| None);
         let mut tested = 0u32;
         for (c, &(di, dj, w_st)) in corners.iter().enumerate() {
             let (k0, l0, fu, fv, st_x, st_y) = through[c];
@@ -515,8 +518,12 @@ mod x86 {
                     continue;
                 }
                 tested |= 1 << lane;
-                let loc = Local::new(g, &rays[lane]);
-                let p = loc.o + loc.dir * h.t;
+                let (loc, p) = frames[lane].get_or_insert_with(|| {
+                    let loc = Local::new(g, &rays[lane]);
+                    let p = loc.o + loc.dir * h.t;
+                    (loc, p)
+                });
+                let (loc, p) = (&*loc, *p);
                 let (fu, fv) = (fu_a[lane], fv_a[lane]);
                 let sample = AgreeingBlock {
                     st: Vec2::new(st_xa[lane], st_ya[lane]),
@@ -531,7 +538,7 @@ mod x86 {
                 let nl = &mut seen_nl[lane];
                 sample.add_to(
                     g,
-                    &loc,
+                    loc,
                     p,
                     h,
                     &mut || *nl.get_or_insert_with(|| normal_local(g, h.surface)),
