@@ -146,6 +146,97 @@ mod x86 {
         )
     }
 
+    /// The four samples' radiance of the uv block whose first sample
+    /// heads `rgb` (an st image's samples from there on, rows of `nx`, at
+    /// least `nx + 3` of them), in the order of
+    /// [`SlabSamples::rgb_block`], each in the first three lanes of a
+    /// register (the fourth holds the next sample's red).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn block_lanes(rgb: &[[f32; 3]], nx: usize) -> [__m128; 4] {
+        assert!(rgb.len() >= nx + 3);
+        let p = rgb.as_ptr().cast::<f32>();
+        // SAFETY: the loads read floats 3q to 3q + 3 for q in {0, 1, nx,
+        // nx + 1}, all below 3(nx + 3), the floats `rgb` holds at least.
+        unsafe {
+            [
+                _mm_loadu_ps(p),
+                _mm_loadu_ps(p.add(3)),
+                _mm_loadu_ps(p.add(3 * nx)),
+                _mm_loadu_ps(p.add(3 * nx + 3)),
+            ]
+        }
+    }
+
+    /// The lanes of four registers, lane by lane: element q of entry k is
+    /// lane k of `v[q]`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn transpose(v: [__m256; 4]) -> [[f32; 4]; LANES] {
+        let (lo01, hi01) = (_mm256_unpacklo_ps(v[0], v[1]), _mm256_unpackhi_ps(v[0], v[1]));
+        let (lo23, hi23) = (_mm256_unpacklo_ps(v[2], v[3]), _mm256_unpackhi_ps(v[2], v[3]));
+        // Lanes (0, 4), (1, 5), (2, 6), (3, 7) of the four.
+        let r = [
+            _mm256_shuffle_ps::<0x44>(lo01, lo23),
+            _mm256_shuffle_ps::<0xee>(lo01, lo23),
+            _mm256_shuffle_ps::<0x44>(hi01, hi23),
+            _mm256_shuffle_ps::<0xee>(hi01, hi23),
+        ];
+        let mut out = [[0.0; 4]; LANES];
+        for (k, r) in r.into_iter().enumerate() {
+            // SAFETY: four floats each, written unaligned.
+            unsafe {
+                _mm_storeu_ps(out[k].as_mut_ptr(), _mm256_castps256_ps128(r));
+                _mm_storeu_ps(out[k + 4].as_mut_ptr(), _mm256_extractf128_ps::<1>(r));
+            }
+        }
+        out
+    }
+
+    /// `sum` (radiance and weight) plus a flat block at st weight `w` and
+    /// bilinear weights `wq`: `w·(wq₀·L₀ + wq₁·L₁ + wq₂·L₂ + wq₃·L₃)` and
+    /// `w`, in the scalar code's order.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn add_flat(sum: &mut [f32; 4], w: f32, wq: [f32; 4], rgb: [__m128; 4]) {
+        let (mul, add, splat) = (_mm_mul_ps, _mm_add_ps, _mm_set1_ps);
+        let b = add(
+            add(
+                add(mul(splat(wq[0]), rgb[0]), mul(splat(wq[1]), rgb[1])),
+                mul(splat(wq[2]), rgb[2]),
+            ),
+            mul(splat(wq[3]), rgb[3]),
+        );
+        let b = _mm_blend_ps::<0b1000>(b, splat(1.0));
+        // SAFETY: four floats, read and written unaligned.
+        unsafe {
+            let s = _mm_loadu_ps(sum.as_ptr());
+            _mm_storeu_ps(sum.as_mut_ptr(), add(s, mul(splat(w), b)));
+        }
+    }
+
+    /// `sum` plus a block's samples one by one, in order, each at weight
+    /// `w·wq_q`, times [`crate::EDGE_WEIGHT`] for those on an edge (none
+    /// of weight 0), as the scalar code adds the samples of a block that
+    /// is not flat but all of whose samples it keeps.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn add_samples(sum: &mut [f32; 4], w: f32, wq: [f32; 4], edges: [bool; 4], rgb: [__m128; 4]) {
+        let (mul, add, splat) = (_mm_mul_ps, _mm_add_ps, _mm_set1_ps);
+        // SAFETY: four floats, read unaligned.
+        let mut s = unsafe { _mm_loadu_ps(sum.as_ptr()) };
+        for q in 0..4 {
+            let w = w * wq[q];
+            if w == 0.0 {
+                continue;
+            }
+            let w = w * if edges[q] { crate::EDGE_WEIGHT } else { 1.0 };
+            s = add(s, mul(splat(w), _mm_blend_ps::<0b1000>(rgb[q], splat(1.0))));
+        }
+        // SAFETY: four floats, written unaligned.
+        unsafe { _mm_storeu_ps(sum.as_mut_ptr(), s) };
+    }
+
     /// [`super::depth_corrected_rows`] on a CPU with AVX2.
     #[target_feature(enable = "avx2")]
     pub(super) fn rows<S: SlabSamples>(
@@ -313,7 +404,7 @@ mod x86 {
         };
         let (agree_a, mut live, tested) = slab_lanes(&slabs[a], &ray_lanes, at_slab[a], in_a);
         let (agree_b, live_b, tested_b) = if in_b == 0 {
-            ([[0.0; LANES]; 4], 0, 0)
+            ([[0.0; 4]; LANES], 0, 0)
         } else {
             slab_lanes(&slabs[b], &ray_lanes, at_slab[b], in_b & live)
         };
@@ -327,11 +418,13 @@ mod x86 {
             if live & (1 << lane) == 0 {
                 continue;
             }
-            let l_a = Rgb::new(agree_a[0][lane], agree_a[1][lane], agree_a[2][lane]) / agree_a[3][lane];
+            let [red, green, blue, w] = agree_a[lane];
+            let l_a = Rgb::new(red, green, blue) / w;
             let (sum, wsum) = if in_b & (1 << lane) == 0 {
                 (Rgb::ZERO + w_a[lane] * l_a, 0.0 + w_a[lane])
             } else {
-                let l_b = Rgb::new(agree_b[0][lane], agree_b[1][lane], agree_b[2][lane]) / agree_b[3][lane];
+                let [red, green, blue, w] = agree_b[lane];
+                let l_b = Rgb::new(red, green, blue) / w;
                 let (first, second) = if a < b {
                     ((w_a[lane], l_a), (w_b[lane], l_b))
                 } else {
@@ -364,6 +457,10 @@ mod x86 {
         hit: u32,
     }
 
+    /// An st image's id (j·m.x + i), what its samples see and, where the
+    /// slab holds it so, its radiance.
+    type StImage<'a> = (u32, &'a [SeenSurface], Option<&'a [[f32; 3]]>);
+
     /// Depth correction in one slab for the rays `live` of a packet, whose
     /// weights and grid coordinates in it are `(w, s, t)`: each ray's
     /// blend (radiance sums and weight, before the division), the mask of
@@ -378,7 +475,7 @@ mod x86 {
         rays: &RayLanes,
         (_, s, t): (__m256, __m256, __m256),
         mut live: u32,
-    ) -> ([Lanes; 4], u32, u32) {
+    ) -> ([[f32; 4]; LANES], u32, u32) {
         let (mul, add, sub, div) = (_mm256_mul_ps, _mm256_add_ps, _mm256_sub_ps, _mm256_div_ps);
         let splat = _mm256_set1_ps;
         let (zero, one) = (_mm256_setzero_ps(), splat(1.0));
@@ -393,11 +490,11 @@ mod x86 {
             hit,
         } = *rays;
         let (Some(px), true) = (slab.proxied(), slab.has_depth()) else {
-            return ([[0.0; LANES]; 4], 0, 0);
+            return ([[0.0; 4]; LANES], 0, 0);
         };
         let g = slab.geometry();
         if g.m.x < 2 || g.m.y < 2 || g.n.x < 2 || g.n.y < 2 {
-            return ([[0.0; LANES]; 4], 0, 0);
+            return ([[0.0; 4]; LANES], 0, 0);
         }
 
         // The slab's frame, as `Local` holds it, and the rays in it.
@@ -466,89 +563,147 @@ mod x86 {
             through[c] = (k0, l0, fu, fv, st_x, st_y);
         }
         live &= _mm256_movemask_ps(keep) as u32;
+        let (i0v, j0v) = (i0, j0);
         let (i0, j0) = (store_i(i0), store_i(j0));
 
-        let mut agree = [[0.0f32; LANES]; 4];
+        // Each ray's blend: radiance sums and weight, (r, g, b, w).
+        let mut agree = [[0.0f32; 4]; LANES];
         // Each ray's frame and surface normal for the scalar code's tests,
         // made the first time one of its blocks needs them.
         let mut seen_nl: [Option<Option<Vec3>>; LANES] = [None; LANES];
         let mut frames: [Option<(Local, Vec3)>; LANES] = std::array::from_fn(|_| None);
         let mut tested = 0u32;
+        let nx = g.n.x as usize;
         for (c, &(di, dj, w_st)) in corners.iter().enumerate() {
             let (k0, l0, fu, fv, st_x, st_y) = through[c];
+            // The bilinear weights of each ray's uv block, as the scalar
+            // code computes them, one ray's four together.
+            let (gu, gv) = (sub(one, fu), sub(one, fv));
+            let wq_a = transpose([mul(gu, gv), mul(fu, gv), mul(gu, fv), mul(fu, fv)]);
+            // Each ray's st image (j·m.x + i) and the index in it of its
+            // block's first sample (l·n.x + k).
+            let image_at = store_i(_mm256_add_epi32(
+                _mm256_mullo_epi32(
+                    _mm256_add_epi32(j0v, _mm256_set1_epi32(dj)),
+                    _mm256_set1_epi32(g.m.x as i32),
+                ),
+                _mm256_add_epi32(i0v, _mm256_set1_epi32(di)),
+            ));
+            let block_at = store_i(_mm256_add_epi32(
+                _mm256_mullo_epi32(l0, _mm256_set1_epi32(g.n.x as i32)),
+                k0,
+            ));
             let (k0, l0, w_st_a) = (store_i(k0), store_i(l0), store(w_st));
             let (fu_a, fv_a, st_xa, st_ya) = (store(fu), store(fv), store(st_x), store(st_y));
             // The samples, lane by lane, each block joining its ray's blend
-            // as it is read: one flat on the ray's surface and plane by
-            // its bilinear weights, any other by the scalar code's tests.
-            // Neighbouring rays mostly share their st samples: each st
-            // image is looked up once for a run of them.
-            let mut image_of: Option<((u32, u32), &[SeenSurface])> = None;
+            // as it is read. A uniform block on the ray's surface and plane,
+            // or one that sees nothing for a ray that meets nothing, is read
+            // straight from the st image where the slab holds one: a flat
+            // one blends by its bilinear weights, the others sample by
+            // sample, edge samples weighed less (the scalar code's
+            // arithmetic for them, in SSE registers, three channels and the
+            // weight at once). Any other block is weighed by the scalar
+            // code's tests. Neighbouring rays mostly share their st
+            // samples: each st image is looked up once for a run of them.
+            let mut image_of: Option<StImage> = None;
             let mut todo = live & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_NEQ_UQ>(w_st, zero)) as u32;
             while todo != 0 {
                 let lane = todo.trailing_zeros() as usize;
                 todo &= todo - 1;
-                let (i, j, k, l) = (i0[lane] + di as u32, j0[lane] + dj as u32, k0[lane], l0[lane]);
-                let Some(h) = hits[lane] else {
-                    let (fu, fv) = (fu_a[lane], fv_a[lane]);
-                    let mut sum = Rgb::new(agree[0][lane], agree[1][lane], agree[2][lane]);
-                    let mut sum_w = agree[3][lane];
-                    if !miss_block(slab, px, (i, j, k, l), w_st_a[lane], (fu, fv), &mut sum, &mut sum_w) {
-                        live &= !(1 << lane);
+                let (i, j) = (i0[lane] + di as u32, j0[lane] + dj as u32);
+                let (image, rgb_image) = match image_of {
+                    Some((id, image, rgb)) if id == image_at[lane] => (image, rgb),
+                    _ => {
+                        let (image, rgb) = (px.image(i, j), slab.rgb_image(i, j));
+                        image_of = Some((image_at[lane], image, rgb));
+                        (image, rgb)
                     }
-                    (agree[0][lane], agree[1][lane], agree[2][lane], agree[3][lane]) = (sum.x, sum.y, sum.z, sum_w);
-                    continue;
                 };
-                let image = match image_of {
-                    Some((ij, image)) if ij == (i, j) => image,
-                    _ => image_of.insert(((i, j), px.image(i, j))).1,
-                };
-                let at = (l * g.n.x + k) as usize;
+                let at = block_at[lane] as usize;
                 let first = image[at];
-                let block = slab.rgb_block(i, j, k, l);
-                if first.flat_block() && first.surface() == h.surface && first.plane() == h.plane {
-                    let (fu, fv) = (fu_a[lane], fv_a[lane]);
-                    let wq = [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv];
-                    let b = wq[0] * block[0] + wq[1] * block[1] + wq[2] * block[2] + wq[3] * block[3];
-                    let w = w_st_a[lane];
-                    agree[0][lane] += w * b.x;
-                    agree[1][lane] += w * b.y;
-                    agree[2][lane] += w * b.z;
-                    agree[3][lane] += w;
-                    continue;
+                let w = w_st_a[lane];
+                if first.uniform_block() {
+                    let agrees = match hits[lane] {
+                        Some(h) => first.surface() == h.surface && first.plane() == h.plane,
+                        // A uniform block of plane 0 sees nothing.
+                        None => first.plane() == 0,
+                    };
+                    let rgb = match rgb_image {
+                        Some(rgb) if agrees => rgb.get(at..at + nx + 3),
+                        _ => None,
+                    };
+                    if let Some(rgb) = rgb {
+                        let rgb = block_lanes(rgb, nx);
+                        let sum = &mut agree[lane];
+                        if first.flat_block() {
+                            add_flat(sum, w, wq_a[lane], rgb);
+                        } else {
+                            // A uniform block lies inside its image.
+                            let b = &image[at..at + nx + 2];
+                            add_samples(
+                                sum,
+                                w,
+                                wq_a[lane],
+                                [b[0], b[1], b[nx], b[nx + 1]].map(|x| x.edge()),
+                                rgb,
+                            );
+                        }
+                        continue;
+                    }
                 }
-                tested |= 1 << lane;
-                let (loc, p) = frames[lane].get_or_insert_with(|| {
-                    let loc = Local::new(g, &rays[lane]);
-                    let p = loc.o + loc.dir * h.t;
-                    (loc, p)
-                });
-                let (loc, p) = (&*loc, *p);
-                let (fu, fv) = (fu_a[lane], fv_a[lane]);
-                let sample = AgreeingBlock {
-                    st: Vec2::new(st_xa[lane], st_ya[lane]),
-                    node: (k, l),
-                    w_st: w_st_a[lane],
-                    wq: [(1.0 - fu) * (1.0 - fv), fu * (1.0 - fv), (1.0 - fu) * fv, fu * fv],
-                    samples: gather_block(image, at, g.n, k, l),
-                    rgb: block,
-                };
-                let mut sum = Rgb::new(agree[0][lane], agree[1][lane], agree[2][lane]);
-                let mut sum_w = agree[3][lane];
-                let nl = &mut seen_nl[lane];
-                sample.add_to(
-                    g,
-                    loc,
-                    p,
-                    h,
-                    &mut || *nl.get_or_insert_with(|| normal_local(g, h.surface)),
-                    (&mut sum, &mut sum_w),
-                );
-                (agree[0][lane], agree[1][lane], agree[2][lane], agree[3][lane]) = (sum.x, sum.y, sum.z, sum_w);
+                let (k, l, wq) = (k0[lane], l0[lane], wq_a[lane]);
+                let [r, gr, b, sw] = agree[lane];
+                let (mut sum, mut sum_w) = (Rgb::new(r, gr, b), sw);
+                match hits[lane] {
+                    None => {
+                        let (fu, fv) = (fu_a[lane], fv_a[lane]);
+                        if !miss_block(slab, px, (i, j, k, l), w, (fu, fv), &mut sum, &mut sum_w) {
+                            live &= !(1 << lane);
+                        }
+                    }
+                    Some(h) => {
+                        let block = slab.rgb_block(i, j, k, l);
+                        if first.flat_block() && first.surface() == h.surface && first.plane() == h.plane {
+                            let b = wq[0] * block[0] + wq[1] * block[1] + wq[2] * block[2] + wq[3] * block[3];
+                            sum += w * b;
+                            sum_w += w;
+                        } else {
+                            tested |= 1 << lane;
+                            let (loc, p) = frames[lane].get_or_insert_with(|| {
+                                let loc = Local::new(g, &rays[lane]);
+                                let p = loc.o + loc.dir * h.t;
+                                (loc, p)
+                            });
+                            let (loc, p) = (&*loc, *p);
+                            let sample = AgreeingBlock {
+                                st: Vec2::new(st_xa[lane], st_ya[lane]),
+                                node: (k, l),
+                                w_st: w,
+                                wq,
+                                samples: gather_block(image, at, g.n, k, l),
+                                rgb: block,
+                            };
+                            let nl = &mut seen_nl[lane];
+                            sample.add_to(
+                                g,
+                                loc,
+                                p,
+                                h,
+                                &mut || *nl.get_or_insert_with(|| normal_local(g, h.surface)),
+                                (&mut sum, &mut sum_w),
+                            );
+                        }
+                    }
+                }
+                agree[lane] = [sum.x, sum.y, sum.z, sum_w];
             }
         }
         // A blend of no weight (or NaN) is the scalar code's to answer.
-        live &= _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(load(&agree[3]), zero)) as u32;
+        for (lane, a) in agree.iter().enumerate() {
+            if a[3].partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+                live &= !(1 << lane);
+            }
+        }
         (agree, live, tested & live)
     }
 }
@@ -558,6 +713,35 @@ mod tests {
     use super::*;
     use glam::Vec3;
     use lf_core::{Camera, CameraSpec, Rng};
+
+    /// A slab that reads as `LightSlab` does but holds no st image of
+    /// radiance (`SlabSamples::rgb_image` is `None`), as a compressed slab:
+    /// the packets then read blocks one by one.
+    struct NoImages<'a>(&'a crate::LightSlab);
+
+    impl SlabSamples for NoImages<'_> {
+        fn geometry(&self) -> &crate::SlabGeometry {
+            self.0.geometry()
+        }
+        fn has_depth(&self) -> bool {
+            self.0.has_depth()
+        }
+        fn rgb_at(&self, i: u32, j: u32, k: u32, l: u32) -> lf_core::Rgb {
+            self.0.rgb_at(i, j, k, l)
+        }
+        fn depth_at(&self, i: u32, j: u32, k: u32, l: u32) -> f32 {
+            self.0.depth_at(i, j, k, l)
+        }
+        fn has_surface(&self) -> bool {
+            self.0.has_surface()
+        }
+        fn proxied(&self) -> Option<&crate::ProxySurfaces> {
+            self.0.proxied()
+        }
+        fn surface_at(&self, i: u32, j: u32, k: u32, l: u32) -> u32 {
+            self.0.surface_at(i, j, k, l)
+        }
+    }
 
     fn bits(s: &Option<FieldSample>) -> Option<[u32; 4]> {
         s.map(|s| [s.radiance.x, s.radiance.y, s.radiance.z, s.depth].map(f32::to_bits))
@@ -575,6 +759,7 @@ mod tests {
     fn packets_answer_bit_for_bit_as_the_scalar_code() {
         let lf = crate::slab::tests::proxied_cornell_in(crate::SlabId::ALL.to_vec());
         let proxy = lf.slabs[0].proxied().unwrap().proxy().clone();
+        let no_images: Vec<NoImages> = lf.slabs.iter().map(NoImages).collect();
         let (mut answered, mut rays_in) = (Answered::default(), 0);
         let mut check = |rays: &[Ray], answered: &mut Answered| {
             let mut hits = vec![None; rays.len()];
@@ -589,6 +774,19 @@ mod tests {
             for ((r, h), o) in rays.iter().zip(&hits).zip(&out) {
                 let want = blend_with(&lf.slabs, r, Filter::DepthCorrected, Some(*h));
                 assert_eq!(bits(o), bits(&want), "ray {r:?}, proxy {h:?}");
+            }
+            // The same without st images, block by block.
+            let mut out = vec![None; rays.len()];
+            let b = depth_corrected_rows(&no_images, rays, &hits, &mut out);
+            // (Uniform blocks with edge samples count as tested there.)
+            assert_eq!(
+                (a.hits, a.misses, a.pairs),
+                (b.hits, b.misses, b.pairs),
+                "the same rays answered with and without st images"
+            );
+            for ((r, h), o) in rays.iter().zip(&hits).zip(&out) {
+                let want = blend_with(&no_images, r, Filter::DepthCorrected, Some(*h));
+                assert_eq!(bits(o), bits(&want), "ray {r:?}, proxy {h:?}, no st images");
             }
         };
         let cameras = [

@@ -373,20 +373,26 @@ impl Proxy {
 /// plane, packed surface ([`pack_surface`]), the proxy's plane
 /// ([`RaySurface::plane`]), and whether the sample lies on an edge of its
 /// st image; 12 bytes (the edge flag is the depth's sign bit, depth being
-/// ≥ 0, and [`SeenSurface::flat_block`] the plane's top bit).
+/// ≥ 0, and [`SeenSurface::flat_block`] and [`SeenSurface::uniform_block`]
+/// the plane's two top bits).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SeenSurface {
     /// The depth, negated for an edge sample.
     signed_depth: f32,
     surface: u32,
-    /// The plane, with [`FLAT_BLOCK`] set where the block at the sample is
-    /// flat.
+    /// The plane, with [`FLAT_BLOCK`] and [`UNIFORM_BLOCK`] set where the
+    /// block at the sample is flat or uniform.
     plane: u32,
 }
 
 /// The bit of [`SeenSurface`]'s plane field that says its block is flat
-/// (plane ids, at most one per triangle, stay below it).
+/// (plane ids, at most one per triangle, stay below it and
+/// [`UNIFORM_BLOCK`]).
 const FLAT_BLOCK: u32 = 1 << 31;
+
+/// The bit of [`SeenSurface`]'s plane field that says its block is
+/// uniform.
+const UNIFORM_BLOCK: u32 = 1 << 30;
 
 impl SeenSurface {
     /// What a line with this depth (≥ 0, infinite where it meets nothing),
@@ -405,17 +411,28 @@ impl SeenSurface {
     /// The proxy's plane that the line meets (0 where unknown).
     #[inline(always)]
     pub fn plane(self) -> u32 {
-        self.plane & !FLAT_BLOCK
+        self.plane & !(FLAT_BLOCK | UNIFORM_BLOCK)
     }
 
     /// Whether the 2×2 uv block at this sample (it, the next sample along
-    /// u, the next along v and the one diagonally beyond, clamped at the
-    /// image's border: [`ProxySurfaces::block`]) is flat: all four see one
-    /// surface on one known plane (not 0), and none lies on an edge. One
-    /// read then answers for the block in depth-corrected reconstruction.
+    /// u, the next along v and the one diagonally beyond:
+    /// [`ProxySurfaces::block`]) lies inside its st image (so the four are
+    /// distinct, none clamped at the border) and is flat: uniform
+    /// ([`SeenSurface::uniform_block`]) on a known plane (not 0), and none
+    /// of the four lies on an edge. One read then answers for the block in
+    /// depth-corrected reconstruction.
     #[inline(always)]
     pub fn flat_block(self) -> bool {
         self.plane & FLAT_BLOCK != 0
+    }
+
+    /// Whether the 2×2 uv block at this sample lies inside its st image
+    /// and is uniform: all four see one surface on one known plane (not
+    /// 0), or all four see nothing (surface 0, infinite depth). Some of
+    /// the four may lie on an edge.
+    #[inline(always)]
+    pub fn uniform_block(self) -> bool {
+        self.plane & UNIFORM_BLOCK != 0
     }
 
     /// Depth along the sample's line (infinite where it meets nothing).
@@ -554,21 +571,33 @@ impl ProxySurfaces {
                 *o = SeenSurface::new(o.depth(), o.surface(), o.plane(), e);
             }
             let gn = g.n;
-            let flat: Vec<bool> = (0..n * rows)
+            let flags: Vec<u32> = (0..n * rows)
                 .map(|me| {
                     let (k, l) = ((me % n) as u32, (me / n) as u32);
+                    if k + 1 >= gn.x || l + 1 >= gn.y {
+                        return 0;
+                    }
                     let b = crate::slab::gather_block(&out, me, gn, k, l);
                     let first = b[0];
-                    first.plane() != 0
-                        && b.iter()
-                            .all(|x| x.surface() == first.surface() && x.plane() == first.plane() && !x.edge())
+                    let one = b
+                        .iter()
+                        .all(|x| x.surface() == first.surface() && x.plane() == first.plane());
+                    let nothing = || b.iter().all(|x| x.surface() == 0 && x.depth().is_infinite());
+                    if !one || (first.plane() == 0 && !nothing()) {
+                        0
+                    } else if first.plane() != 0 && b.iter().all(|x| !x.edge()) {
+                        UNIFORM_BLOCK | FLAT_BLOCK
+                    } else {
+                        UNIFORM_BLOCK
+                    }
                 })
                 .collect();
-            for (o, f) in out.iter_mut().zip(flat) {
-                debug_assert!(o.plane & FLAT_BLOCK == 0, "plane ids stay below the flag bit");
-                if f {
-                    o.plane |= FLAT_BLOCK;
-                }
+            for (o, f) in out.iter_mut().zip(flags) {
+                debug_assert!(
+                    o.plane & (FLAT_BLOCK | UNIFORM_BLOCK) == 0,
+                    "plane ids stay below the flag bits"
+                );
+                o.plane |= f;
             }
             out.into_boxed_slice()
         })

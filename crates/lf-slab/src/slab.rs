@@ -222,6 +222,15 @@ pub trait SlabSamples: Sync {
         ]
     }
 
+    /// The radiance of st image (i, j), its uv samples row by row (sample
+    /// (k, l) at l·n.x + k), where the slab holds it so; `None` (the
+    /// default) where it does not, as in a compressed slab. Depth
+    /// correction then reads a block's samples straight from it.
+    #[inline(always)]
+    fn rgb_image(&self, _i: u32, _j: u32) -> Option<&[[f32; 3]]> {
+        None
+    }
+
     /// Depth of the same 2×2 block as [`SlabSamples::rgb_block`].
     #[inline(always)]
     fn depth_block(&self, i: u32, j: u32, k: u32, l: u32) -> [f32; 4] {
@@ -1192,6 +1201,11 @@ pub(crate) fn gather_block<T: Copy>(v: &[T], base: usize, n: glam::UVec2, k: u32
 }
 
 impl SlabSamples for LightSlab {
+    #[inline(always)]
+    fn rgb_image(&self, i: u32, j: u32) -> Option<&[[f32; 3]]> {
+        let base = self.geometry.index(i, j, 0, 0);
+        self.rgb.get(base..base + self.geometry.uv_count())
+    }
     #[inline(always)]
     fn rgb_block(&self, i: u32, j: u32, k: u32, l: u32) -> [Rgb; 4] {
         let [a, b, c, d] = self.block(&self.rgb, i, j, k, l);

@@ -319,13 +319,17 @@ fn rows_cast_together_give_the_views_of_rays_cast_alone() {
     }
 }
 
-/// Each derived sample's flat-block flag is what it says: the clamped 2×2
-/// block at it sees one surface on one known plane, none on an edge. Over
-/// two slabs of the Cornell box, whose blocks include faces (flat), the
-/// lamp in its ceiling (same plane, another surface), silhouettes and the
-/// border of each st image; both answers must occur.
+/// Each derived sample's block flags are what they say: the 2×2 block at
+/// it is uniform where it lies inside its st image (none of the four
+/// clamped at the border) and all four see one surface on one known plane,
+/// or all four see nothing; flat where it is uniform on a known plane and
+/// none of the four lies on an edge. Over two slabs of the Cornell box,
+/// whose blocks include faces (flat), edges of faces (uniform, not flat),
+/// the lamp in its ceiling (same plane, another surface), silhouettes, the
+/// open side (nothing) and the border of each st image; every answer must
+/// occur.
 #[test]
-fn flat_blocks_are_blocks_of_one_surface_on_one_plane() {
+fn block_flags_say_what_the_block_sees() {
     let scene = cornell();
     let params = SlabParams {
         st: 4,
@@ -336,29 +340,39 @@ fn flat_blocks_are_blocks_of_one_surface_on_one_plane() {
     };
     let (mut lf, _) = build_light_field(&scene, &params, &NoProgress).unwrap();
     lf.keep_proxy_of(&scene, ProxyChoice::Exact, false).unwrap();
-    let (mut flat, mut not) = (0, 0);
+    // flat, uniform on a plane with edges, uniform seeing nothing, others
+    let mut counts = [0; 4];
     for slab in &lf.slabs {
         let g = slab.geometry;
         let p = slab.proxied.as_ref().unwrap();
         for (j, i, l, k) in (0..g.m.y).flat_map(|j| {
             (0..g.m.x).flat_map(move |i| (0..g.n.y).flat_map(move |l| (0..g.n.x).map(move |k| (j, i, l, k))))
         }) {
+            let inside = k + 1 < g.n.x && l + 1 < g.n.y;
             let b = p.block(i, j, k, l);
-            let want = b[0].plane() != 0
-                && b.iter()
-                    .all(|x| x.surface() == b[0].surface() && x.plane() == b[0].plane() && !x.edge());
+            let one = b
+                .iter()
+                .all(|x| x.surface() == b[0].surface() && x.plane() == b[0].plane());
+            let nothing = b.iter().all(|x| x.surface() == 0 && x.depth().is_infinite());
+            let uniform = inside && one && (b[0].plane() != 0 || nothing);
+            let flat = uniform && b[0].plane() != 0 && b.iter().all(|x| !x.edge());
+            let at = p.at(i, j, k, l);
             assert_eq!(
-                p.at(i, j, k, l).flat_block(),
-                want,
+                (at.uniform_block(), at.flat_block()),
+                (uniform, flat),
                 "{:?} ({i},{j},{k},{l}): {b:?}",
                 g.kind
             );
-            if want {
-                flat += 1;
-            } else {
-                not += 1;
-            }
+            counts[match (flat, uniform, nothing) {
+                (true, _, _) => 0,
+                (_, true, false) => 1,
+                (_, true, true) => 2,
+                _ => 3,
+            }] += 1;
         }
     }
-    assert!(flat > 0 && not > 0, "{flat} flat blocks, {not} others");
+    assert!(
+        counts.iter().all(|&c| c > 0),
+        "{counts:?} flat, uniform, nothing, other blocks"
+    );
 }
