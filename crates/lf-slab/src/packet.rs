@@ -147,10 +147,11 @@ mod x86 {
     }
 
     /// The four samples' radiance of the uv block whose first sample
-    /// heads `rgb` (an st image's samples from there on, rows of `nx`, at
-    /// least `nx + 3` of them), in the order of
-    /// [`SlabSamples::rgb_block`], each in the first three lanes of a
-    /// register (the fourth holds the next sample's red).
+    /// heads `rgb` (the slab's samples from there on, in
+    /// [`crate::SlabGeometry::index`] order, at least `nx + 3` of them, `nx`
+    /// the uv images' width), in the order of [`SlabSamples::rgb_block`],
+    /// each in the first three lanes of a register (the fourth holds the
+    /// next sample's red).
     #[target_feature(enable = "avx2")]
     #[inline]
     fn block_lanes(rgb: &[[f32; 3]], nx: usize) -> [__m128; 4] {
@@ -457,10 +458,6 @@ mod x86 {
         hit: u32,
     }
 
-    /// An st image's id (j·m.x + i), what its samples see and, where the
-    /// slab holds it so, its radiance.
-    type StImage<'a> = (u32, &'a [SeenSurface], Option<&'a [[f32; 3]]>);
-
     /// Depth correction in one slab for the rays `live` of a packet, whose
     /// weights and grid coordinates in it are `(w, s, t)`: each ray's
     /// blend (radiance sums and weight, before the division), the mask of
@@ -573,51 +570,52 @@ mod x86 {
         let mut seen_nl: [Option<Option<Vec3>>; LANES] = [None; LANES];
         let mut frames: [Option<(Local, Vec3)>; LANES] = std::array::from_fn(|_| None);
         let mut tested = 0u32;
-        let nx = g.n.x as usize;
+        let (nx, uv) = (g.n.x as usize, g.uv_count());
+        let rgb_samples = slab.rgb_samples();
+        // Each ray's st image (j·m.x + i) and the index in it of its
+        // block's first sample (l·n.x + k), at each corner.
+        let indices: [([u32; LANES], [u32; LANES]); 4] = std::array::from_fn(|c| {
+            let (di, dj, _) = corners[c];
+            let (k0, l0, ..) = through[c];
+            let image_at = _mm256_add_epi32(
+                _mm256_mullo_epi32(
+                    _mm256_add_epi32(j0v, _mm256_set1_epi32(dj)),
+                    _mm256_set1_epi32(g.m.x as i32),
+                ),
+                _mm256_add_epi32(i0v, _mm256_set1_epi32(di)),
+            );
+            let block_at = _mm256_add_epi32(_mm256_mullo_epi32(l0, _mm256_set1_epi32(g.n.x as i32)), k0);
+            (store_i(image_at), store_i(block_at))
+        });
         for (c, &(di, dj, w_st)) in corners.iter().enumerate() {
             let (k0, l0, fu, fv, st_x, st_y) = through[c];
             // The bilinear weights of each ray's uv block, as the scalar
             // code computes them, one ray's four together.
             let (gu, gv) = (sub(one, fu), sub(one, fv));
             let wq_a = transpose([mul(gu, gv), mul(fu, gv), mul(gu, fv), mul(fu, fv)]);
-            // Each ray's st image (j·m.x + i) and the index in it of its
-            // block's first sample (l·n.x + k).
-            let image_at = store_i(_mm256_add_epi32(
-                _mm256_mullo_epi32(
-                    _mm256_add_epi32(j0v, _mm256_set1_epi32(dj)),
-                    _mm256_set1_epi32(g.m.x as i32),
-                ),
-                _mm256_add_epi32(i0v, _mm256_set1_epi32(di)),
-            ));
-            let block_at = store_i(_mm256_add_epi32(
-                _mm256_mullo_epi32(l0, _mm256_set1_epi32(g.n.x as i32)),
-                k0,
-            ));
+            let (image_at, block_at) = indices[c];
             let (k0, l0, w_st_a) = (store_i(k0), store_i(l0), store(w_st));
             let (fu_a, fv_a, st_xa, st_ya) = (store(fu), store(fv), store(st_x), store(st_y));
             // The samples, lane by lane, each block joining its ray's blend
             // as it is read. A uniform block on the ray's surface and plane,
             // or one that sees nothing for a ray that meets nothing, is read
-            // straight from the st image where the slab holds one: a flat
-            // one blends by its bilinear weights, the others sample by
+            // straight from the slab's radiance where it holds an array: a
+            // flat one blends by its bilinear weights, the others sample by
             // sample, edge samples weighed less (the scalar code's
             // arithmetic for them, in SSE registers, three channels and the
             // weight at once). Any other block is weighed by the scalar
             // code's tests. Neighbouring rays mostly share their st
-            // samples: each st image is looked up once for a run of them.
-            let mut image_of: Option<StImage> = None;
+            // samples: each st image's surfaces are looked up once for a
+            // run of them.
+            let mut image_of: Option<(u32, &[SeenSurface])> = None;
             let mut todo = live & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_NEQ_UQ>(w_st, zero)) as u32;
             while todo != 0 {
                 let lane = todo.trailing_zeros() as usize;
                 todo &= todo - 1;
                 let (i, j) = (i0[lane] + di as u32, j0[lane] + dj as u32);
-                let (image, rgb_image) = match image_of {
-                    Some((id, image, rgb)) if id == image_at[lane] => (image, rgb),
-                    _ => {
-                        let (image, rgb) = (px.image(i, j), slab.rgb_image(i, j));
-                        image_of = Some((image_at[lane], image, rgb));
-                        (image, rgb)
-                    }
+                let image = match image_of {
+                    Some((id, image)) if id == image_at[lane] => image,
+                    _ => image_of.insert((image_at[lane], px.image(i, j))).1,
                 };
                 let at = block_at[lane] as usize;
                 let first = image[at];
@@ -628,8 +626,11 @@ mod x86 {
                         // A uniform block of plane 0 sees nothing.
                         None => first.plane() == 0,
                     };
-                    let rgb = match rgb_image {
-                        Some(rgb) if agrees => rgb.get(at..at + nx + 3),
+                    let rgb = match rgb_samples {
+                        Some(rgb) if agrees => {
+                            let first = image_at[lane] as usize * uv + at;
+                            rgb.get(first..first + nx + 3)
+                        }
                         _ => None,
                     };
                     if let Some(rgb) = rgb {
@@ -714,9 +715,9 @@ mod tests {
     use glam::Vec3;
     use lf_core::{Camera, CameraSpec, Rng};
 
-    /// A slab that reads as `LightSlab` does but holds no st image of
-    /// radiance (`SlabSamples::rgb_image` is `None`), as a compressed slab:
-    /// the packets then read blocks one by one.
+    /// A slab that reads as `LightSlab` does but does not hold its
+    /// radiance as an array (`SlabSamples::rgb_samples` is `None`), as a
+    /// compressed slab: the packets then read blocks one by one.
     struct NoImages<'a>(&'a crate::LightSlab);
 
     impl SlabSamples for NoImages<'_> {
@@ -775,18 +776,18 @@ mod tests {
                 let want = blend_with(&lf.slabs, r, Filter::DepthCorrected, Some(*h));
                 assert_eq!(bits(o), bits(&want), "ray {r:?}, proxy {h:?}");
             }
-            // The same without st images, block by block.
+            // The same without the radiance array, block by block.
             let mut out = vec![None; rays.len()];
             let b = depth_corrected_rows(&no_images, rays, &hits, &mut out);
             // (Uniform blocks with edge samples count as tested there.)
             assert_eq!(
                 (a.hits, a.misses, a.pairs),
                 (b.hits, b.misses, b.pairs),
-                "the same rays answered with and without st images"
+                "the same rays answered with and without the radiance array"
             );
             for ((r, h), o) in rays.iter().zip(&hits).zip(&out) {
                 let want = blend_with(&no_images, r, Filter::DepthCorrected, Some(*h));
-                assert_eq!(bits(o), bits(&want), "ray {r:?}, proxy {h:?}, no st images");
+                assert_eq!(bits(o), bits(&want), "ray {r:?}, proxy {h:?}, no radiance array");
             }
         };
         let cameras = [

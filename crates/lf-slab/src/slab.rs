@@ -222,12 +222,12 @@ pub trait SlabSamples: Sync {
         ]
     }
 
-    /// The radiance of st image (i, j), its uv samples row by row (sample
-    /// (k, l) at l·n.x + k), where the slab holds it so; `None` (the
-    /// default) where it does not, as in a compressed slab. Depth
-    /// correction then reads a block's samples straight from it.
+    /// The radiance of every sample, in [`SlabGeometry::index`] order,
+    /// where the slab holds it so; `None` (the default) where it does not,
+    /// as in a compressed slab. Depth correction then reads a block's
+    /// samples straight from it.
     #[inline(always)]
-    fn rgb_image(&self, _i: u32, _j: u32) -> Option<&[[f32; 3]]> {
+    fn rgb_samples(&self) -> Option<&[[f32; 3]]> {
         None
     }
 
@@ -1202,9 +1202,8 @@ pub(crate) fn gather_block<T: Copy>(v: &[T], base: usize, n: glam::UVec2, k: u32
 
 impl SlabSamples for LightSlab {
     #[inline(always)]
-    fn rgb_image(&self, i: u32, j: u32) -> Option<&[[f32; 3]]> {
-        let base = self.geometry.index(i, j, 0, 0);
-        self.rgb.get(base..base + self.geometry.uv_count())
+    fn rgb_samples(&self) -> Option<&[[f32; 3]]> {
+        Some(&self.rgb)
     }
     #[inline(always)]
     fn rgb_block(&self, i: u32, j: u32, k: u32, l: u32) -> [Rgb; 4] {
