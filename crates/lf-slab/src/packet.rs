@@ -216,19 +216,43 @@ mod x86 {
         }
     }
 
-    /// `sum` plus a block's samples one by one, in order, each at weight
-    /// `w·wq_q`, times [`crate::EDGE_WEIGHT`] for those on an edge (none
-    /// of weight 0), as the scalar code adds the samples of a block that
-    /// is not flat but all of whose samples it keeps.
+    /// Which samples of a uv block (`b`, inside its st image) the scalar
+    /// code keeps for a ray that meets `hit` without a test of its own:
+    /// `None` where some sample needs one. For a ray that meets a surface,
+    /// a sample on that surface and its (known) plane is kept, one on a
+    /// surface that does not agree with it dropped; for a ray that meets
+    /// nothing, a sample that sees nothing is kept, one that sees some
+    /// surface dropped (one of infinite depth on a known surface leaves
+    /// the ray to the scalar code).
+    #[inline(always)]
+    fn kept(b: [SeenSurface; 4], hit: Option<RaySurface>) -> Option<[bool; 4]> {
+        let mut keep = [false; 4];
+        for (keep, x) in keep.iter_mut().zip(b) {
+            match hit {
+                Some(h) if h.plane != 0 && x.surface() == h.surface && x.plane() == h.plane => *keep = true,
+                Some(h) if crate::surfaces_agree(h.surface, x.surface()) => return None,
+                Some(_) => {}
+                None if x.depth().is_infinite() && x.surface() != 0 => return None,
+                None => *keep = x.depth().is_infinite(),
+            }
+        }
+        Some(keep)
+    }
+
+    /// `sum` plus the samples `keep` of a block, one by one, in order,
+    /// each at weight `w·wq_q`, times [`crate::EDGE_WEIGHT`] for those on
+    /// an edge (none of weight 0), as the scalar code adds the samples of
+    /// a block that is not flat but whose samples it keeps or drops
+    /// without a test.
     #[target_feature(enable = "avx2")]
     #[inline]
-    fn add_samples(sum: &mut [f32; 4], w: f32, wq: [f32; 4], edges: [bool; 4], rgb: [__m128; 4]) {
+    fn add_samples(sum: &mut [f32; 4], w: f32, wq: [f32; 4], edges: [bool; 4], keep: [bool; 4], rgb: [__m128; 4]) {
         let (mul, add, splat) = (_mm_mul_ps, _mm_add_ps, _mm_set1_ps);
         // SAFETY: four floats, read unaligned.
         let mut s = unsafe { _mm_loadu_ps(sum.as_ptr()) };
         for q in 0..4 {
             let w = w * wq[q];
-            if w == 0.0 {
+            if w == 0.0 || !keep[q] {
                 continue;
             }
             let w = w * if edges[q] { crate::EDGE_WEIGHT } else { 1.0 };
@@ -646,6 +670,7 @@ mod x86 {
                                 w,
                                 wq_a[lane],
                                 [b[0], b[1], b[nx], b[nx + 1]].map(|x| x.edge()),
+                                [true; 4],
                                 rgb,
                             );
                         }
@@ -653,6 +678,19 @@ mod x86 {
                     }
                 }
                 let (k, l, wq) = (k0[lane], l0[lane], wq_a[lane]);
+                // Any other block inside its st image whose samples the
+                // scalar code keeps or drops without a test, read the same
+                // way.
+                if let (Some(rgb), true) = (rgb_samples, k + 1 < g.n.x && l + 1 < g.n.y) {
+                    let b = &image[at..at + nx + 2];
+                    let b = [b[0], b[1], b[nx], b[nx + 1]];
+                    let head = image_at[lane] as usize * uv + at;
+                    if let (Some(keep), Some(rgb)) = (kept(b, hits[lane]), rgb.get(head..head + nx + 3)) {
+                        let edges = b.map(|x| x.edge());
+                        add_samples(&mut agree[lane], w, wq, edges, keep, block_lanes(rgb, nx));
+                        continue;
+                    }
+                }
                 let [r, gr, b, sw] = agree[lane];
                 let (mut sum, mut sum_w) = (Rgb::new(r, gr, b), sw);
                 match hits[lane] {
