@@ -813,16 +813,42 @@ impl Scene {
     /// one by one.
     pub fn intersect_fan(&self, rays: &[Ray], out: &mut [Option<Hit>]) {
         assert_eq!(rays.len(), out.len(), "one hit per ray");
+        let mut nearest = vec![None; rays.len()];
+        self.intersect_fan_nearest(rays, &mut nearest);
+        for ((r, o), n) in rays.iter().zip(out.iter_mut()).zip(nearest) {
+            *o = n.map(|(t, triangle)| self.hit_at(r, t, triangle));
+        }
+    }
+
+    /// [`Scene::intersect_fan`], giving each ray's distance and triangle
+    /// only, for callers that need the whole hit ([`Scene::hit_at`]) of
+    /// few of them.
+    pub fn intersect_fan_nearest(&self, rays: &[Ray], out: &mut [Option<(f32, u32)>]) {
+        assert_eq!(rays.len(), out.len(), "one hit per ray");
         if self.cutouts || !self.fan_hits(rays, out) {
             for (r, o) in rays.iter().zip(out.iter_mut()) {
-                *o = self.intersect(r, f32::INFINITY);
+                *o = self.intersect(r, f32::INFINITY).map(|h| (h.t, h.triangle));
             }
         }
     }
 
-    /// [`Scene::intersect_fan`] for a true fan; `false` (with `out` in any
-    /// state) where the rays are not one.
-    fn fan_hits(&self, rays: &[Ray], out: &mut [Option<Hit>]) -> bool {
+    /// The hit of `ray` on `triangle` at distance `t`, as
+    /// [`Scene::intersect`] gives it where that is the nearest.
+    pub fn hit_at(&self, ray: &Ray, t: f32, triangle: u32) -> Hit {
+        self.hit_of(
+            ray,
+            &obvhs::ray::RayHit {
+                primitive_id: triangle,
+                geometry_id: 0,
+                instance_id: 0,
+                t,
+            },
+        )
+    }
+
+    /// [`Scene::intersect_fan_nearest`] for a true fan; `false` (with
+    /// `out` in any state) where the rays are not one.
+    fn fan_hits(&self, rays: &[Ray], out: &mut [Option<(f32, u32)>]) -> bool {
         const MIN_FAN: usize = 8;
         let n = rays.len();
         if n < MIN_FAN || self.triangles.is_empty() {
@@ -925,18 +951,8 @@ impl Scene {
             };
             crate::traverse::fan_triangle(tri, id, o, &dirs, (lo, hi), &mut best_t, &mut best_id);
         }
-        for ((r, o), (t, id)) in rays.iter().zip(out.iter_mut()).zip(best_t.into_iter().zip(best_id)) {
-            *o = (id != u32::MAX).then(|| {
-                self.hit_of(
-                    r,
-                    &obvhs::ray::RayHit {
-                        primitive_id: id,
-                        geometry_id: 0,
-                        instance_id: 0,
-                        t,
-                    },
-                )
-            });
+        for (o, (t, id)) in out.iter_mut().zip(best_t.into_iter().zip(best_id)) {
+            *o = (id != u32::MAX).then_some((t, id));
         }
         true
     }
@@ -1270,8 +1286,9 @@ mod tests {
                     let rays: Vec<Ray> = (0..96)
                         .map(|x| cam.ray(x as f32 + 0.5, y as f32 + 0.5, Vec2::ZERO))
                         .collect();
+                    let mut nearest = vec![None; rays.len()];
+                    rows += usize::from(scene.fan_hits(&rays, &mut nearest));
                     let mut fan = vec![None; rays.len()];
-                    rows += usize::from(scene.fan_hits(&rays, &mut fan));
                     scene.intersect_fan(&rays, &mut fan);
                     for (r, f) in rays.iter().zip(&fan) {
                         let alone = scene.intersect(r, f32::INFINITY);

@@ -324,23 +324,25 @@ impl Proxy {
     /// those that meet a mirror go on alone.
     pub fn seen_many(&self, rays: &[Ray], out: &mut [Option<RaySurface>]) {
         let mut first = vec![None; rays.len()];
-        self.scene.intersect_fan(rays, &mut first);
+        self.scene.intersect_fan_nearest(rays, &mut first);
+        let triangles = self.scene.triangles();
         // Neighbouring rays mostly meet the same triangle from the same
         // side: where that triangle is not unfolded, what they see differs
         // only in distance.
         let mut last: Option<(u32, bool, RaySurface)> = None;
         for ((r, f), o) in rays.iter().zip(first).zip(out.iter_mut()) {
-            let Some(h) = f else {
+            let Some((t, triangle)) = f else {
                 *o = None;
                 continue;
             };
-            let front = r.dir.dot(h.normal) < 0.0;
+            let front = r.dir.dot(triangles[triangle as usize].normal) < 0.0;
             if let Some((tri, side, s)) = last {
-                if tri == h.triangle && side == front {
-                    *o = Some(RaySurface { t: h.t, ..s });
+                if tri == triangle && side == front {
+                    *o = Some(RaySurface { t, ..s });
                     continue;
                 }
             }
+            let h = self.scene.hit_at(r, t, triangle);
             let (s, direct) = unfolded_from(&self.scene, *r, Some(h), false);
             *o = self.seen_from((s, direct)).0;
             last = match (*o, direct) {
