@@ -346,6 +346,35 @@ impl Camera {
         self.aperture(x, y).ray(concentric_disk(lens))
     }
 
+    /// The pinhole rays through pixel positions (x, `y`) for each x of
+    /// `xs`, appended to `out`: each bit for bit `self.ray(x, y,
+    /// Vec2::ZERO)` of a camera without aperture, computed a row at a time
+    /// (the row's terms once, the rest in loops the compiler runs on
+    /// vector registers). A thin-lens camera's rays are its chief rays, as
+    /// [`Camera::ray`] gives them.
+    pub fn pinhole_rays(&self, y: f32, xs: &[f32], out: &mut Vec<Ray>) {
+        if self.aperture > 0.0 {
+            out.extend(xs.iter().map(|&x| self.ray(x, y, Vec2::ZERO)));
+            return;
+        }
+        // `pinhole_direction` and `Ray::new`'s normalisation, operation for
+        // operation: d = (forward + sx·right) + sy·up, d / |d| as
+        // d · (1 / sqrt((dx·dx + dy·dy) + dz·dz)).
+        let a = self.width as f32 / self.height as f32;
+        let sy = (1.0 - 2.0 * y / self.height as f32 + self.shift.y) * self.tan_half_fov;
+        let up = sy * self.up;
+        let (f, r) = (self.forward, self.right);
+        let (w, shift, tan) = (self.width as f32, self.shift.x, self.tan_half_fov);
+        for xs in xs.chunks(4) {
+            // Whole groups of four (the last padded), each lane the scalar
+            // code's operations in their order.
+            let mut x = [0.0f32; 4];
+            x[..xs.len()].copy_from_slice(xs);
+            let dir = directions4(x, (w, shift, tan, a), f, r, up);
+            out.extend(dir[..xs.len()].iter().map(|&dir| Ray { origin: self.eye, dir }));
+        }
+    }
+
     /// The continuous pixel position at which the world point `p` appears,
     /// or `None` if it is behind the camera.
     pub fn project(&self, p: Vec3) -> Option<Vec2> {
@@ -364,9 +393,83 @@ impl Camera {
     }
 }
 
+/// Unit pinhole directions at four pixel positions `x` (`Camera::pinhole_rays`):
+/// sx = (((2x / w) − 1 + shift) · tan) · a, d = (f + sx·r) + up, d · (1 /
+/// sqrt((dx·dx + dy·dy) + dz·dz)), lane by lane in SSE registers (baseline
+/// on x86-64), elsewhere one by one.
+#[inline]
+fn directions4(x: [f32; 4], (w, shift, tan, a): (f32, f32, f32, f32), f: Vec3, r: Vec3, up: Vec3) -> [Vec3; 4] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE and SSE2 are part of every x86-64 CPU; the loads and
+        // stores read and write four floats each, unaligned.
+        unsafe {
+            let (mul, add, sub, div, splat) = (_mm_mul_ps, _mm_add_ps, _mm_sub_ps, _mm_div_ps, _mm_set1_ps);
+            let xv = _mm_loadu_ps(x.as_ptr());
+            let sx = mul(
+                mul(
+                    add(sub(div(mul(splat(2.0), xv), splat(w)), splat(1.0)), splat(shift)),
+                    splat(tan),
+                ),
+                splat(a),
+            );
+            let d = [(f.x, r.x, up.x), (f.y, r.y, up.y), (f.z, r.z, up.z)]
+                .map(|(f, r, u)| add(add(splat(f), mul(sx, splat(r))), splat(u)));
+            let len = _mm_sqrt_ps(add(add(mul(d[0], d[0]), mul(d[1], d[1])), mul(d[2], d[2])));
+            let inv = div(splat(1.0), len);
+            let mut c = [[0.0f32; 4]; 3];
+            for (c, d) in c.iter_mut().zip(d) {
+                _mm_storeu_ps(c.as_mut_ptr(), mul(d, inv));
+            }
+            std::array::from_fn(|k| Vec3::new(c[0][k], c[1][k], c[2][k]))
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    x.map(|x| {
+        let sx = (2.0 * x / w - 1.0 + shift) * tan * a;
+        ((f + sx * r) + up).normalize()
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A row's pinhole rays are bit for bit the rays one by one, for
+    /// cameras looking along and across the axes, with lens shift, wide
+    /// and narrow, at pixel centres and at off-centre sample positions.
+    #[test]
+    fn pinhole_rows_are_the_rays_one_by_one() {
+        let specs = [
+            r#"{"eye": [0, 0, 3], "target": [0, 0, 0], "width": 37, "height": 20}"#,
+            r#"{"eye": [1.3, -0.7, 0.4], "target": [-0.2, 0.5, -1], "width": 64, "height": 64, "vfov_deg": 90, "shift": [0.3, -0.2]}"#,
+            r#"{"eye": [0, 5, 0], "target": [0, 0, 0], "up": [0, 0, -1], "width": 9, "height": 31, "vfov_deg": 12}"#,
+        ];
+        for text in specs {
+            let cam = Camera::new(&spec(text).resolve().unwrap());
+            for y in [0.5, 3.25, cam.height as f32 - 0.5] {
+                let xs: Vec<f32> = (0..cam.width * 2).map(|i| i as f32 * 0.5 + 0.25).collect();
+                let mut rays = Vec::new();
+                cam.pinhole_rays(y, &xs, &mut rays);
+                assert_eq!(rays.len(), xs.len());
+                for (&x, r) in xs.iter().zip(&rays) {
+                    let want = cam.ray(x, y, Vec2::ZERO);
+                    assert_eq!(
+                        (
+                            r.origin.to_array().map(f32::to_bits),
+                            r.dir.to_array().map(f32::to_bits)
+                        ),
+                        (
+                            want.origin.to_array().map(f32::to_bits),
+                            want.dir.to_array().map(f32::to_bits)
+                        ),
+                        "{text} at ({x}, {y})"
+                    );
+                }
+            }
+        }
+    }
 
     fn spec(text: &str) -> CameraSpec {
         CameraSpec::from_json(text).unwrap()

@@ -242,6 +242,19 @@ pub struct PixelSampler {
     camera: Camera,
     opts: ViewOptions,
     lens: Vec<Vec2>,
+    /// The sample positions across a row of the camera's width.
+    xs: Vec<f32>,
+}
+
+/// The pixel positions of `s` samples across each of `w` pixels of a row.
+fn row_positions(w: usize, s: usize) -> Vec<f32> {
+    let mut xs = Vec::with_capacity(w * s);
+    for x in 0..w {
+        for i in 0..s {
+            xs.push(x as f32 + (i as f32 + 0.5) / s as f32);
+        }
+    }
+    xs
 }
 
 impl PixelSampler {
@@ -251,6 +264,10 @@ impl PixelSampler {
             camera: *camera,
             opts: *opts,
             lens: disc_pattern(opts.lens_samples as usize).collect(),
+            xs: row_positions(
+                camera.width as usize,
+                opts.pixel_samples.clamp(1, MAX_PIXEL_SAMPLES) as usize,
+            ),
         }
     }
 
@@ -309,15 +326,17 @@ impl PixelSampler {
         let mut rays = Vec::with_capacity(w * s);
         let mut got = vec![None; w * s];
         let mut sums = vec![(Rgb::ZERO, 0.0f32, 0u32); if s == 1 { 0 } else { w }];
+        let other;
+        let xs = if self.xs.len() == w * s {
+            &self.xs
+        } else {
+            other = row_positions(w, s);
+            &other
+        };
         for j in 0..s {
             let py = y as f32 + (j as f32 + 0.5) / s as f32;
             rays.clear();
-            for x in 0..w {
-                for i in 0..s {
-                    let px = x as f32 + (i as f32 + 0.5) / s as f32;
-                    rays.push(self.camera.ray(px, py, Vec2::ZERO));
-                }
-            }
+            self.camera.pinhole_rays(py, xs, &mut rays);
             field.radiance_many(&rays, self.opts.filter, &mut got);
             let value = |g: &Option<FieldSample>| match g {
                 Some(g) => (g.radiance, g.depth),
