@@ -11,11 +11,16 @@
 //! weights and grid coordinates; the proxy point P in the slab's frame;
 //! the st samples around each ray and their weights; the uv of each
 //! sample's line through P (or, for a ray that meets nothing, parallel to
-//! it). The samples are then read and blended lane by lane: a uv block flat
-//! on the ray's own surface and plane (the usual case inside a face) by its
-//! bilinear weights, any other block by the scalar code's tests
-//! (`AgreeingBlock`, `miss_block`); a ray two slabs weigh is reconstructed
-//! in both and blended as the scalar code blends slabs. A ray the packet
+//! it). The samples are then read and blended lane by lane, each block in
+//! SSE registers (three channels and the weight at once) straight from the
+//! slab's radiance where the scalar code needs no depth test for it: a uv
+//! block flat on the ray's own surface and plane (the usual case inside a
+//! face) by its bilinear weights, a block whose samples are each kept (on
+//! the ray's surface and plane; seeing nothing, for a ray that meets
+//! nothing) or dropped (on a surface that does not agree) sample by sample;
+//! any other block by the scalar code's tests (`AgreeingBlock`,
+//! `miss_block`). A ray two slabs weigh is reconstructed in both and
+//! blended as the scalar code blends slabs. A ray the packet
 //! cannot answer (three slabs weigh it, or others than the packet's two;
 //! its surface is unknown; P lies in the st plane; no sample agrees with
 //! its surface) is answered by the scalar code, as are all rays on CPUs
@@ -627,10 +632,11 @@ mod x86 {
             // flat one blends by its bilinear weights, the others sample by
             // sample, edge samples weighed less (the scalar code's
             // arithmetic for them, in SSE registers, three channels and the
-            // weight at once). Any other block is weighed by the scalar
-            // code's tests. Neighbouring rays mostly share their st
-            // samples: each st image's surfaces are looked up once for a
-            // run of them.
+            // weight at once). So is any other block inside its st image
+            // whose samples the scalar code keeps or drops without a depth
+            // test (`kept`). The rest are weighed by the scalar code's
+            // tests. Neighbouring rays mostly share their st samples: each
+            // st image's surfaces are looked up once for a run of them.
             let mut image_of: Option<(u32, &[SeenSurface])> = None;
             let mut todo = live & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_NEQ_UQ>(w_st, zero)) as u32;
             while todo != 0 {
@@ -679,8 +685,8 @@ mod x86 {
                 }
                 let (k, l, wq) = (k0[lane], l0[lane], wq_a[lane]);
                 // Any other block inside its st image whose samples the
-                // scalar code keeps or drops without a test, read the same
-                // way.
+                // scalar code keeps or drops without a depth test, read the
+                // same way.
                 if let (Some(rgb), true) = (rgb_samples, k + 1 < g.n.x && l + 1 < g.n.y) {
                     let b = &image[at..at + nx + 2];
                     let b = [b[0], b[1], b[nx], b[nx + 1]];
