@@ -349,9 +349,9 @@ impl Camera {
     /// The pinhole rays through pixel positions (x, `y`) for each x of
     /// `xs`, appended to `out`: each bit for bit `self.ray(x, y,
     /// Vec2::ZERO)` of a camera without aperture, computed a row at a time
-    /// (the row's terms once, the rest in loops the compiler runs on
-    /// vector registers). A thin-lens camera's rays are its chief rays, as
-    /// [`Camera::ray`] gives them.
+    /// (the row's terms once, the rest four rays at a time, in SSE
+    /// registers on x86-64). A thin-lens camera's rays are its chief rays,
+    /// as [`Camera::ray`] gives them.
     pub fn pinhole_rays(&self, y: f32, xs: &[f32], out: &mut Vec<Ray>) {
         if self.aperture > 0.0 {
             out.extend(xs.iter().map(|&x| self.ray(x, y, Vec2::ZERO)));
