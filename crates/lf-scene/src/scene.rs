@@ -857,7 +857,7 @@ impl Scene {
         let o = rays[0].origin;
         let (first, last) = (rays[0].dir, rays[n - 1].dir);
         let pn = first.cross(last);
-        if pn.is_nan() || pn.length_squared() <= 1e-12 || rays.iter().any(|r| r.origin != o) {
+        if pn.is_nan() || pn.length_squared() <= 1e-12 {
             return false;
         }
         let pn = pn.normalize();
@@ -872,6 +872,9 @@ impl Scene {
         let mut off_plane = 0.0f32;
         let mut coords = Vec::with_capacity(n);
         for r in rays {
+            if r.origin != o {
+                return false;
+            }
             let (x, y) = (r.dir.dot(ea), r.dir.dot(eb));
             off_plane = off_plane.max(r.dir.dot(pn).abs());
             if y.is_nan() || y <= 1e-3 {

@@ -137,18 +137,9 @@ impl FanDirections {
     /// The directions of `rays`.
     pub(crate) fn new(rays: &[lf_core::Ray]) -> FanDirections {
         let len = rays.len().next_multiple_of(8) + 8;
-        let (mut x, mut y, mut z) = (
-            Vec::with_capacity(len),
-            Vec::with_capacity(len),
-            Vec::with_capacity(len),
-        );
-        for r in rays {
-            x.push(r.dir.x);
-            y.push(r.dir.y);
-            z.push(r.dir.z);
-        }
-        for c in [&mut x, &mut y, &mut z] {
-            c.resize(len, 0.0);
+        let (mut x, mut y, mut z) = (vec![0.0; len], vec![0.0; len], vec![0.0; len]);
+        for (((r, x), y), z) in rays.iter().zip(&mut x).zip(&mut y).zip(&mut z) {
+            (*x, *y, *z) = (r.dir.x, r.dir.y, r.dir.z);
         }
         FanDirections { c: [x, y, z] }
     }

@@ -11,15 +11,18 @@
 //! weights and grid coordinates; the proxy point P in the slab's frame;
 //! the st samples around each ray and their weights; the uv of each
 //! sample's line through P (or, for a ray that meets nothing, parallel to
-//! it). The samples are then read and blended lane by lane, each block in
-//! SSE registers (three channels and the weight at once) straight from the
+//! it). The samples are then read and blended lane by lane, the rays whose
+//! st sample at a corner lies in one st image together, each block in SSE
+//! registers (three channels and the weight at once) straight from the
 //! slab's radiance where the scalar code needs no depth test for it: a uv
 //! block flat on the ray's own surface and plane (the usual case inside a
 //! face) by its bilinear weights, a block whose samples are each kept (on
 //! the ray's surface and plane; seeing nothing, for a ray that meets
 //! nothing) or dropped (on a surface that does not agree) sample by sample;
 //! any other block by the scalar code's tests (`AgreeingBlock`,
-//! `miss_block`). A ray two slabs weigh is reconstructed in both and
+//! `miss_block`). Neighbouring rays mostly read the same block: how a block
+//! joins the blend, and its radiance, are kept from one ray to the next
+//! that reads it for the same surface. A ray two slabs weigh is reconstructed in both and
 //! blended as the scalar code blends slabs. A ray the packet
 //! cannot answer (three slabs weigh it, or others than the packet's two;
 //! its surface is unknown; P lies in the st plane; no sample agrees with
@@ -221,48 +224,113 @@ mod x86 {
         }
     }
 
-    /// Which samples of a uv block (`b`, inside its st image) the scalar
-    /// code keeps for a ray that meets `hit` without a test of its own:
-    /// `None` where some sample needs one. For a ray that meets a surface,
-    /// a sample on that surface and its (known) plane is kept, one on a
-    /// surface that does not agree with it dropped; for a ray that meets
-    /// nothing, a sample that sees nothing is kept, one that sees some
-    /// surface dropped (one of infinite depth on a known surface leaves
-    /// the ray to the scalar code).
-    #[inline(always)]
-    fn kept(b: [SeenSurface; 4], hit: Option<RaySurface>) -> Option<[bool; 4]> {
-        let mut keep = [false; 4];
-        for (keep, x) in keep.iter_mut().zip(b) {
-            match hit {
-                Some(h) if h.plane != 0 && x.surface() == h.surface && x.plane() == h.plane => *keep = true,
-                Some(h) if crate::surfaces_agree(h.surface, x.surface()) => return None,
-                Some(_) => {}
-                None if x.depth().is_infinite() && x.surface() != 0 => return None,
-                None => *keep = x.depth().is_infinite(),
-            }
-        }
-        Some(keep)
+    /// What a ray meets in the proxy, as its blocks are matched against
+    /// it: the packed surface and plane a sample must see to lie on the
+    /// ray's surface and plane (for a ray that meets nothing, plane 0 and
+    /// any surface: `surface_mask` 0).
+    #[derive(Clone, Copy, PartialEq, Eq)]
+    struct Wanted {
+        surface: u32,
+        plane: u32,
+        surface_mask: u32,
     }
 
-    /// `sum` plus the samples `keep` of a block, one by one, in order,
-    /// each at weight `w·wq_q`, times [`crate::EDGE_WEIGHT`] for those on
-    /// an edge (none of weight 0), as the scalar code adds the samples of
-    /// a block that is not flat but whose samples it keeps or drops
-    /// without a test.
+    impl Wanted {
+        fn of(hit: Option<RaySurface>) -> Wanted {
+            match hit {
+                Some(h) => Wanted {
+                    surface: h.surface,
+                    plane: h.plane,
+                    surface_mask: !0,
+                },
+                None => Wanted {
+                    surface: 0,
+                    plane: 0,
+                    surface_mask: 0,
+                },
+            }
+        }
+
+        /// Whether `x` sees the ray's surface and plane (for a ray that
+        /// meets nothing: plane 0).
+        #[inline(always)]
+        fn seen_by(self, x: SeenSurface) -> bool {
+            (x.surface() ^ self.surface) & self.surface_mask == 0 && x.plane() == self.plane
+        }
+    }
+
+    /// Which samples of a uv block (`b`, inside its st image) the scalar
+    /// code keeps for a ray that meets `want`'s surface without a test of
+    /// its own, as bits (bit q for sample q): `None` where some sample
+    /// needs one. For a ray that meets a surface, a sample on that surface
+    /// and its (known) plane is kept, one on a surface that does not agree
+    /// with it dropped; for a ray that meets nothing, a sample that sees
+    /// nothing is kept, one that sees some surface dropped (one of
+    /// infinite depth on a known surface leaves the ray to the scalar
+    /// code).
+    #[inline(always)]
+    fn kept(b: [SeenSurface; 4], want: Wanted) -> Option<u32> {
+        let (mut keep, mut test) = (0, 0);
+        for (q, x) in b.into_iter().enumerate() {
+            let (on, tested) = if want.surface_mask != 0 {
+                let on = want.plane != 0 && x.surface() == want.surface && x.plane() == want.plane;
+                (on, !on && crate::surfaces_agree(want.surface, x.surface()))
+            } else {
+                let nothing = x.depth().is_infinite();
+                (nothing && x.surface() == 0, nothing && x.surface() != 0)
+            };
+            keep |= (on as u32) << q;
+            test |= (tested as u32) << q;
+        }
+        (test == 0).then_some(keep)
+    }
+
+    /// The mask of the lanes in `bits` (bit q for lane q) of an SSE
+    /// register.
     #[target_feature(enable = "avx2")]
     #[inline]
-    fn add_samples(sum: &mut [f32; 4], w: f32, wq: [f32; 4], edges: [bool; 4], keep: [bool; 4], rgb: [__m128; 4]) {
+    fn lanes4(bits: u32) -> __m128 {
+        let bit = _mm_setr_epi32(1, 2, 4, 8);
+        _mm_castsi128_ps(_mm_cmpeq_epi32(_mm_and_si128(_mm_set1_epi32(bits as i32), bit), bit))
+    }
+
+    /// `sum` plus the samples `keep` (bits) of a block, one by one, in
+    /// order, each at weight `w·wq_q`, times [`crate::EDGE_WEIGHT`] for
+    /// those on an edge (`edges`, bits; none of weight 0), as the scalar
+    /// code adds the samples of a block that is not flat but whose samples
+    /// it keeps or drops without a test: the weights of the four in one
+    /// register, each sample's sum kept or not by a mask.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn add_samples(sum: &mut [f32; 4], w: f32, wq: [f32; 4], edges: u32, keep: u32, rgb: [__m128; 4]) {
         let (mul, add, splat) = (_mm_mul_ps, _mm_add_ps, _mm_set1_ps);
         // SAFETY: four floats, read unaligned.
+        let wq = mul(splat(w), unsafe { _mm_loadu_ps(wq.as_ptr()) });
+        let on = _mm_and_ps(lanes4(keep), _mm_cmp_ps::<_CMP_NEQ_UQ>(wq, _mm_setzero_ps()));
+        let wq = mul(wq, _mm_blendv_ps(splat(1.0), splat(crate::EDGE_WEIGHT), lanes4(edges)));
+        let one = |x: __m128| _mm_blend_ps::<0b1000>(x, splat(1.0));
+        // SAFETY: four floats, read unaligned.
         let mut s = unsafe { _mm_loadu_ps(sum.as_ptr()) };
-        for q in 0..4 {
-            let w = w * wq[q];
-            if w == 0.0 || !keep[q] {
-                continue;
-            }
-            let w = w * if edges[q] { crate::EDGE_WEIGHT } else { 1.0 };
-            s = add(s, mul(splat(w), _mm_blend_ps::<0b1000>(rgb[q], splat(1.0))));
-        }
+        s = _mm_blendv_ps(
+            s,
+            add(s, mul(_mm_shuffle_ps::<0x00>(wq, wq), one(rgb[0]))),
+            _mm_shuffle_ps::<0x00>(on, on),
+        );
+        s = _mm_blendv_ps(
+            s,
+            add(s, mul(_mm_shuffle_ps::<0x55>(wq, wq), one(rgb[1]))),
+            _mm_shuffle_ps::<0x55>(on, on),
+        );
+        s = _mm_blendv_ps(
+            s,
+            add(s, mul(_mm_shuffle_ps::<0xaa>(wq, wq), one(rgb[2]))),
+            _mm_shuffle_ps::<0xaa>(on, on),
+        );
+        s = _mm_blendv_ps(
+            s,
+            add(s, mul(_mm_shuffle_ps::<0xff>(wq, wq), one(rgb[3]))),
+            _mm_shuffle_ps::<0xff>(on, on),
+        );
         // SAFETY: four floats, written unaligned.
         unsafe { _mm_storeu_ps(sum.as_mut_ptr(), s) };
     }
@@ -589,167 +657,254 @@ mod x86 {
             through[c] = (k0, l0, fu, fv, st_x, st_y);
         }
         live &= _mm256_movemask_ps(keep) as u32;
-        let (i0v, j0v) = (i0, j0);
-        let (i0, j0) = (store_i(i0), store_i(j0));
+        let (i0_a, j0_a) = (store_i(i0), store_i(j0));
 
         // Each ray's blend: radiance sums and weight, (r, g, b, w).
-        let mut agree = [[0.0f32; 4]; LANES];
+        let mut sums = [[0.0f32; 4]; LANES];
         // Each ray's frame and surface normal for the scalar code's tests,
         // made the first time one of its blocks needs them.
         let mut seen_nl: [Option<Option<Vec3>>; LANES] = [None; LANES];
         let mut frames: [Option<(Local, Vec3)>; LANES] = std::array::from_fn(|_| None);
         let mut tested = 0u32;
-        let (nx, uv) = (g.n.x as usize, g.uv_count());
-        let rgb_samples = slab.rgb_samples();
-        // Each ray's st image (j·m.x + i) and the index in it of its
-        // block's first sample (l·n.x + k), at each corner.
-        let indices: [([u32; LANES], [u32; LANES]); 4] = std::array::from_fn(|c| {
-            let (di, dj, _) = corners[c];
-            let (k0, l0, ..) = through[c];
-            let image_at = _mm256_add_epi32(
-                _mm256_mullo_epi32(
-                    _mm256_add_epi32(j0v, _mm256_set1_epi32(dj)),
-                    _mm256_set1_epi32(g.m.x as i32),
-                ),
-                _mm256_add_epi32(i0v, _mm256_set1_epi32(di)),
-            );
-            let block_at = _mm256_add_epi32(_mm256_mullo_epi32(l0, _mm256_set1_epi32(g.n.x as i32)), k0);
-            (store_i(image_at), store_i(block_at))
-        });
+        let uv = g.uv_count();
+        // The slab's radiance, where it holds it as an array whose sample
+        // indices fit 32-bit lanes: the blocks that need no depth test are
+        // then read from it whole (`blocks_read_whole`).
+        let rgb_samples = slab.rgb_samples().filter(|rgb| rgb.len() <= i32::MAX as usize);
+        let wanted = hits.map(Wanted::of);
+        let set = _mm256_set1_epi32;
         for (c, &(di, dj, w_st)) in corners.iter().enumerate() {
             let (k0, l0, fu, fv, st_x, st_y) = through[c];
             // The bilinear weights of each ray's uv block, as the scalar
-            // code computes them, one ray's four together.
+            // code computes them.
             let (gu, gv) = (sub(one, fu), sub(one, fv));
-            let wq_a = transpose([mul(gu, gv), mul(fu, gv), mul(gu, fv), mul(fu, fv)]);
-            let (image_at, block_at) = indices[c];
-            let (k0, l0, w_st_a) = (store_i(k0), store_i(l0), store(w_st));
+            let wq = [mul(gu, gv), mul(fu, gv), mul(gu, fv), mul(fu, fv)];
+            // Each ray's st image (j·m.x + i), the index in it of its
+            // block's first sample (l·n.x + k), and that sample's index in
+            // the slab (image·uv + block).
+            let image_at = _mm256_add_epi32(
+                _mm256_mullo_epi32(_mm256_add_epi32(j0, set(dj)), set(g.m.x as i32)),
+                _mm256_add_epi32(i0, set(di)),
+            );
+            let block_at = _mm256_add_epi32(_mm256_mullo_epi32(l0, set(g.n.x as i32)), k0);
+            let sample_at = _mm256_add_epi32(_mm256_mullo_epi32(image_at, set(uv as i32)), block_at);
+            let corner = CornerLanes {
+                block_at,
+                sample_at,
+                block: store_i(block_at),
+                sample: store_i(sample_at),
+                w: store(w_st),
+                wq: transpose(wq),
+            };
+            let image_at_a = store_i(image_at);
+            let (k0, l0) = (store_i(k0), store_i(l0));
             let (fu_a, fv_a, st_xa, st_ya) = (store(fu), store(fv), store(st_x), store(st_y));
-            // The samples, lane by lane, each block joining its ray's blend
-            // as it is read. A uniform block on the ray's surface and plane,
-            // or one that sees nothing for a ray that meets nothing, is read
-            // straight from the slab's radiance where it holds an array: a
-            // flat one blends by its bilinear weights, the others sample by
-            // sample, edge samples weighed less (the scalar code's
-            // arithmetic for them, in SSE registers, three channels and the
-            // weight at once). So is any other block inside its st image
-            // whose samples the scalar code keeps or drops without a depth
-            // test (`kept`). The rest are weighed by the scalar code's
-            // tests. Neighbouring rays mostly share their st samples: each
-            // st image's surfaces are looked up once for a run of them.
-            let mut image_of: Option<(u32, &[SeenSurface])> = None;
+            // The rays' blocks, the rays whose st samples lie in one st
+            // image together (neighbouring rays mostly share them): read
+            // whole where the slab holds its radiance as an array, then
+            // those the scalar code's tests need, lane by lane.
             let mut todo = live & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_NEQ_UQ>(w_st, zero)) as u32;
             while todo != 0 {
-                let lane = todo.trailing_zeros() as usize;
-                todo &= todo - 1;
-                let (i, j) = (i0[lane] + di as u32, j0[lane] + dj as u32);
-                let image = match image_of {
-                    Some((id, image)) if id == image_at[lane] => image,
-                    _ => image_of.insert((image_at[lane], px.image(i, j))).1,
+                let first_lane = todo.trailing_zeros() as usize;
+                let id = image_at_a[first_lane];
+                let group =
+                    todo & _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(image_at, set(id as i32)))) as u32;
+                todo &= !group;
+                let (i, j) = (i0_a[first_lane] + di as u32, j0_a[first_lane] + dj as u32);
+                let image = px.image(i, j);
+                let mut by_tests = match rgb_samples {
+                    Some(rgb) => blocks_read_whole(image, rgb, g.n.x as usize, &corner, &wanted, group, &mut sums),
+                    None => group,
                 };
-                let at = block_at[lane] as usize;
-                let first = image[at];
-                let w = w_st_a[lane];
-                if first.uniform_block() {
-                    let agrees = match hits[lane] {
-                        Some(h) => first.surface() == h.surface && first.plane() == h.plane,
-                        // A uniform block of plane 0 sees nothing.
-                        None => first.plane() == 0,
-                    };
-                    let rgb = match rgb_samples {
-                        Some(rgb) if agrees => {
-                            let first = image_at[lane] as usize * uv + at;
-                            rgb.get(first..first + nx + 3)
+                while by_tests != 0 {
+                    let lane = by_tests.trailing_zeros() as usize;
+                    by_tests &= by_tests - 1;
+                    let (k, l, w, wq) = (k0[lane], l0[lane], corner.w[lane], corner.wq[lane]);
+                    let at = corner.block[lane] as usize;
+                    let first = image[at];
+                    let [r, gr, b, sw] = sums[lane];
+                    let (mut sum, mut sum_w) = (Rgb::new(r, gr, b), sw);
+                    match hits[lane] {
+                        None => {
+                            let (fu, fv) = (fu_a[lane], fv_a[lane]);
+                            if !miss_block(slab, px, (i, j, k, l), w, (fu, fv), &mut sum, &mut sum_w) {
+                                live &= !(1 << lane);
+                            }
                         }
-                        _ => None,
-                    };
-                    if let Some(rgb) = rgb {
-                        let rgb = block_lanes(rgb, nx);
-                        let sum = &mut agree[lane];
-                        if first.flat_block() {
-                            add_flat(sum, w, wq_a[lane], rgb);
-                        } else {
-                            // A uniform block lies inside its image.
-                            let b = &image[at..at + nx + 2];
-                            add_samples(
-                                sum,
-                                w,
-                                wq_a[lane],
-                                [b[0], b[1], b[nx], b[nx + 1]].map(|x| x.edge()),
-                                [true; 4],
-                                rgb,
-                            );
+                        Some(h) => {
+                            let block = slab.rgb_block(i, j, k, l);
+                            if first.flat_block() && first.surface() == h.surface && first.plane() == h.plane {
+                                let b = wq[0] * block[0] + wq[1] * block[1] + wq[2] * block[2] + wq[3] * block[3];
+                                sum += w * b;
+                                sum_w += w;
+                            } else {
+                                tested |= 1 << lane;
+                                let (loc, p) = frames[lane].get_or_insert_with(|| {
+                                    let loc = Local::new(g, &rays[lane]);
+                                    let p = loc.o + loc.dir * h.t;
+                                    (loc, p)
+                                });
+                                let (loc, p) = (&*loc, *p);
+                                let sample = AgreeingBlock {
+                                    st: Vec2::new(st_xa[lane], st_ya[lane]),
+                                    node: (k, l),
+                                    w_st: w,
+                                    wq,
+                                    samples: gather_block(image, at, g.n, k, l),
+                                    rgb: block,
+                                };
+                                let nl = &mut seen_nl[lane];
+                                sample.add_to(
+                                    g,
+                                    loc,
+                                    p,
+                                    h,
+                                    &mut || *nl.get_or_insert_with(|| normal_local(g, h.surface)),
+                                    (&mut sum, &mut sum_w),
+                                );
+                            }
                         }
-                        continue;
                     }
+                    sums[lane] = [sum.x, sum.y, sum.z, sum_w];
                 }
-                let (k, l, wq) = (k0[lane], l0[lane], wq_a[lane]);
-                // Any other block inside its st image whose samples the
-                // scalar code keeps or drops without a depth test, read the
-                // same way.
-                if let (Some(rgb), true) = (rgb_samples, k + 1 < g.n.x && l + 1 < g.n.y) {
-                    let b = &image[at..at + nx + 2];
-                    let b = [b[0], b[1], b[nx], b[nx + 1]];
-                    let head = image_at[lane] as usize * uv + at;
-                    if let (Some(keep), Some(rgb)) = (kept(b, hits[lane]), rgb.get(head..head + nx + 3)) {
-                        let edges = b.map(|x| x.edge());
-                        add_samples(&mut agree[lane], w, wq, edges, keep, block_lanes(rgb, nx));
-                        continue;
-                    }
-                }
-                let [r, gr, b, sw] = agree[lane];
-                let (mut sum, mut sum_w) = (Rgb::new(r, gr, b), sw);
-                match hits[lane] {
-                    None => {
-                        let (fu, fv) = (fu_a[lane], fv_a[lane]);
-                        if !miss_block(slab, px, (i, j, k, l), w, (fu, fv), &mut sum, &mut sum_w) {
-                            live &= !(1 << lane);
-                        }
-                    }
-                    Some(h) => {
-                        let block = slab.rgb_block(i, j, k, l);
-                        if first.flat_block() && first.surface() == h.surface && first.plane() == h.plane {
-                            let b = wq[0] * block[0] + wq[1] * block[1] + wq[2] * block[2] + wq[3] * block[3];
-                            sum += w * b;
-                            sum_w += w;
-                        } else {
-                            tested |= 1 << lane;
-                            let (loc, p) = frames[lane].get_or_insert_with(|| {
-                                let loc = Local::new(g, &rays[lane]);
-                                let p = loc.o + loc.dir * h.t;
-                                (loc, p)
-                            });
-                            let (loc, p) = (&*loc, *p);
-                            let sample = AgreeingBlock {
-                                st: Vec2::new(st_xa[lane], st_ya[lane]),
-                                node: (k, l),
-                                w_st: w,
-                                wq,
-                                samples: gather_block(image, at, g.n, k, l),
-                                rgb: block,
-                            };
-                            let nl = &mut seen_nl[lane];
-                            sample.add_to(
-                                g,
-                                loc,
-                                p,
-                                h,
-                                &mut || *nl.get_or_insert_with(|| normal_local(g, h.surface)),
-                                (&mut sum, &mut sum_w),
-                            );
-                        }
-                    }
-                }
-                agree[lane] = [sum.x, sum.y, sum.z, sum_w];
             }
         }
         // A blend of no weight (or NaN) is the scalar code's to answer.
-        for (lane, a) in agree.iter().enumerate() {
+        for (lane, a) in sums.iter().enumerate() {
             if a[3].partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
                 live &= !(1 << lane);
             }
         }
-        (agree, live, tested & live)
+        (sums, live, tested & live)
+    }
+
+    /// One corner's st samples of a packet's rays: the index of each ray's
+    /// uv block (its first sample) in its st image and in the slab, in
+    /// lanes and lane by lane; the st weight and the block's bilinear
+    /// weights, lane by lane.
+    struct CornerLanes {
+        block_at: __m256i,
+        sample_at: __m256i,
+        block: [u32; LANES],
+        sample: [u32; LANES],
+        w: Lanes,
+        wq: [[f32; 4]; LANES],
+    }
+
+    /// How a uv block joins a ray's blend (`blocks_read_whole`): flat, by
+    /// its bilinear weights; sample by sample, those `keep` (bits, bit q
+    /// for sample q), those on an edge (`edges`) weighed less; or by the
+    /// scalar code's tests.
+    #[derive(Clone, Copy)]
+    enum Read {
+        Flat,
+        Samples { edges: u32, keep: u32 },
+        Tests,
+    }
+
+    impl Read {
+        /// How the block whose samples are `b` (inside its st image) joins
+        /// the blend of a ray that meets `want`: flat where it is uniform
+        /// and flat on the ray's surface and plane; all four samples where
+        /// it is uniform on them (or sees nothing, for a ray that meets
+        /// nothing); else those the scalar code keeps without a test
+        /// (`kept`), or the tests.
+        #[inline(always)]
+        fn of(b: [SeenSurface; 4], want: Wanted) -> Read {
+            let edges = (0..4).fold(0, |e, q| e | (b[q].edge() as u32) << q);
+            if b[0].uniform_block() && want.seen_by(b[0]) {
+                if b[0].flat_block() {
+                    return Read::Flat;
+                }
+                return Read::Samples { edges, keep: 0b1111 };
+            }
+            match kept(b, want) {
+                Some(keep) => Read::Samples { edges, keep },
+                None => Read::Tests,
+            }
+        }
+    }
+
+    /// The blocks of the rays `lanes`, whose st samples at one corner lie
+    /// in st image `image` of a slab whose radiance is `rgb` (uv images
+    /// `nx` samples wide), read straight from `rgb` and joined to their
+    /// rays' blends (`sums`) where the scalar code needs no depth test for
+    /// them: a block uniform on the ray's surface and plane (or seeing
+    /// nothing, for a ray that meets nothing), flat by its bilinear
+    /// weights, else sample by sample, edge samples weighed less; a block
+    /// whose samples are each kept or dropped without a test (`kept`),
+    /// sample by sample. How a block joins, and its radiance, are kept
+    /// from one ray to the next that reads the same block for the same
+    /// surface. Returns the lanes left to the scalar code's tests
+    /// (`AgreeingBlock`, `miss_block`): all of `lanes` where a block would
+    /// reach past `image` or `rgb`.
+    #[target_feature(enable = "avx2")]
+    fn blocks_read_whole(
+        image: &[SeenSurface],
+        rgb: &[[f32; 3]],
+        nx: usize,
+        corner: &CornerLanes,
+        wanted: &[Wanted; LANES],
+        lanes: u32,
+        sums: &mut [[f32; 4]; LANES],
+    ) -> u32 {
+        // Every lane's block inside `image`, its last sample nx + 1 past
+        // its first, and inside `rgb` with one float more (the block's
+        // reads take four floats a sample): unsigned comparisons in the
+        // lanes. The block's first sample is then at most uv − nx − 2 in
+        // its image (a block never lies past its image's last row or
+        // column: `lerp` keeps k, l ≤ n − 2).
+        if image.len() < nx + 2 || rgb.len() < nx + 3 {
+            return lanes;
+        }
+        let within = |at: __m256i, last: usize| {
+            let last = _mm256_set1_epi32(last as i32);
+            _mm256_cmpeq_epi32(_mm256_max_epu32(at, last), last)
+        };
+        let fits = _mm256_and_si256(
+            within(corner.block_at, image.len() - nx - 2),
+            within(corner.sample_at, rgb.len() - nx - 3),
+        );
+        if lanes & !(_mm256_movemask_ps(_mm256_castsi256_ps(fits)) as u32) != 0 {
+            return lanes;
+        }
+        let mut by_tests = 0;
+        let mut todo = lanes;
+        // Neighbouring rays mostly read the same block: the last block
+        // read, for the ray's surface it was matched against, with how it
+        // joins the blend and its radiance.
+        let mut last: Option<(u32, Wanted, Read, [__m128; 4])> = None;
+        while todo != 0 {
+            let lane = todo.trailing_zeros() as usize;
+            todo &= todo - 1;
+            let (sample, want) = (corner.sample[lane], wanted[lane]);
+            let (read, block) = match last {
+                Some((at, seen, read, block)) if at == sample && seen == want => (read, block),
+                _ => {
+                    let at = corner.block[lane] as usize;
+                    // SAFETY: `at + nx + 1 < image.len()`, and the block's
+                    // radiance, nx + 3 samples from `sample`, inside `rgb`
+                    // (checked above).
+                    let (b, head) = unsafe {
+                        (
+                            [at, at + 1, at + nx, at + nx + 1].map(|q| *image.get_unchecked(q)),
+                            rgb.get_unchecked(sample as usize..),
+                        )
+                    };
+                    let read = Read::of(b, want);
+                    let block = block_lanes(head, nx);
+                    last = Some((sample, want, read, block));
+                    (read, block)
+                }
+            };
+            let (w, wq, sum) = (corner.w[lane], corner.wq[lane], &mut sums[lane]);
+            match read {
+                Read::Flat => add_flat(sum, w, wq, block),
+                Read::Samples { edges, keep } => add_samples(sum, w, wq, edges, keep, block),
+                Read::Tests => by_tests |= 1 << lane,
+            }
+        }
+        by_tests
     }
 }
 
