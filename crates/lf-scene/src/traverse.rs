@@ -137,11 +137,15 @@ impl FanDirections {
     /// The directions of `rays`.
     pub(crate) fn new(rays: &[lf_core::Ray]) -> FanDirections {
         let len = rays.len().next_multiple_of(8) + 8;
-        let (mut x, mut y, mut z) = (vec![0.0; len], vec![0.0; len], vec![0.0; len]);
-        for (((r, x), y), z) in rays.iter().zip(&mut x).zip(&mut y).zip(&mut z) {
-            (*x, *y, *z) = (r.dir.x, r.dir.y, r.dir.z);
+        let axis = |a: usize| {
+            let mut c = Vec::with_capacity(len);
+            c.extend(rays.iter().map(|r| r.dir[a]));
+            c.resize(len, 0.0);
+            c
+        };
+        FanDirections {
+            c: [axis(0), axis(1), axis(2)],
         }
-        FanDirections { c: [x, y, z] }
     }
 
     #[inline(always)]
