@@ -803,19 +803,29 @@ mod x86 {
     }
 
     impl Read {
-        /// How the block whose samples are `b` (inside its st image) joins
-        /// the blend of a ray that meets `want`: flat where it is uniform
-        /// and flat on the ray's surface and plane; all four samples where
-        /// it is uniform on them (or sees nothing, for a ray that meets
-        /// nothing); else those the scalar code keeps without a test
-        /// (`kept`), or the tests.
+        /// How the block at sample `at` of st image `image` (uv images `nx`
+        /// samples wide; the block inside the image) joins the blend of a
+        /// ray that meets `want`: flat where it is uniform and flat on the
+        /// ray's surface and plane; all four samples where it is uniform
+        /// on them (or sees nothing, for a ray that meets nothing); else
+        /// those the scalar code keeps without a test (`kept`), or the
+        /// tests.
+        ///
+        /// # Safety
+        ///
+        /// `at + nx + 1 < image.len()`.
         #[inline(always)]
-        fn of(b: [SeenSurface; 4], want: Wanted) -> Read {
+        unsafe fn of(image: &[SeenSurface], at: usize, nx: usize, want: Wanted) -> Read {
+            // SAFETY: the caller's.
+            let sample = |q: usize| unsafe { *image.get_unchecked(q) };
+            let first = sample(at);
+            let uniform = first.uniform_block() && want.seen_by(first);
+            if uniform && first.flat_block() {
+                return Read::Flat;
+            }
+            let b = [first, sample(at + 1), sample(at + nx), sample(at + nx + 1)];
             let edges = (0..4).fold(0, |e, q| e | (b[q].edge() as u32) << q);
-            if b[0].uniform_block() && want.seen_by(b[0]) {
-                if b[0].flat_block() {
-                    return Read::Flat;
-                }
+            if uniform {
                 return Read::Samples { edges, keep: 0b1111 };
             }
             match kept(b, want) {
@@ -885,13 +895,7 @@ mod x86 {
                     // SAFETY: `at + nx + 1 < image.len()`, and the block's
                     // radiance, nx + 3 samples from `sample`, inside `rgb`
                     // (checked above).
-                    let (b, head) = unsafe {
-                        (
-                            [at, at + 1, at + nx, at + nx + 1].map(|q| *image.get_unchecked(q)),
-                            rgb.get_unchecked(sample as usize..),
-                        )
-                    };
-                    let read = Read::of(b, want);
+                    let (read, head) = unsafe { (Read::of(image, at, nx, want), rgb.get_unchecked(sample as usize..)) };
                     let block = block_lanes(head, nx);
                     last = Some((sample, want, read, block));
                     (read, block)
