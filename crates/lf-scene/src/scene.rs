@@ -245,28 +245,35 @@ impl Normalization {
 /// fan's origin (every ray must be tested).
 fn fan_span(v: [Vec3; 3], o: Vec3, pn: Vec3, ea: Vec3, eb: Vec3, slab: f32) -> Option<(f32, f32)> {
     // Clip the triangle to the slab |(x − o)·pn| ≤ slab (Sutherland–Hodgman
-    // against both faces), in coordinates relative to o.
-    let mut poly: Vec<Vec3> = v.iter().map(|&p| p - o).collect();
+    // against both faces), in coordinates relative to o. Each edge adds at
+    // most two vertices, so the polygon never outgrows 2·2·3 of them.
+    const MAX: usize = 12;
+    let (mut poly, mut len) = ([Vec3::ZERO; MAX], 3);
+    for (p, &v) in poly.iter_mut().zip(&v) {
+        *p = v - o;
+    }
     for side in [1.0f32, -1.0] {
         let dist = |p: Vec3| side * p.dot(pn) - slab;
-        let mut next = Vec::with_capacity(poly.len() + 1);
-        for k in 0..poly.len() {
-            let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+        let (mut next, mut n) = ([Vec3::ZERO; MAX], 0);
+        for k in 0..len {
+            let (a, b) = (poly[k], poly[(k + 1) % len]);
             let (da, db) = (dist(a), dist(b));
             if da <= 0.0 {
-                next.push(a);
+                next[n] = a;
+                n += 1;
             }
             if (da <= 0.0) != (db <= 0.0) {
-                next.push(a + (b - a) * (da / (da - db)));
+                next[n] = a + (b - a) * (da / (da - db));
+                n += 1;
             }
         }
-        poly = next;
-        if poly.is_empty() {
+        (poly, len) = (next, n);
+        if len == 0 {
             return None;
         }
     }
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for p in poly {
+    for &p in &poly[..len] {
         let y = p.dot(eb);
         if y.is_nan() || y <= 1e-6 * p.length() {
             return Some((f32::NEG_INFINITY, f32::INFINITY));
