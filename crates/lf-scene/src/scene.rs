@@ -877,8 +877,9 @@ impl Scene {
             return false;
         }
         let mut off_plane = 0.0f32;
-        let mut coords = Vec::with_capacity(n);
-        for r in rays {
+        let mut coords = vec![0.0f32; n];
+        let mut before = f32::NEG_INFINITY;
+        for (r, c) in rays.iter().zip(&mut coords) {
             if r.origin != o {
                 return false;
             }
@@ -888,10 +889,10 @@ impl Scene {
                 return false;
             }
             let a = x / y;
-            if a.is_nan() || coords.last().is_some_and(|&b: &f32| a < b) {
+            if a.is_nan() || a < before {
                 return false;
             }
-            coords.push(a);
+            (*c, before) = (a, a);
         }
         if off_plane > 1e-4 {
             return false;
