@@ -22,13 +22,13 @@
 //! any other block by the scalar code's tests (`AgreeingBlock`,
 //! `miss_block`). Neighbouring rays mostly read the same block: how a block
 //! joins the blend, and its radiance, are kept from one ray to the next
-//! that reads it for the same surface. A ray two slabs weigh is reconstructed in both and
-//! blended as the scalar code blends slabs. A ray the packet
-//! cannot answer (three slabs weigh it, or others than the packet's two;
-//! its surface is unknown; P lies in the st plane; no sample agrees with
-//! its surface) is answered by the scalar code, as are all rays on CPUs
-//! without AVX2 (checked once per row, by the standard library's cached
-//! feature test).
+//! that reads it for the same surface. A ray two slabs weigh is
+//! reconstructed in both and blended as the scalar code blends slabs. A
+//! ray the packet cannot answer (three slabs weigh it, or others than the
+//! packet's two; its surface is unknown; P lies in the st plane; no sample
+//! agrees with its surface) is answered by the scalar code, as are all
+//! rays on CPUs without AVX2 (checked once per row, by the standard
+//! library's cached feature test).
 
 use lf_core::{FieldSample, Filter, Ray};
 
@@ -236,6 +236,7 @@ mod x86 {
     }
 
     impl Wanted {
+        /// What a ray that meets `hit` (`None`: nothing) wants.
         fn of(hit: Option<RaySurface>) -> Wanted {
             match hit {
                 Some(h) => Wanted {
