@@ -295,6 +295,14 @@ mod x86 {
         _mm_castsi128_ps(_mm_cmpeq_epi32(_mm_and_si128(_mm_set1_epi32(bits as i32), bit), bit))
     }
 
+    /// One lane of `v` in all four (`LANE` its index, four times over in
+    /// the shuffle's two-bit fields: 0x00, 0x55, 0xaa, 0xff).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn every<const LANE: i32>(v: __m128) -> __m128 {
+        _mm_shuffle_ps::<LANE>(v, v)
+    }
+
     /// `sum` plus the samples `keep` (bits) of a block, one by one, in
     /// order, each at weight `w·wq_q`, times [`crate::EDGE_WEIGHT`] for
     /// those on an edge (`edges`, bits; none of weight 0), as the scalar
@@ -309,29 +317,17 @@ mod x86 {
         let wq = mul(splat(w), unsafe { _mm_loadu_ps(wq.as_ptr()) });
         let on = _mm_and_ps(lanes4(keep), _mm_cmp_ps::<_CMP_NEQ_UQ>(wq, _mm_setzero_ps()));
         let wq = mul(wq, _mm_blendv_ps(splat(1.0), splat(crate::EDGE_WEIGHT), lanes4(edges)));
-        let one = |x: __m128| _mm_blend_ps::<0b1000>(x, splat(1.0));
+        // Sample q's radiance and weight at its weight (lane q of `wq`,
+        // in every lane), added to `s` where lane q of `on` is set.
+        let add_if = |s: __m128, wq: __m128, on: __m128, rgb: __m128| {
+            _mm_blendv_ps(s, add(s, mul(wq, _mm_blend_ps::<0b1000>(rgb, splat(1.0)))), on)
+        };
         // SAFETY: four floats, read unaligned.
         let mut s = unsafe { _mm_loadu_ps(sum.as_ptr()) };
-        s = _mm_blendv_ps(
-            s,
-            add(s, mul(_mm_shuffle_ps::<0x00>(wq, wq), one(rgb[0]))),
-            _mm_shuffle_ps::<0x00>(on, on),
-        );
-        s = _mm_blendv_ps(
-            s,
-            add(s, mul(_mm_shuffle_ps::<0x55>(wq, wq), one(rgb[1]))),
-            _mm_shuffle_ps::<0x55>(on, on),
-        );
-        s = _mm_blendv_ps(
-            s,
-            add(s, mul(_mm_shuffle_ps::<0xaa>(wq, wq), one(rgb[2]))),
-            _mm_shuffle_ps::<0xaa>(on, on),
-        );
-        s = _mm_blendv_ps(
-            s,
-            add(s, mul(_mm_shuffle_ps::<0xff>(wq, wq), one(rgb[3]))),
-            _mm_shuffle_ps::<0xff>(on, on),
-        );
+        s = add_if(s, every::<0x00>(wq), every::<0x00>(on), rgb[0]);
+        s = add_if(s, every::<0x55>(wq), every::<0x55>(on), rgb[1]);
+        s = add_if(s, every::<0xaa>(wq), every::<0xaa>(on), rgb[2]);
+        s = add_if(s, every::<0xff>(wq), every::<0xff>(on), rgb[3]);
         // SAFETY: four floats, written unaligned.
         unsafe { _mm_storeu_ps(sum.as_mut_ptr(), s) };
     }
