@@ -57,8 +57,10 @@ const fn sobol_directions() -> [[u32; 32]; 4] {
     v
 }
 
-/// The direction numbers by bit: row k holds bit k's number of each of the
-/// four dimensions, so that one XOR of a row updates all four.
+/// The direction numbers by bit, bit-reversed: row k holds bit k's number
+/// of each of the four dimensions, so that one XOR of a row updates all
+/// four, and the points come out bit-reversed, the order in which the
+/// Owen scramble ([`owen`]) works on them.
 #[repr(C, align(16))]
 struct Rows([[u32; 4]; 32]);
 
@@ -67,7 +69,12 @@ const fn sobol_rows() -> Rows {
     let mut rows = [[0u32; 4]; 32];
     let mut k = 0;
     while k < 32 {
-        rows[k] = [v[0][k], v[1][k], v[2][k], v[3][k]];
+        rows[k] = [
+            v[0][k].reverse_bits(),
+            v[1][k].reverse_bits(),
+            v[2][k].reverse_bits(),
+            v[3][k].reverse_bits(),
+        ];
         k += 1;
     }
     Rows(rows)
@@ -75,10 +82,10 @@ const fn sobol_rows() -> Rows {
 
 static SOBOL: Rows = sobol_rows();
 
-/// Point `index` of the four Sobol dimensions (one four-wide XOR per set
-/// bit of the index).
+/// Point `index` of the four Sobol dimensions, each bit-reversed (one
+/// four-wide XOR per set bit of the index).
 #[inline]
-fn sobol4(index: u32) -> [u32; 4] {
+fn sobol4_reversed(index: u32) -> [u32; 4] {
     let (mut x, mut i) = ([0u32; 4], index);
     while i != 0 {
         let row = &SOBOL.0[i.trailing_zeros() as usize];
@@ -170,15 +177,21 @@ impl Rng {
     /// shuffle and scramble, so blocks are independent of each other; after
     /// [`QMC_BLOCKS`] blocks, independent numbers), and four independent
     /// numbers otherwise.
-    #[inline]
+    #[inline(always)]
     pub fn next_4d(&mut self) -> [f32; 4] {
         match &mut self.qmc {
             Some((index, scramble, block)) if *block < QMC_BLOCKS => {
                 let seed = mix64(((*scramble as u64) << 32) | *block as u64) as u32;
                 *block += 1;
-                let x = sobol4(owen(*index, seed) & INDEX_MASK);
-                let dim = |d: usize| unit(owen(x[d], seed ^ 0x9e37_79b9u32.wrapping_mul(d as u32 + 1)));
-                [dim(0), dim(1), dim(2), dim(3)]
+                // Each dimension Owen-scrambled by its own seed: the points
+                // come bit-reversed, as the scramble takes them, and are
+                // reversed back once.
+                let x = sobol4_reversed(owen(*index, seed) & INDEX_MASK);
+                let mut y = [0u32; 4];
+                for (d, (y, x)) in y.iter_mut().zip(x).enumerate() {
+                    *y = laine_karras(x, seed ^ 0x9e37_79b9u32.wrapping_mul(d as u32 + 1)).reverse_bits();
+                }
+                y.map(unit)
             }
             _ => [self.next_f32(), self.next_f32(), self.next_f32(), self.next_f32()],
         }
@@ -271,6 +284,7 @@ mod tests {
 
     #[test]
     fn sobol_points_stratify_and_stay_uniform() {
+        let sobol4 = |i: u32| sobol4_reversed(i).map(u32::reverse_bits);
         // The first dimension is the van der Corput sequence.
         assert_eq!([0u32, 1, 2, 3].map(|i| sobol4(i)[0]), [0, 1 << 31, 1 << 30, 3 << 30]);
         // Unscrambled, 2^k points put one point in every 1/2^k interval of

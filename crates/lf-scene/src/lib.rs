@@ -56,3 +56,5 @@ pub use material::{Material, Surface};
 pub use mirrors::MirrorPlane;
 pub use scene::{Bounds, EmitterSample, Hit, Mesh, Normalization, Scene, SurfacePoint, Triangle, MAX_COORD};
 pub use texture::{Texture, TextureMap};
+#[cfg(target_arch = "x86_64")]
+pub use traverse::has_avx2;

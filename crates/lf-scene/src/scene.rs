@@ -1194,7 +1194,7 @@ mod tests {
             let tmax = if i % 3 == 0 { 5.0 } else { f32::INFINITY };
             let ray = obvhs_ray(o, d, tmax);
             #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if crate::traverse::has_avx2() {
                 assert!(crate::traverse::node_hits_agree(&scene.bvh, &ray), "ray {i}");
             }
             let test = |r: &obvhs::ray::Ray, id: usize| scene.triangles[id].intersect(o, d, r.tmax);

@@ -4,8 +4,9 @@
 //! obvhs tests a node's children four at a time with SSE, in two halves,
 //! and gathers the hit children's bits in a loop with a branch per child.
 //! Here, on x86-64 CPUs with AVX2 (checked once per call, by the standard
-//! library's cached feature test), the whole traversal loop is compiled for
-//! AVX2: the eight children's quantised bounds are widened in one
+//! library's cached feature test, [`has_avx2`]), the whole traversal loop
+//! is compiled for AVX2 (with the bit-scan and bit-count instructions that
+//! come with it, for the node masks): the eight children's quantised bounds are widened in one
 //! instruction per plane, tested in one pass, and their bits shifted into
 //! the hit mask without a branch. The arithmetic is obvhs's, operation for
 //! operation (no fused multiply-adds, the same operand order in every
@@ -23,6 +24,17 @@ use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray, RayHit};
 
 use crate::Triangle;
+
+/// Whether this CPU runs the wide code paths: AVX2, with the BMI1, LZCNT
+/// and POPCNT instructions (bit scans and counts of the traversal's masks)
+/// that every CPU with AVX2 also has. Each check is a load of the standard
+/// library's cached feature word.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub fn has_avx2() -> bool {
+    use std::arch::is_x86_feature_detected as has;
+    has!("avx2") && has!("bmi1") && has!("lzcnt") && has!("popcnt")
+}
 
 /// The triangles' first vertices and edges in BVH slot order, one array
 /// per coordinate (v0.x, v0.y, v0.z, e1.x, …, e2.z), padded with
@@ -72,9 +84,9 @@ pub(crate) fn closest_triangle(
     hit: &mut RayHit,
 ) -> bool {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2; the lanes hold every slot of the BVH
-        // plus the padding the loads need.
+    if has_avx2() {
+        // SAFETY: the CPU has the features (`has_avx2`); the lanes hold
+        // every slot of the BVH plus the padding the loads need.
         return unsafe { x86::closest_lanes(bvh, lanes, o, d, ray, hit) };
     }
     let _ = lanes;
@@ -93,7 +105,7 @@ pub(crate) fn misses_triangles(
     ray: Ray,
 ) -> bool {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
+    if has_avx2() {
         // SAFETY: as in `closest_triangle`.
         return unsafe { x86::misses_lanes(bvh, lanes, o, d, ray) };
     }
@@ -107,8 +119,8 @@ pub(crate) fn misses_triangles(
 #[inline(always)]
 pub(crate) fn closest<F: FnMut(&Ray, usize) -> f32>(bvh: &CwBvh, ray: Ray, hit: &mut RayHit, test: F) -> bool {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, the only feature the function enables.
+    if has_avx2() {
+        // SAFETY: the CPU has the features the function enables.
         return unsafe { x86::closest(bvh, ray, hit, test) };
     }
     bvh.ray_traverse(ray, hit, test)
@@ -119,7 +131,7 @@ pub(crate) fn closest<F: FnMut(&Ray, usize) -> f32>(bvh: &CwBvh, ray: Ray, hit: 
 #[inline(always)]
 pub(crate) fn misses<F: FnMut(&Ray, usize) -> f32>(bvh: &CwBvh, ray: Ray, test: F) -> bool {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
+    if has_avx2() {
         // SAFETY: as in `closest`.
         return unsafe { x86::misses(bvh, ray, test) };
     }
@@ -171,8 +183,8 @@ pub(crate) fn fan_triangle(
 ) {
     assert!(hi <= best_t.len() && hi <= best_id.len() && best_t.len() + 8 <= dirs.c[0].len());
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2; the directions are padded past every
+    if has_avx2() {
+        // SAFETY: the CPU has the features; the directions are padded past every
         // group of eight the range starts, and `best_t` holds `hi` rays.
         return unsafe { x86::fan_triangle(tri, id, o, dirs, (lo, hi), best_t, best_id) };
     }
@@ -202,7 +214,7 @@ mod x86 {
     const EPSILON: f32 = 0.0001;
 
     /// The eight bytes at `b` as eight floats.
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     #[inline]
     fn widen(b: &[u8; 8]) -> __m256 {
         let v = _mm_cvtsi64_si128(i64::from_le_bytes(*b));
@@ -211,7 +223,7 @@ mod x86 {
 
     /// The hit mask of `node`'s children for `ray`: what obvhs's
     /// `CwBvhNode::intersect_ray` returns.
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     #[inline]
     fn node_hits(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
         let inv = node.compute_extent() * ray.inv_direction;
@@ -245,7 +257,7 @@ mod x86 {
     }
 
     /// [`super::closest`] on a CPU with AVX2.
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     pub(super) fn closest<F: FnMut(&Ray, usize) -> f32>(bvh: &CwBvh, ray: Ray, hit: &mut RayHit, mut test: F) -> bool {
         let mut traverse_ray = ray;
         let mut state = bvh.new_traversal(ray.direction);
@@ -262,7 +274,7 @@ mod x86 {
     }
 
     /// [`super::misses`] on a CPU with AVX2.
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     pub(super) fn misses<F: FnMut(&Ray, usize) -> f32>(bvh: &CwBvh, ray: Ray, mut test: F) -> bool {
         let mut state = bvh.new_traversal(ray.direction);
         let mut node;
@@ -285,7 +297,7 @@ mod x86 {
     ///
     /// # Safety
     /// `first + 8` must not pass the end of the lanes.
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     #[inline]
     unsafe fn triangles8(l: &TriangleLanes, first: usize, o: [__m256; 3], d: [__m256; 3], tmax: f32) -> (__m256, u32) {
         // SAFETY: the caller keeps `first + 8` within every lane.
@@ -318,7 +330,7 @@ mod x86 {
     /// The lanes the scalar Möller–Trumbore test accepts, NaN included as
     /// it treats NaN: not |det| < 1e-12, u in [0, 1], not v < 0, not
     /// u + v > 1, t in (0, tmax).
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     #[inline]
     fn accepted(det: __m256, u: __m256, v: __m256, t: __m256, tmax: __m256) -> __m256 {
         let abs_det = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
@@ -349,7 +361,7 @@ mod x86 {
     /// # Safety
     /// `best_t` and `best_id` hold at least `hi` rays, and the directions
     /// are padded for loads of eight from any ray below `hi`.
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     pub(super) unsafe fn fan_triangle(
         tri: &Triangle,
         id: u32,
@@ -413,7 +425,7 @@ mod x86 {
     }
 
     /// Each coordinate of `v` in all eight lanes.
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     #[inline]
     fn splat(v: glam::Vec3) -> [__m256; 3] {
         [_mm256_set1_ps(v.x), _mm256_set1_ps(v.y), _mm256_set1_ps(v.z)]
@@ -423,7 +435,7 @@ mod x86 {
     ///
     /// # Safety
     /// The lanes must be those of the BVH's triangles (with their padding).
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     pub(super) unsafe fn closest_lanes(
         bvh: &CwBvh,
         lanes: &TriangleLanes,
@@ -476,7 +488,7 @@ mod x86 {
     ///
     /// # Safety
     /// As [`closest_lanes`].
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     pub(super) unsafe fn misses_lanes(
         bvh: &CwBvh,
         lanes: &TriangleLanes,

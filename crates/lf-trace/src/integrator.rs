@@ -103,6 +103,27 @@ impl<'a> PathTracer<'a> {
     /// by one emitter sample, combined with the BSDF-sampled direction by
     /// the power heuristic.
     pub fn trace(&self, ray: &Ray, rng: &mut Rng, stats: &mut PathStats) -> (Rgb, f32) {
+        #[cfg(target_arch = "x86_64")]
+        if lf_scene::has_avx2() {
+            // SAFETY: the CPU has the features the function enables.
+            return unsafe { self.trace_avx2(ray, rng, stats) };
+        }
+        self.trace_portable(ray, rng, stats)
+    }
+
+    /// [`PathTracer::trace`] compiled for AVX2 and the bit instructions
+    /// that come with it ([`lf_scene::has_avx2`]): three-operand encodings,
+    /// four-wide integer multiplies for the Sobol scramble, one-instruction
+    /// bit counts; no fused multiply-adds, so bit for bit the portable
+    /// code's result.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
+    unsafe fn trace_avx2(&self, ray: &Ray, rng: &mut Rng, stats: &mut PathStats) -> (Rgb, f32) {
+        self.trace_portable(ray, rng, stats)
+    }
+
+    #[inline(always)]
+    fn trace_portable(&self, ray: &Ray, rng: &mut Rng, stats: &mut PathStats) -> (Rgb, f32) {
         let scene = self.scene;
         stats.paths += 1;
         stats.rays += 1;
@@ -183,32 +204,20 @@ impl<'a> PathTracer<'a> {
                 // samples of a pixel where `rng` is a Sobol stream.
                 let [a, b, c, d] = rng.next_4d();
                 if bsdf.has_smooth() {
-                    if let Some(s) = scene.sample_emitter_2d(Vec2::new(a, b)) {
-                        let to = s.point - origin;
-                        let dist2 = to.length_squared();
-                        let dist = dist2.sqrt();
-                        let wi = to / dist;
-                        let cos_l = s.normal.dot(-wi);
-                        let light = &scene.materials()[scene.triangles()[s.triangle as usize].material as usize];
-                        if light.emits_towards(cos_l) && s.pdf_area > 0.0 {
-                            let (f_cos, pdf_b) = bsdf.eval_smooth(wi);
-                            if f_cos != Rgb::ZERO {
-                                stats.rays += 1;
-                                if !scene.occluded(origin, wi, dist * (1.0 - 1e-4)) {
-                                    let le = light.ke_at(scene.uv_at(s.triangle, s.bary));
-                                    let pdf_light = s.pdf_area * dist2 / cos_l.abs().max(1e-12);
-                                    let w = power_heuristic(pdf_light, pdf_b);
-                                    l += beta_s * f_cos * le * (w / pdf_light);
-                                }
-                            }
+                    let direct = self.direct_light(&bsdf, origin, Vec2::new(a, b));
+                    // Light by way of a planar mirror, where the path
+                    // itself could still reach it (two more segments).
+                    if depth + 1 < self.params.max_depth && !scene.mirror_planes().is_empty() {
+                        let u = [rng.next_f32(), rng.next_f32(), rng.next_f32()];
+                        let by_mirror = self.light_by_mirror(&bsdf, h.point, origin, u);
+                        l += beta_s * self.shadowed(direct, by_mirror, rng, stats);
+                    } else if let Some(d) = direct {
+                        let (o, dir, t) = d.segments[0];
+                        stats.rays += 1;
+                        if !scene.occluded(o, dir, t) {
+                            l += beta_s * d.value;
                         }
                     }
-                }
-                // Light by way of a planar mirror, where the path itself
-                // could still reach it (two more segments).
-                if bsdf.has_smooth() && depth + 1 < self.params.max_depth && !scene.mirror_planes().is_empty() {
-                    let u = [rng.next_f32(), rng.next_f32(), rng.next_f32()];
-                    l += beta_s * self.light_by_mirror(&bsdf, h.point, origin, u, stats);
                 }
                 let u = if p_delta > 0.0 {
                     ((u_lobe - p_delta) / (1.0 - p_delta)).clamp(0.0, 1.0 - f32::EPSILON)
@@ -262,27 +271,57 @@ impl<'a> PathTracer<'a> {
         pdf_area * dist2 / cos_l.abs().max(1e-12) / self.scene.mirror_planes().len() as f32
     }
 
+    /// Next-event estimation at a smooth vertex (with `bsdf`; rays leave
+    /// from `origin`): an emitter point picked by `u` as
+    /// [`Scene::sample_emitter_2d`] does, and its estimate f·cos·Le over the
+    /// density in solid angle, weighted by the power heuristic against BSDF
+    /// sampling, before the shadow ray; `None` where it adds nothing.
+    #[inline(always)]
+    fn direct_light(&self, bsdf: &Bsdf, origin: Vec3, u: Vec2) -> Option<LightSample> {
+        let scene = self.scene;
+        let s = scene.sample_emitter_2d(u)?;
+        let to = s.point - origin;
+        let dist2 = to.length_squared();
+        let dist = dist2.sqrt();
+        let wi = to / dist;
+        let cos_l = s.normal.dot(-wi);
+        let light = &scene.materials()[scene.triangles()[s.triangle as usize].material as usize];
+        if !light.emits_towards(cos_l) || s.pdf_area <= 0.0 {
+            return None;
+        }
+        let (f_cos, pdf_b) = bsdf.eval_smooth(wi);
+        if f_cos == Rgb::ZERO {
+            return None;
+        }
+        let le = light.ke_at(scene.uv_at(s.triangle, s.bary));
+        let pdf_light = s.pdf_area * dist2 / cos_l.abs().max(1e-12);
+        let w = power_heuristic(pdf_light, pdf_b);
+        Some(LightSample {
+            value: f_cos * le * (w / pdf_light),
+            segments: [(origin, wi, dist * (1.0 - 1e-4)); 2],
+            len: 1,
+        })
+    }
+
     /// Light reaching smooth vertex `x` (with `bsdf`; rays leave from
-    /// `origin`) by one reflection in a planar mirror: a mirror is picked
-    /// uniformly by `u[0]` and an emitter point by `u[1..]` as for direct
-    /// light; the point's mirror image gives the direction, the line to it
-    /// must cross the mirror inside one of its triangles, and both
-    /// segments must be clear. The estimate (f·cos·R·Le over the density
-    /// in solid angle) is weighted by the power heuristic against the path
-    /// that finds the same light by sampling the BSDF at `x` and taking
-    /// the mirror's delta part (docs/METHOD.md §4).
-    fn light_by_mirror(&self, bsdf: &Bsdf, x: Vec3, origin: Vec3, u: [f32; 3], stats: &mut PathStats) -> Rgb {
+    /// `origin`) by one reflection in a planar mirror, before its two
+    /// shadow rays: a mirror is picked uniformly by `u[0]` and an emitter
+    /// point by `u[1..]` as for direct light; the point's mirror image
+    /// gives the direction, and the line to it must cross the mirror
+    /// inside one of its triangles. The estimate (f·cos·R·Le over the
+    /// density in solid angle) is weighted by the power heuristic against
+    /// the path that finds the same light by sampling the BSDF at `x` and
+    /// taking the mirror's delta part (docs/METHOD.md §4).
+    fn light_by_mirror(&self, bsdf: &Bsdf, x: Vec3, origin: Vec3, u: [f32; 3]) -> Option<LightSample> {
         let scene = self.scene;
         let planes = scene.mirror_planes();
         let k = ((u[0] * planes.len() as f32) as usize).min(planes.len() - 1);
         let plane = &planes[k];
-        let Some(s) = scene.sample_emitter_2d(Vec2::new(u[1], u[2])) else {
-            return Rgb::ZERO;
-        };
+        let s = scene.sample_emitter_2d(Vec2::new(u[1], u[2]))?;
         let (dx, dy) = (plane.distance(x), plane.distance(s.point));
         // Both in front of the same side of the mirror, neither on it.
         if dx.abs() < self.eps || dy.abs() < self.eps || (dx > 0.0) != (dy > 0.0) {
-            return Rgb::ZERO;
+            return None;
         }
         let to = plane.reflect_point(s.point) - x;
         let d2 = to.length_squared();
@@ -290,20 +329,18 @@ impl<'a> PathTracer<'a> {
         let wi = to / d;
         let (f_cos, pdf_b) = bsdf.eval_smooth(wi);
         if f_cos == Rgb::ZERO {
-            return Rgb::ZERO;
+            return None;
         }
         // Where the line to the image crosses the plane.
         let t_m = d * dx / (dx + dy);
         let p_m = x + wi * t_m;
-        let Some(tm) = plane.triangle_at(scene.triangles(), p_m) else {
-            return Rgb::ZERO;
-        };
+        let tm = plane.triangle_at(scene.triangles(), p_m)?;
         let y = s.point;
         let wr = (y - p_m).normalize();
         let cos_l = s.normal.dot(-wr);
         let light = &scene.materials()[scene.triangles()[s.triangle as usize].material as usize];
         if !light.emits_towards(cos_l) || s.pdf_area <= 0.0 {
-            return Rgb::ZERO;
+            return None;
         }
         // The mirror seen from x: its reflectance, and how often the path
         // takes its delta part there.
@@ -313,26 +350,85 @@ impl<'a> PathTracer<'a> {
         let mirror = Bsdf::new(mm, mm.kd_at(scene.uv_at(tm, bary)), mt.normal, mt.normal, -wi);
         let r = mirror.mirror_reflectance();
         if r == Rgb::ZERO {
-            return Rgb::ZERO;
+            return None;
         }
         // Both segments, each stopped just short of the surface it ends on
         // (the mirror's plane along wi from the lifted origin; the light).
-        stats.rays += 1;
         let to_plane = -plane.distance(origin) / plane.normal.dot(wi);
-        if to_plane.is_nan() || to_plane <= 0.0 || scene.occluded(origin, wi, to_plane * (1.0 - 1e-4)) {
-            return Rgb::ZERO;
+        if to_plane.is_nan() || to_plane <= 0.0 {
+            return None;
         }
-        stats.rays += 1;
         let from = p_m + plane.normal * (self.eps * dx.signum());
         let back = y - from;
         let dist = back.length();
-        if scene.occluded(from, back / dist, dist * (1.0 - 1e-4)) {
-            return Rgb::ZERO;
-        }
         let le = light.ke_at(scene.uv_at(s.triangle, s.bary));
         let p_light = self.through_mirror_pdf(s.pdf_area, d2, cos_l);
         let w = power_heuristic(p_light, pdf_b * mirror.delta_probability());
-        f_cos * r * le * (w / p_light)
+        Some(LightSample {
+            value: f_cos * r * le * (w / p_light),
+            segments: [
+                (origin, wi, to_plane * (1.0 - 1e-4)),
+                (from, back / dist, dist * (1.0 - 1e-4)),
+            ],
+            len: 2,
+        })
+    }
+
+    /// What the light samples of a smooth vertex add once their shadow
+    /// rays are cast. With both a direct and a mirror sample, only one of
+    /// them is tested, picked in proportion to its unshadowed estimate
+    /// (summed over the channels) and divided by that chance: unbiased, as
+    /// the expectation over the pick is the sum of both shadowed
+    /// estimates, and where both are clear the estimate is the same sum,
+    /// for one or two shadow rays instead of three.
+    fn shadowed(
+        &self,
+        direct: Option<LightSample>,
+        by_mirror: Option<LightSample>,
+        rng: &mut Rng,
+        stats: &mut PathStats,
+    ) -> Rgb {
+        let (pick, scale) = match (direct, by_mirror) {
+            (Some(d), Some(m)) => {
+                let (sd, sm) = (d.weight(), m.weight());
+                let total = sd + sm;
+                // Both zero (a black texel of the emitter), or a value
+                // that cannot be weighed: nothing to pick.
+                if !(total > 0.0 && total.is_finite()) {
+                    return Rgb::ZERO;
+                }
+                if rng.next_f32() * total < sd {
+                    (d, total / sd)
+                } else {
+                    (m, total / sm)
+                }
+            }
+            (Some(one), None) | (None, Some(one)) => (one, 1.0),
+            (None, None) => return Rgb::ZERO,
+        };
+        for &(o, dir, t) in &pick.segments[..pick.len] {
+            stats.rays += 1;
+            if self.scene.occluded(o, dir, t) {
+                return Rgb::ZERO;
+            }
+        }
+        pick.value * scale
+    }
+}
+
+/// A light sample's estimate before its shadow rays, and the segments
+/// (origin, unit direction, length) that must be clear for it to count.
+#[derive(Debug, Clone, Copy)]
+struct LightSample {
+    value: Rgb,
+    segments: [(Vec3, Vec3, f32); 2],
+    len: usize,
+}
+
+impl LightSample {
+    /// The sum of the estimate's channels.
+    fn weight(&self) -> f32 {
+        self.value.x + self.value.y + self.value.z
     }
 }
 
@@ -592,6 +688,96 @@ mod tests {
         // projected solid angle) its standard error would be about 15 % of
         // the mean at this count.
         assert!(se < 0.01 * expected, "standard error {se} of {expected}");
+    }
+
+    #[test]
+    fn one_shadow_ray_for_direct_and_mirror_light_stays_unbiased() {
+        // A two-sided square emitter between a diffuse floor and a mirror
+        // ceiling: the floor at the origin sees the emitter's underside
+        // directly and its upper side in the mirror, so it receives
+        // E(emitter) + ks · E(image) in closed form. Only one of the two
+        // light samples gets its shadow rays, picked by its unshadowed
+        // estimate; a black square then blocks the direct view alone, so
+        // the picked direct sample is shadowed where the mirror one would
+        // not be: the answer drops to ks · E(image), and a pick that is
+        // not divided by its chance misses it in both cases.
+        let (rho, ks, le) = (0.7f32, 0.8f32, 6.0f32);
+        let (h, mirror_h, c, s) = (1.0f32, 2.0f32, 1.0f32, 0.2f32);
+        let square = |cx: f32, half: f32, z: f32| {
+            [
+                Vec3::new(cx - half, -half, z),
+                Vec3::new(cx + half, -half, z),
+                Vec3::new(cx + half, half, z),
+                Vec3::new(cx - half, half, z),
+            ]
+        };
+        let q = square(c, s, h);
+        let (f, m) = (square(0.0, 50.0, 0.0), square(0.0, 50.0, mirror_h));
+        // The direct lines from the origin to the emitter cross z = 0.5
+        // within x ∈ [0.4, 0.6], |y| ≤ 0.1; those to its image within
+        // x ∈ [0.13, 0.2].
+        let blocker = square(0.5, 0.2, 0.5);
+        let mut tris = vec![
+            [q[0], q[1], q[2]],
+            [q[0], q[2], q[3]],
+            [f[0], f[1], f[2]],
+            [f[0], f[2], f[3]],
+            [m[0], m[2], m[1]],
+            [m[0], m[3], m[2]],
+        ];
+        let light = Material {
+            two_sided: true,
+            ..emitter(le)
+        };
+        let mirror = Material {
+            surface: Surface::Mirror,
+            kd: Vec3::ZERO,
+            ks: Vec3::splat(ks),
+            ..Material::default()
+        };
+        let materials = vec![light, diffuse(rho), mirror, diffuse(0.0)];
+        for blocked in [false, true] {
+            let mut ids = vec![0, 0, 1, 1, 2, 2];
+            if blocked {
+                tris.extend([
+                    [blocker[0], blocker[1], blocker[2]],
+                    [blocker[0], blocker[2], blocker[3]],
+                ]);
+                ids.extend([3, 3]);
+            }
+            let scene = Scene::from_triangles(tris.clone(), ids, materials.clone()).unwrap();
+            assert_eq!(scene.mirror_planes().len(), 1);
+            // The emitter and its image seen from the shading point (lifted
+            // by the scene's epsilon).
+            let lift = Vec3::Z * scene.epsilon();
+            let below: Vec<Vec3> = q.iter().map(|&v| v - lift).collect();
+            let image: Vec<Vec3> = q
+                .iter()
+                .map(|v| Vec3::new(v.x, v.y, 2.0 * mirror_h - v.z) - lift)
+                .collect();
+            let (ed, ei) = (
+                polygon_irradiance(&below, le as f64),
+                polygon_irradiance(&image, le as f64),
+            );
+            let expected = rho as f64 / PI as f64 * (if blocked { 0.0 } else { ed } + ks as f64 * ei);
+            let tracer = PathTracer::new(
+                &scene,
+                TraceParams {
+                    max_depth: 2,
+                    rr_depth: 10,
+                },
+            );
+            let ray = Ray::new(Vec3::new(0.0, 0.0, 0.25), -Vec3::Z);
+            let (mean, se) = estimate(40_000, |i| tracer.radiance(&ray, &mut Rng::new(13, 0, i)).x);
+            assert!(
+                (mean - expected).abs() < 4.5 * se + 1e-3 * expected,
+                "blocked {blocked}: {mean} ± {se} against {expected}"
+            );
+            assert!(
+                se < 0.02 * expected,
+                "blocked {blocked}: standard error {se} of {expected}"
+            );
+        }
     }
 
     #[test]
