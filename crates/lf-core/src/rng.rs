@@ -57,44 +57,54 @@ const fn sobol_directions() -> [[u32; 32]; 4] {
     v
 }
 
-/// The direction numbers by bit, bit-reversed: row k holds bit k's number
-/// of each of the four dimensions, so that one XOR of a row updates all
-/// four, and the points come out bit-reversed, the order in which the
-/// Owen scramble ([`owen`]) works on them.
+/// The four Sobol dimensions' points for every byte of an index, bit-
+/// reversed: entry `[j][b]` is the XOR of the direction numbers of the set
+/// bits of `b << 8j`, so that a 16-bit index's point is two lookups and one
+/// XOR, without a loop whose length depends on the index. The points come
+/// out bit-reversed, the order in which the Owen scramble ([`owen`])
+/// works on them. 8 KiB.
 #[repr(C, align(16))]
-struct Rows([[u32; 4]; 32]);
+struct ByteTables([[[u32; 4]; 256]; 2]);
 
-const fn sobol_rows() -> Rows {
+const fn sobol_byte_tables() -> ByteTables {
     let v = sobol_directions();
-    let mut rows = [[0u32; 4]; 32];
-    let mut k = 0;
-    while k < 32 {
-        rows[k] = [
-            v[0][k].reverse_bits(),
-            v[1][k].reverse_bits(),
-            v[2][k].reverse_bits(),
-            v[3][k].reverse_bits(),
-        ];
-        k += 1;
+    let mut t = [[[0u32; 4]; 256]; 2];
+    let mut j = 0;
+    while j < 2 {
+        let mut b = 0;
+        while b < 256 {
+            let mut d = 0;
+            while d < 4 {
+                let mut x = 0u32;
+                let mut k = 0;
+                while k < 8 {
+                    if (b >> k) & 1 == 1 {
+                        x ^= v[d][8 * j + k];
+                    }
+                    k += 1;
+                }
+                t[j][b][d] = x.reverse_bits();
+                d += 1;
+            }
+            b += 1;
+        }
+        j += 1;
     }
-    Rows(rows)
+    ByteTables(t)
 }
 
-static SOBOL: Rows = sobol_rows();
+static SOBOL: ByteTables = sobol_byte_tables();
 
-/// Point `index` of the four Sobol dimensions, each bit-reversed (one
-/// four-wide XOR per set bit of the index).
+/// Point `index` (below 2^16) of the four Sobol dimensions, each
+/// bit-reversed.
 #[inline]
 fn sobol4_reversed(index: u32) -> [u32; 4] {
-    let (mut x, mut i) = ([0u32; 4], index);
-    while i != 0 {
-        let row = &SOBOL.0[i.trailing_zeros() as usize];
-        for (x, r) in x.iter_mut().zip(row) {
-            *x ^= r;
-        }
-        i &= i - 1;
-    }
-    x
+    debug_assert!(index <= INDEX_MASK);
+    let (lo, hi) = (
+        &SOBOL.0[0][(index & 0xff) as usize],
+        &SOBOL.0[1][((index >> 8) & 0xff) as usize],
+    );
+    [lo[0] ^ hi[0], lo[1] ^ hi[1], lo[2] ^ hi[2], lo[3] ^ hi[3]]
 }
 
 /// Bits of the shuffled Sobol index that are used: the first 2^k samples of

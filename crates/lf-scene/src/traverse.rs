@@ -27,13 +27,23 @@ use crate::Triangle;
 
 /// Whether this CPU runs the wide code paths: AVX2, with the BMI1, LZCNT
 /// and POPCNT instructions (bit scans and counts of the traversal's masks)
-/// that every CPU with AVX2 also has. Each check is a load of the standard
-/// library's cached feature word.
+/// that every CPU with AVX2 also has. Detected once; each call after that
+/// is one load.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 pub fn has_avx2() -> bool {
-    use std::arch::is_x86_feature_detected as has;
-    has!("avx2") && has!("bmi1") && has!("lzcnt") && has!("popcnt")
+    use std::sync::atomic::{AtomicU8, Ordering};
+    // 0: not yet detected, 1: no, 2: yes.
+    static WIDE: AtomicU8 = AtomicU8::new(0);
+    match WIDE.load(Ordering::Relaxed) {
+        0 => {
+            use std::arch::is_x86_feature_detected as has;
+            let yes = has!("avx2") && has!("bmi1") && has!("lzcnt") && has!("popcnt");
+            WIDE.store(1 + u8::from(yes), Ordering::Relaxed);
+            yes
+        }
+        w => w == 2,
+    }
 }
 
 /// The triangles' first vertices and edges in BVH slot order, one array
@@ -221,27 +231,67 @@ mod x86 {
         _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(v))
     }
 
-    /// The hit mask of `node`'s children for `ray`: what obvhs's
-    /// `CwBvhNode::intersect_ray` returns.
+    /// Byte offsets, within a [`CwBvhNode`], of the children's near and
+    /// far planes on each axis for a ray along `d`: the maximum plane is
+    /// the near one where the ray runs towards −∞ on that axis, as obvhs
+    /// chooses. Found once per ray, so the node test reads its planes
+    /// without a branch.
+    #[derive(Clone, Copy)]
+    pub(super) struct NearFar {
+        near: [usize; 3],
+        far: [usize; 3],
+    }
+
+    impl NearFar {
+        #[inline(always)]
+        pub(super) fn new(d: glam::Vec3A) -> NearFar {
+            use std::mem::offset_of;
+            // Each axis's maximum planes follow its minimum ones.
+            const X: usize = offset_of!(CwBvhNode, child_min_x);
+            const Y: usize = offset_of!(CwBvhNode, child_min_y);
+            const Z: usize = offset_of!(CwBvhNode, child_min_z);
+            const _: () = assert!(
+                offset_of!(CwBvhNode, child_max_x) == X + 8
+                    && offset_of!(CwBvhNode, child_max_y) == Y + 8
+                    && offset_of!(CwBvhNode, child_max_z) == Z + 8
+            );
+            let flip = [d.x < 0.0, d.y < 0.0, d.z < 0.0].map(|n| 8 * usize::from(n));
+            NearFar {
+                near: [X + flip[0], Y + flip[1], Z + flip[2]],
+                far: [X + 8 - flip[0], Y + 8 - flip[1], Z + 8 - flip[2]],
+            }
+        }
+    }
+
+    /// The eight planes at byte `offset` of `node` (one of the six
+    /// `child_{min,max}_{x,y,z}` arrays, as [`NearFar`] gives them).
+    #[inline(always)]
+    fn planes(node: &CwBvhNode, offset: usize) -> &[u8; 8] {
+        debug_assert!(offset + 8 <= std::mem::size_of::<CwBvhNode>());
+        // SAFETY: `NearFar` offsets are those of the node's `[u8; 8]`
+        // plane arrays (checked at compile time), inside the node.
+        unsafe { &*std::ptr::from_ref(node).cast::<u8>().add(offset).cast::<[u8; 8]>() }
+    }
+
+    /// The hit mask of `node`'s children for `ray` (with its planes'
+    /// order `nf`): what obvhs's `CwBvhNode::intersect_ray` returns.
     #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     #[inline]
-    fn node_hits(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+    fn node_hits(node: &CwBvhNode, ray: &Ray, nf: &NearFar, oct_inv4: u32) -> u32 {
         let inv = node.compute_extent() * ray.inv_direction;
         let org = (glam::Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
         let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
-        let axis = |lo: &[u8; 8], hi: &[u8; 8], negative: bool, inv: f32, org: f32| {
-            let (lo, hi) = (widen(lo), widen(hi));
-            let (near, far) = if negative { (hi, lo) } else { (lo, hi) };
+        let axis = |a: usize, inv: f32, org: f32| {
+            let (near, far) = (widen(planes(node, nf.near[a])), widen(planes(node, nf.far[a])));
             let (inv, org) = (_mm256_set1_ps(inv), _mm256_set1_ps(org));
             (
                 _mm256_add_ps(_mm256_mul_ps(near, inv), org),
                 _mm256_add_ps(_mm256_mul_ps(far, inv), org),
             )
         };
-        let d = ray.direction;
-        let (tmin_x, tmax_x) = axis(&node.child_min_x, &node.child_max_x, d.x < 0.0, inv.x, org.x);
-        let (tmin_y, tmax_y) = axis(&node.child_min_y, &node.child_max_y, d.y < 0.0, inv.y, org.y);
-        let (tmin_z, tmax_z) = axis(&node.child_min_z, &node.child_max_z, d.z < 0.0, inv.z, org.z);
+        let (tmin_x, tmax_x) = axis(0, inv.x, org.x);
+        let (tmin_y, tmax_y) = axis(1, inv.y, org.y);
+        let (tmin_z, tmax_z) = axis(2, inv.z, org.z);
         let tmin = _mm256_max_ps(tmin_x, _mm256_max_ps(tmin_y, tmin_z));
         let tmax = _mm256_min_ps(tmax_x, _mm256_min_ps(tmax_y, tmax_z));
         let tmin = _mm256_max_ps(tmin, _mm256_set1_ps(EPSILON));
@@ -261,8 +311,9 @@ mod x86 {
     pub(super) fn closest<F: FnMut(&Ray, usize) -> f32>(bvh: &CwBvh, ray: Ray, hit: &mut RayHit, mut test: F) -> bool {
         let mut traverse_ray = ray;
         let mut state = bvh.new_traversal(ray.direction);
+        let nf = NearFar::new(ray.direction);
         let mut node;
-        obvhs::traverse!(bvh, node, state, node_hits(node, &traverse_ray, state.oct_inv4), {
+        obvhs::traverse!(bvh, node, state, node_hits(node, &traverse_ray, &nf, state.oct_inv4), {
             let t = test(&traverse_ray, state.primitive_id as usize);
             if t < traverse_ray.tmax {
                 hit.primitive_id = state.primitive_id;
@@ -277,10 +328,11 @@ mod x86 {
     #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     pub(super) fn misses<F: FnMut(&Ray, usize) -> f32>(bvh: &CwBvh, ray: Ray, mut test: F) -> bool {
         let mut state = bvh.new_traversal(ray.direction);
+        let nf = NearFar::new(ray.direction);
         let mut node;
         let mut miss = true;
         'outer: {
-            obvhs::traverse!(bvh, node, state, node_hits(node, &ray, state.oct_inv4), {
+            obvhs::traverse!(bvh, node, state, node_hits(node, &ray, &nf, state.oct_inv4), {
                 if test(&ray, state.primitive_id as usize) < ray.tmax {
                     miss = false;
                     break 'outer;
@@ -447,8 +499,9 @@ mod x86 {
         let (o8, d8) = (splat(o), splat(d));
         let mut traverse_ray = ray;
         let mut state = bvh.new_traversal(ray.direction);
+        let nf = NearFar::new(ray.direction);
         let mut node;
-        obvhs::traverse!(bvh, node, state, node_hits(node, &traverse_ray, state.oct_inv4), {
+        obvhs::traverse!(bvh, node, state, node_hits(node, &traverse_ray, &nf, state.oct_inv4), {
             let base = state.primitive_group.x;
             let bits = group(state.primitive_id, base, state.primitive_group.y);
             state.primitive_group.y = 0;
@@ -498,10 +551,11 @@ mod x86 {
     ) -> bool {
         let (o8, d8) = (splat(o), splat(d));
         let mut state = bvh.new_traversal(ray.direction);
+        let nf = NearFar::new(ray.direction);
         let mut node;
         let mut miss = true;
         'outer: {
-            obvhs::traverse!(bvh, node, state, node_hits(node, &ray, state.oct_inv4), {
+            obvhs::traverse!(bvh, node, state, node_hits(node, &ray, &nf, state.oct_inv4), {
                 let base = state.primitive_group.x;
                 let bits = group(state.primitive_id, base, state.primitive_group.y);
                 state.primitive_group.y = 0;
@@ -525,7 +579,7 @@ mod x86 {
         let state = bvh.new_traversal(ray.direction);
         bvh.nodes.iter().all(|n| {
             // SAFETY: called only where the CPU has AVX2.
-            let ours = unsafe { node_hits(n, ray, state.oct_inv4) };
+            let ours = unsafe { node_hits(n, ray, &NearFar::new(ray.direction), state.oct_inv4) };
             ours == n.intersect_ray(ray, state.oct_inv4)
         })
     }

@@ -312,6 +312,7 @@ impl<'a> PathTracer<'a> {
     /// density in solid angle) is weighted by the power heuristic against
     /// the path that finds the same light by sampling the BSDF at `x` and
     /// taking the mirror's delta part (docs/METHOD.md §4).
+    #[inline(always)]
     fn light_by_mirror(&self, bsdf: &Bsdf, x: Vec3, origin: Vec3, u: [f32; 3]) -> Option<LightSample> {
         let scene = self.scene;
         let planes = scene.mirror_planes();
@@ -381,6 +382,7 @@ impl<'a> PathTracer<'a> {
     /// the expectation over the pick is the sum of both shadowed
     /// estimates, and where both are clear the estimate is the same sum,
     /// for one or two shadow rays instead of three.
+    #[inline(always)]
     fn shadowed(
         &self,
         direct: Option<LightSample>,
