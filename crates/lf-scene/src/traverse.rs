@@ -505,17 +505,21 @@ mod x86 {
             let base = state.primitive_group.x;
             let bits = group(state.primitive_id, base, state.primitive_group.y);
             state.primitive_group.y = 0;
-            // Eight slots at a time, highest first, and within each from
-            // the highest: the order in which obvhs hands them one by one,
-            // so that of equal distances the same one wins.
-            for c in (0..3).rev() {
-                let m = (bits >> (8 * c)) & 0xff;
-                if m == 0 {
-                    continue;
-                }
-                let first = base + 8 * c;
-                // SAFETY: `first` + 8 ≤ the last slot + 24, within the
-                // padding.
+            // Eight slots at a time, from the highest slot to test down,
+            // and within each from the highest: the order in which obvhs
+            // hands them one by one, so that of equal distances the same
+            // one wins. Each test of eight starts seven below the highest
+            // slot left (not below the node's first), so the leaves a ray
+            // enters, which lie close together, mostly take one test.
+            let mut left = bits;
+            while left != 0 {
+                let top = 31 - left.leading_zeros();
+                let start = top.saturating_sub(7);
+                let m = (left >> start) & 0xff;
+                left &= (1 << start) - 1;
+                let first = base + start;
+                // SAFETY: `first` ≤ the highest slot tested, so `first` + 8
+                // lies within the padding.
                 let (t, ok) = unsafe { triangles8(lanes, first as usize, o8, d8, traverse_ray.tmax) };
                 let mut found = ok & m;
                 if found != 0 {
@@ -559,10 +563,16 @@ mod x86 {
                 let base = state.primitive_group.x;
                 let bits = group(state.primitive_id, base, state.primitive_group.y);
                 state.primitive_group.y = 0;
-                for c in 0..3 {
-                    let m = (bits >> (8 * c)) & 0xff;
-                    // SAFETY: as in `closest_lanes`.
-                    if m != 0 && unsafe { triangles8(lanes, (base + 8 * c) as usize, o8, d8, ray.tmax) }.1 & m != 0 {
+                // Eight slots at a time from the lowest slot left, as in
+                // `closest_lanes` (any hit will do).
+                let mut left = bits;
+                while left != 0 {
+                    let start = left.trailing_zeros();
+                    let m = (left >> start) & 0xff;
+                    left &= !(0xff << start);
+                    // SAFETY: `base + start` is a slot tested, so eight from
+                    // it lie within the padding.
+                    if unsafe { triangles8(lanes, (base + start) as usize, o8, d8, ray.tmax) }.1 & m != 0 {
                         miss = false;
                         break 'outer;
                     }
