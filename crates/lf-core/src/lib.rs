@@ -100,6 +100,31 @@ pub fn luminance(c: Rgb) -> f32 {
     0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
 }
 
+/// `a` where `c` holds, else `b`, chosen by masking their bits rather than
+/// by a branch: for a condition that is random from one call to the next
+/// (which side of a diagonal a sample falls on, which emitter it picks), a
+/// branch would be mispredicted about half the time. Bit for bit `a` or
+/// `b`, NaN payloads and signed zeros included.
+#[inline(always)]
+pub fn select(c: bool, a: f32, b: f32) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // In SSE registers, which the compiler does not turn back into a
+        // branch as it does the scalar form.
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of x86-64.
+        unsafe {
+            let m = _mm_castsi128_ps(_mm_cvtsi32_si128(-i32::from(c)));
+            _mm_cvtss_f32(_mm_or_ps(_mm_and_ps(m, _mm_set_ss(a)), _mm_andnot_ps(m, _mm_set_ss(b))))
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let m = u32::from(c).wrapping_neg();
+        f32::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+    }
+}
+
 /// Progress reporting for long work, implemented by the binaries (a progress
 /// bar) and ignored by default. Implementations must be cheap and thread-safe:
 /// `advance` is called from worker threads.
@@ -140,5 +165,22 @@ pub fn human_bytes(bytes: u64) -> String {
         format!("{bytes} B")
     } else {
         format!("{v:.1} {}", UNITS[u])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn select_is_bit_for_bit_one_of_its_operands() {
+        let nan = f32::from_bits(0x7fc0_1234);
+        for (a, b) in [
+            (1.5f32, -2.0f32),
+            (-0.0, 0.0),
+            (nan, f32::INFINITY),
+            (f32::MIN_POSITIVE / 2.0, 3.0),
+        ] {
+            assert_eq!(super::select(true, a, b).to_bits(), a.to_bits());
+            assert_eq!(super::select(false, a, b).to_bits(), b.to_bits());
+        }
     }
 }

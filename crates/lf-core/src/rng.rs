@@ -239,14 +239,12 @@ pub fn concentric_disk(u: Vec2) -> Vec2 {
     if o.x == 0.0 && o.y == 0.0 {
         return Vec2::ZERO;
     }
-    let (r, theta) = if o.x.abs() > o.y.abs() {
-        (o.x, std::f32::consts::FRAC_PI_4 * (o.y / o.x))
-    } else {
-        (
-            o.y,
-            std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (o.x / o.y),
-        )
-    };
+    // Which wedge is random: the quotient and angle are formed from
+    // chosen operands, not in two branches.
+    let wide = o.x.abs() > o.y.abs();
+    let (r, other) = (crate::select(wide, o.x, o.y), crate::select(wide, o.y, o.x));
+    let a = std::f32::consts::FRAC_PI_4 * (other / r);
+    let theta = crate::select(wide, a, std::f32::consts::FRAC_PI_2 - a);
     r * Vec2::new(theta.cos(), theta.sin())
 }
 

@@ -1123,7 +1123,10 @@ impl Scene {
             .emitter_cdf
             .partition_point(|&c| c <= u.x)
             .min(self.emitters.len() - 1);
-        let lo = if k == 0 { 0.0 } else { self.emitter_cdf[k - 1] };
+        // Both read, then one chosen: k is random, so a branch on it would
+        // be mispredicted half the time.
+        let prev = self.emitter_cdf[k.saturating_sub(1)];
+        let lo = lf_core::select(k == 0, 0.0, prev);
         let width = self.emitter_cdf[k] - lo;
         let x = if width > 0.0 {
             ((u.x - lo) / width).clamp(0.0, 1.0 - f32::EPSILON)
