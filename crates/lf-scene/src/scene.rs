@@ -288,9 +288,20 @@ fn fan_span(v: [Vec3; 3], o: Vec3, pn: Vec3, ea: Vec3, eb: Vec3, slab: f32) -> O
 /// The obvhs ray for (origin, dir, tmax). Negative zeros in the direction
 /// are made positive: obvhs picks the traversal octant with `d < 0` but
 /// inverts −0 to −∞, and the mismatch loses axis-aligned rays.
+///
+/// The inverse direction is obvhs's `safe_inverse` (1/x, or sign(x)/ε where
+/// |x| ≤ ε) on all three lanes at once, with no branch: the same values.
 #[inline(always)]
 fn obvhs_ray(origin: Vec3, dir: Vec3, tmax: f32) -> obvhs::ray::Ray {
-    obvhs::ray::Ray::new(Vec3A::from(origin), Vec3A::from(dir + Vec3::ZERO), 0.0, tmax)
+    let d = Vec3A::from(dir + Vec3::ZERO);
+    let small = d.abs().cmple(Vec3A::splat(f32::EPSILON));
+    obvhs::ray::Ray {
+        origin: Vec3A::from(origin),
+        direction: d,
+        inv_direction: Vec3A::select(small, d.signum() / f32::EPSILON, Vec3A::ONE / d),
+        tmin: 0.0,
+        tmax,
+    }
 }
 
 /// Unit vertex normals from `n` (normalised where they are not unit
@@ -398,8 +409,10 @@ pub struct Scene {
     /// Emissive triangle indices and their cumulative power distribution.
     emitters: Vec<u32>,
     emitter_cdf: Vec<f32>,
-    /// Per triangle: probability of being chosen by emitter sampling.
-    emitter_pmf: Vec<f32>,
+    /// Per triangle: the area density with which emitter sampling picks
+    /// its points (its probability of being chosen over its area; zero
+    /// for non-emitters), divided out once at load.
+    emitter_pdf: Vec<f32>,
     /// The planar mirrors, and per triangle the index of its (empty for
     /// none).
     mirror_planes: Vec<crate::MirrorPlane>,
@@ -637,11 +650,11 @@ impl Scene {
                 emitter_cdf.push(total);
             }
         }
-        let mut emitter_pmf = vec![0.0; triangles.len()];
+        let mut emitter_pdf = vec![0.0; triangles.len()];
         let mut prev = 0.0;
         for (k, &i) in emitters.iter().enumerate() {
             emitter_cdf[k] /= total;
-            emitter_pmf[i as usize] = emitter_cdf[k] - prev;
+            emitter_pdf[i as usize] = (emitter_cdf[k] - prev) / triangles[i as usize].area;
             prev = emitter_cdf[k];
         }
         if let Some(last) = emitter_cdf.last_mut() {
@@ -674,7 +687,7 @@ impl Scene {
             bounds,
             emitters,
             emitter_cdf,
-            emitter_pmf,
+            emitter_pdf,
             mirror_planes,
             mirror_plane_of,
             report,
@@ -1105,7 +1118,7 @@ impl Scene {
             normal: tri.normal,
             triangle: i,
             bary,
-            pdf_area: self.emitter_pmf[i as usize] / tri.area,
+            pdf_area: self.emitter_pdf[i as usize],
         })
     }
 
@@ -1141,7 +1154,7 @@ impl Scene {
             normal: tri.normal,
             triangle: i,
             bary,
-            pdf_area: self.emitter_pmf[i as usize] / tri.area,
+            pdf_area: self.emitter_pdf[i as usize],
         })
     }
 
@@ -1149,8 +1162,7 @@ impl Scene {
     /// triangle `triangle` (zero for non-emitters).
     #[inline]
     pub fn emitter_pdf_area(&self, triangle: u32) -> f32 {
-        let t = triangle as usize;
-        self.emitter_pmf[t] / self.triangles[t].area
+        self.emitter_pdf[triangle as usize]
     }
 }
 
@@ -1166,6 +1178,38 @@ mod tests {
             Vec3::new(-1.0, 1.0, z),
         );
         vec![[a, b, c], [a, c, d]]
+    }
+
+    /// The branch-free ray set-up gives obvhs's own inverse directions,
+    /// bit for bit, small and zero components included.
+    #[test]
+    fn ray_setup_is_obvhs_ray_new() {
+        let parts = [
+            0.0f32,
+            -0.0,
+            1e-9,
+            -1e-9,
+            f32::EPSILON,
+            -f32::EPSILON,
+            1.5e-7,
+            0.3,
+            -0.7,
+            1.0,
+            5e3,
+        ];
+        for &x in &parts {
+            for &y in &parts {
+                for &z in &parts {
+                    let d = Vec3::new(x, y, z);
+                    let ours = obvhs_ray(Vec3::ONE, d, 2.0);
+                    let theirs = obvhs::ray::Ray::new(Vec3A::ONE, Vec3A::from(d + Vec3::ZERO), 0.0, 2.0);
+                    let bits = |v: Vec3A| v.to_array().map(f32::to_bits);
+                    assert_eq!(bits(ours.inv_direction), bits(theirs.inv_direction), "{d}");
+                    assert_eq!(bits(ours.direction), bits(theirs.direction), "{d}");
+                    assert_eq!((ours.tmin, ours.tmax), (theirs.tmin, theirs.tmax));
+                }
+            }
+        }
     }
 
     /// The traversal that tests a node's eight children at once (on CPUs
