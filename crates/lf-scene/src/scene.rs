@@ -1227,8 +1227,30 @@ mod tests {
             let size = if k % 10 == 0 { 4.0 } else { 0.3 };
             tris.push([c + r3(size), c + r3(size), c + r3(size)]);
         }
+        // Clusters of small triangles that no split separates, so that
+        // leaves hold several and nodes' leaves reach high slot offsets
+        // (obvhs's builder puts at most 16 triangles under one node, so
+        // offsets stay below 16).
+        for _ in 0..400 {
+            let c = r3(10.0);
+            for _ in 0..4 {
+                tris.push([c + r3(0.05), c + r3(0.05), c + r3(0.05)]);
+            }
+        }
         let n = tris.len();
         let scene = Scene::from_triangles(tris, vec![0; n], vec![Material::default()]).unwrap();
+        // A leaf's meta byte: its triangles in unary above its first
+        // slot's offset; an inner child's has bits 3 and 4 set.
+        let leaves = || {
+            scene
+                .bvh
+                .nodes
+                .iter()
+                .flat_map(|n| n.child_meta)
+                .filter(|&m| m != 0 && m & 0x18 != 0x18)
+        };
+        assert!(leaves().any(|m| m & 0x1f >= 8), "no leaf at a slot offset of 8 or more");
+        assert!(leaves().any(|m| m >> 5 == 0b111), "no leaf of three triangles");
         let axes = [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z];
         let mut hits = 0;
         for i in 0..4000 {

@@ -236,14 +236,18 @@ mod x86 {
     /// the near one where the ray runs towards −∞ on that axis, as obvhs
     /// chooses. Found once per ray, so the node test reads its planes
     /// without a branch.
+    /// With them, the ray's octant code (obvhs's `oct_inv4`, 7 − the
+    /// octant) in every lane, for the children's traversal order.
     #[derive(Clone, Copy)]
     pub(super) struct NearFar {
         near: [usize; 3],
         far: [usize; 3],
+        oct: __m256i,
     }
 
     impl NearFar {
-        #[inline(always)]
+        #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
+        #[inline]
         pub(super) fn new(d: glam::Vec3A) -> NearFar {
             use std::mem::offset_of;
             // Each axis's maximum planes follow its minimum ones.
@@ -256,9 +260,12 @@ mod x86 {
                     && offset_of!(CwBvhNode, child_max_z) == Z + 8
             );
             let flip = [d.x < 0.0, d.y < 0.0, d.z < 0.0].map(|n| 8 * usize::from(n));
+            let oct =
+                (if d.x < 0.0 { 0 } else { 4 }) | (if d.y < 0.0 { 0 } else { 2 }) | (if d.z < 0.0 { 0 } else { 1 });
             NearFar {
                 near: [X + flip[0], Y + flip[1], Z + flip[2]],
                 far: [X + 8 - flip[0], Y + 8 - flip[1], Z + 8 - flip[2]],
+                oct: _mm256_set1_epi32(oct),
             }
         }
     }
@@ -274,13 +281,13 @@ mod x86 {
     }
 
     /// The hit mask of `node`'s children for `ray` (with its planes'
-    /// order `nf`): what obvhs's `CwBvhNode::intersect_ray` returns.
+    /// order and octant `nf`): what obvhs's `CwBvhNode::intersect_ray`
+    /// returns.
     #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     #[inline]
-    fn node_hits(node: &CwBvhNode, ray: &Ray, nf: &NearFar, oct_inv4: u32) -> u32 {
+    fn node_hits(node: &CwBvhNode, ray: &Ray, nf: &NearFar) -> u32 {
         let inv = node.compute_extent() * ray.inv_direction;
         let org = (glam::Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
-        let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
         let axis = |a: usize, inv: f32, org: f32| {
             let (near, far) = (widen(planes(node, nf.near[a])), widen(planes(node, nf.far[a])));
             let (inv, org) = (_mm256_set1_ps(inv), _mm256_set1_ps(org));
@@ -297,9 +304,19 @@ mod x86 {
         let tmin = _mm256_max_ps(tmin, _mm256_set1_ps(EPSILON));
         let tmax = _mm256_min_ps(tmax, _mm256_set1_ps(ray.tmax));
         let hit = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(tmin, tmax));
-        // Each hit child contributes its bits shifted by its index.
-        let bytes = |x: u64| _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(x as i64));
-        let bits = _mm256_and_si256(_mm256_sllv_epi32(bytes(child_bits8), bytes(bit_index8)), hit);
+        // Each hit child contributes its bits shifted by its index: obvhs's
+        // `get_child_and_index_bits`, one child per lane. An inner child's
+        // meta byte is 24 + its slot (bits 3 and 4 both set, which no
+        // leaf's offset below 24 has): one bit, shifted to 24 + its slot in
+        // the ray's order (slot XOR octant). A leaf's is its triangles in
+        // unary (bits 5 to 7) and their first slot's offset: those bits,
+        // shifted by the offset. An empty child's meta is zero.
+        let i32s = _mm256_set1_epi32;
+        let meta = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(i64::from_le_bytes(node.child_meta)));
+        let inner = _mm256_cmpeq_epi32(_mm256_and_si256(meta, i32s(0x18)), i32s(0x18));
+        let bit_index = _mm256_and_si256(_mm256_xor_si256(meta, _mm256_and_si256(nf.oct, inner)), i32s(0x1f));
+        let child_bits = _mm256_and_si256(_mm256_srli_epi32::<5>(meta), i32s(7));
+        let bits = _mm256_and_si256(_mm256_sllv_epi32(child_bits, bit_index), hit);
         let x = _mm_or_si128(_mm256_castsi256_si128(bits), _mm256_extracti128_si256::<1>(bits));
         let x = _mm_or_si128(x, _mm_shuffle_epi32::<0b01_00_11_10>(x));
         let x = _mm_or_si128(x, _mm_shuffle_epi32::<0b10_11_00_01>(x));
@@ -313,7 +330,7 @@ mod x86 {
         let mut state = bvh.new_traversal(ray.direction);
         let nf = NearFar::new(ray.direction);
         let mut node;
-        obvhs::traverse!(bvh, node, state, node_hits(node, &traverse_ray, &nf, state.oct_inv4), {
+        obvhs::traverse!(bvh, node, state, node_hits(node, &traverse_ray, &nf), {
             let t = test(&traverse_ray, state.primitive_id as usize);
             if t < traverse_ray.tmax {
                 hit.primitive_id = state.primitive_id;
@@ -332,7 +349,7 @@ mod x86 {
         let mut node;
         let mut miss = true;
         'outer: {
-            obvhs::traverse!(bvh, node, state, node_hits(node, &ray, &nf, state.oct_inv4), {
+            obvhs::traverse!(bvh, node, state, node_hits(node, &ray, &nf), {
                 if test(&ray, state.primitive_id as usize) < ray.tmax {
                     miss = false;
                     break 'outer;
@@ -501,7 +518,7 @@ mod x86 {
         let mut state = bvh.new_traversal(ray.direction);
         let nf = NearFar::new(ray.direction);
         let mut node;
-        obvhs::traverse!(bvh, node, state, node_hits(node, &traverse_ray, &nf, state.oct_inv4), {
+        obvhs::traverse!(bvh, node, state, node_hits(node, &traverse_ray, &nf), {
             let base = state.primitive_group.x;
             let bits = group(state.primitive_id, base, state.primitive_group.y);
             state.primitive_group.y = 0;
@@ -559,7 +576,7 @@ mod x86 {
         let mut node;
         let mut miss = true;
         'outer: {
-            obvhs::traverse!(bvh, node, state, node_hits(node, &ray, &nf, state.oct_inv4), {
+            obvhs::traverse!(bvh, node, state, node_hits(node, &ray, &nf), {
                 let base = state.primitive_group.x;
                 let bits = group(state.primitive_id, base, state.primitive_group.y);
                 state.primitive_group.y = 0;
@@ -589,7 +606,7 @@ mod x86 {
         let state = bvh.new_traversal(ray.direction);
         bvh.nodes.iter().all(|n| {
             // SAFETY: called only where the CPU has AVX2.
-            let ours = unsafe { node_hits(n, ray, &NearFar::new(ray.direction), state.oct_inv4) };
+            let ours = unsafe { node_hits(n, ray, &NearFar::new(ray.direction)) };
             ours == n.intersect_ray(ray, state.oct_inv4)
         })
     }
