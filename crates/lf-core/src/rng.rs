@@ -241,15 +241,41 @@ pub fn concentric_disk(u: Vec2) -> Vec2 {
     }
     // Which wedge is random: the quotient and angle are formed from
     // chosen operands, not in two branches.
+    // The angle is a or π/2 − a for a = π/4 · (other / r) in [−π/4, π/4],
+    // whose sine and cosine then swap.
     let wide = o.x.abs() > o.y.abs();
     let (r, other) = (crate::select(wide, o.x, o.y), crate::select(wide, o.y, o.x));
-    let a = std::f32::consts::FRAC_PI_4 * (other / r);
-    let theta = crate::select(wide, a, std::f32::consts::FRAC_PI_2 - a);
-    r * Vec2::new(theta.cos(), theta.sin())
+    let (sin, cos) = sin_cos_quarter(std::f32::consts::FRAC_PI_4 * (other / r));
+    r * Vec2::new(crate::select(wide, cos, sin), crate::select(wide, sin, cos))
+}
+
+/// Sine and cosine of `a` in [−π/4, π/4], by the minimax polynomials of
+/// Cephes' single-precision `sinf` and `cosf` for that interval (Moshier,
+/// *Methods and Programs for Mathematical Functions*, 1989): within
+/// 2·10⁻⁷ of the exact values (tested), without the library call and its
+/// range reduction.
+#[inline(always)]
+fn sin_cos_quarter(a: f32) -> (f32, f32) {
+    let z = a * a;
+    let sin = a + a * z * ((-1.951_529_6e-4 * z + 8.332_161e-3) * z - 1.666_665_5e-1);
+    let cos = 1.0 - 0.5 * z + z * z * ((2.443_315_7e-5 * z - 1.388_731_6e-3) * z + 4.166_664_6e-2);
+    (sin, cos)
 }
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn quarter_sine_and_cosine_match_the_library() {
+        let mut worst = 0.0f64;
+        for k in 0..=100_000 {
+            let a = (k as f32 / 100_000.0 * 2.0 - 1.0) * std::f32::consts::FRAC_PI_4;
+            let (s, c) = super::sin_cos_quarter(a);
+            let (es, ec) = (a as f64).sin_cos();
+            worst = worst.max((s as f64 - es).abs()).max((c as f64 - ec).abs());
+        }
+        assert!(worst < 2e-7, "worst error {worst}");
+    }
+
     use super::*;
 
     #[test]
