@@ -1127,7 +1127,7 @@ impl Scene {
     /// the first coordinate of the point, `u.y` the second. A stratified `u`
     /// (a Sobol pair) so stays stratified over the emitters' whole area. The
     /// density is the same as [`Scene::sample_emitter`]'s.
-    #[inline]
+    #[inline(always)]
     pub fn sample_emitter_2d(&self, u: Vec2) -> Option<EmitterSample> {
         if self.emitters.is_empty() {
             return None;
