@@ -782,6 +782,45 @@ mod tests {
         }
     }
 
+    /// The path loop compiled for AVX2 gives the portable code's result
+    /// bit for bit (no fused multiply-adds; the same operations in the
+    /// same order), with light through a mirror, a glossy mirror's lobes
+    /// and Sobol streams all taken.
+    #[test]
+    fn the_avx2_path_loop_is_bit_for_bit_the_portable_one() {
+        let diffuse = Material {
+            kd: Vec3::new(0.6, 0.5, 0.4),
+            ke: Vec3::splat(0.5),
+            ..Material::default()
+        };
+        let mirror = Material {
+            surface: Surface::Mirror,
+            kd: Vec3::splat(0.05),
+            ks: Vec3::splat(0.9),
+            ..Material::default()
+        };
+        let tris = crate::box_inward(Vec3::splat(-1.0), Vec3::splat(1.0));
+        let ids: Vec<u32> = (0..tris.len()).map(|k| u32::from(k >= 2)).collect();
+        let scene = Scene::from_triangles(tris, ids, vec![mirror, diffuse]).unwrap();
+        assert_eq!(scene.mirror_planes().len(), 1);
+        let tracer = PathTracer::new(&scene, TraceParams::default());
+        for i in 0..2000u64 {
+            let mut r = Rng::new(4, 0, i);
+            let o = Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) * 1.6 - 0.8;
+            let d = (Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) * 2.0 - 1.0).normalize_or(Vec3::Z);
+            let ray = Ray::new(o, d);
+            let (mut sa, mut sb) = (PathStats::default(), PathStats::default());
+            let a = tracer.trace(&ray, &mut Rng::sobol(7, i % 13, i), &mut sa);
+            let b = tracer.trace_portable(&ray, &mut Rng::sobol(7, i % 13, i), &mut sb);
+            assert_eq!(
+                (a.0.to_array().map(f32::to_bits), a.1.to_bits()),
+                (b.0.to_array().map(f32::to_bits), b.1.to_bits()),
+                "ray {i}"
+            );
+            assert_eq!(sa, sb);
+        }
+    }
+
     #[test]
     fn a_furnace_with_one_mirror_wall_stays_at_le_over_one_minus_rho() {
         // Five diffuse walls and one mirror wall, all emitting Le and
