@@ -472,6 +472,41 @@ mod tests {
         }
     }
 
+    /// The square of half-side `half` centred on (cx, 0, z), counter-
+    /// clockwise seen from above.
+    fn square(cx: f32, half: f32, z: f32) -> [Vec3; 4] {
+        [
+            Vec3::new(cx - half, -half, z),
+            Vec3::new(cx + half, -half, z),
+            Vec3::new(cx + half, half, z),
+            Vec3::new(cx - half, half, z),
+        ]
+    }
+
+    /// Square `light` facing up, a floor at z = 0 facing up and a mirror
+    /// ceiling at `mirror_h` facing down, both 100 wide: two triangles
+    /// each, in that order.
+    fn light_floor_and_mirror(light: [Vec3; 4], mirror_h: f32) -> Vec<[Vec3; 3]> {
+        let (q, f, m) = (light, square(0.0, 50.0, 0.0), square(0.0, 50.0, mirror_h));
+        vec![
+            [q[0], q[1], q[2]],
+            [q[0], q[2], q[3]],
+            [f[0], f[1], f[2]],
+            [f[0], f[2], f[3]],
+            [m[0], m[2], m[1]],
+            [m[0], m[3], m[2]],
+        ]
+    }
+
+    /// Paths of at most `max_depth` bounces, with no Russian roulette: for
+    /// the closed forms of one or two bounces.
+    fn bounces(max_depth: u32) -> TraceParams {
+        TraceParams {
+            max_depth,
+            rr_depth: 10,
+        }
+    }
+
     /// Mean and standard error of `n` independent estimates.
     fn estimate(n: u64, mut f: impl FnMut(u64) -> f32) -> (f64, f64) {
         let (mut s, mut s2) = (0.0f64, 0.0f64);
@@ -604,13 +639,7 @@ mod tests {
             .triangles()
             .iter()
             .all(|t| scene.materials()[t.material as usize].ke == Vec3::ZERO || t.normal.y < 0.0));
-        let tracer = PathTracer::new(
-            &scene,
-            TraceParams {
-                max_depth: 1,
-                rr_depth: 10,
-            },
-        );
+        let tracer = PathTracer::new(&scene, bounces(1));
         let ray = Ray::new(Vec3::new(0.0, 1.0, 0.0), -Vec3::Y);
         let (mean, se) = estimate(20_000, |i| tracer.radiance(&ray, &mut Rng::new(3, 0, i)).x);
         let expected = 1.0 / PI as f64 * 10.0 * (2.0 * s as f64).powi(2) / (h as f64 * h as f64);
@@ -629,32 +658,10 @@ mod tests {
         // (floor, mirror), so nothing else reaches it.
         let (rho, ks, le) = (0.7f32, 0.8f32, 6.0f32);
         let (h, mirror_h, c, s) = (1.0f32, 2.0f32, 1.0f32, 0.2f32);
-        let q = [
-            Vec3::new(c - s, -s, h),
-            Vec3::new(c + s, -s, h),
-            Vec3::new(c + s, s, h),
-            Vec3::new(c - s, s, h),
-        ];
-        let big = 50.0;
-        let at = |z: f32| {
-            [
-                Vec3::new(-big, -big, z),
-                Vec3::new(big, -big, z),
-                Vec3::new(big, big, z),
-                Vec3::new(-big, big, z),
-            ]
-        };
-        let (f, m) = (at(0.0), at(mirror_h));
-        let tris = vec![
-            // The light faces up (counter-clockwise from above), the floor
-            // up, the mirror down.
-            [q[0], q[1], q[2]],
-            [q[0], q[2], q[3]],
-            [f[0], f[1], f[2]],
-            [f[0], f[2], f[3]],
-            [m[0], m[2], m[1]],
-            [m[0], m[3], m[2]],
-        ];
+        let q = square(c, s, h);
+        // The light faces up (counter-clockwise from above), the floor
+        // up, the mirror down.
+        let tris = light_floor_and_mirror(q, mirror_h);
         let (light, floor) = (emitter(le), diffuse(rho));
         let mirror = Material {
             surface: Surface::Mirror,
@@ -664,13 +671,7 @@ mod tests {
         };
         let scene = Scene::from_triangles(tris, vec![0, 0, 1, 1, 2, 2], vec![light, floor, mirror]).unwrap();
         assert_eq!(scene.mirror_planes().len(), 1, "the ceiling is one planar mirror");
-        let tracer = PathTracer::new(
-            &scene,
-            TraceParams {
-                max_depth: 2,
-                rr_depth: 10,
-            },
-        );
+        let tracer = PathTracer::new(&scene, bounces(2));
         let ray = Ray::new(Vec3::new(0.0, 0.0, 0.5), -Vec3::Z);
         // The emitter's image in the mirror, seen from the shading point
         // (lifted by the scene's epsilon).
@@ -705,28 +706,12 @@ mod tests {
         // not divided by its chance misses it in both cases.
         let (rho, ks, le) = (0.7f32, 0.8f32, 6.0f32);
         let (h, mirror_h, c, s) = (1.0f32, 2.0f32, 1.0f32, 0.2f32);
-        let square = |cx: f32, half: f32, z: f32| {
-            [
-                Vec3::new(cx - half, -half, z),
-                Vec3::new(cx + half, -half, z),
-                Vec3::new(cx + half, half, z),
-                Vec3::new(cx - half, half, z),
-            ]
-        };
         let q = square(c, s, h);
-        let (f, m) = (square(0.0, 50.0, 0.0), square(0.0, 50.0, mirror_h));
         // The direct lines from the origin to the emitter cross z = 0.5
         // within x ∈ [0.4, 0.6], |y| ≤ 0.1; those to its image within
         // x ∈ [0.13, 0.2].
         let blocker = square(0.5, 0.2, 0.5);
-        let mut tris = vec![
-            [q[0], q[1], q[2]],
-            [q[0], q[2], q[3]],
-            [f[0], f[1], f[2]],
-            [f[0], f[2], f[3]],
-            [m[0], m[2], m[1]],
-            [m[0], m[3], m[2]],
-        ];
+        let mut tris = light_floor_and_mirror(q, mirror_h);
         let light = Material {
             two_sided: true,
             ..emitter(le)
@@ -762,13 +747,7 @@ mod tests {
                 polygon_irradiance(&image, le as f64),
             );
             let expected = rho as f64 / PI as f64 * (if blocked { 0.0 } else { ed } + ks as f64 * ei);
-            let tracer = PathTracer::new(
-                &scene,
-                TraceParams {
-                    max_depth: 2,
-                    rr_depth: 10,
-                },
-            );
+            let tracer = PathTracer::new(&scene, bounces(2));
             let ray = Ray::new(Vec3::new(0.0, 0.0, 0.25), -Vec3::Z);
             let (mean, se) = estimate(40_000, |i| tracer.radiance(&ray, &mut Rng::new(13, 0, i)).x);
             assert!(
@@ -913,13 +892,7 @@ mod tests {
             .triangles()
             .iter()
             .all(|t| scene.materials()[t.material as usize].ke == Vec3::ZERO || t.normal.z < 0.0));
-        let tracer = PathTracer::new(
-            &scene,
-            TraceParams {
-                max_depth: 1,
-                rr_depth: 10,
-            },
-        );
+        let tracer = PathTracer::new(&scene, bounces(1));
         // A ray that meets the floor at the origin without crossing the light.
         let ray = Ray::new(Vec3::new(-0.5, -0.5, 0.6), Vec3::new(0.5, 0.5, -0.6).normalize());
         // The tracer shades from the hit point lifted by the scene's epsilon
@@ -1211,13 +1184,7 @@ mod tests {
                 ..Material::default()
             };
             let scene = Scene::from_mesh(mesh, vec![white, light]).unwrap();
-            let tracer = PathTracer::new(
-                &scene,
-                TraceParams {
-                    max_depth: 1,
-                    rr_depth: 10,
-                },
-            );
+            let tracer = PathTracer::new(&scene, bounces(1));
             (0..48)
                 .map(|k| {
                     let x = -0.3 + 1.2 * k as f32 / 47.0;
