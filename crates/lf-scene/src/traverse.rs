@@ -236,8 +236,9 @@ mod x86 {
     /// the near one where the ray runs towards −∞ on that axis, as obvhs
     /// chooses. Found once per ray, so the node test reads its planes
     /// without a branch.
-    /// With them, the ray's octant code (obvhs's `oct_inv4`, 7 − the
-    /// octant) in every lane, for the children's traversal order.
+    /// With them, the ray's octant code (one byte of the traversal's
+    /// `oct_inv4`, 7 − the octant) in every lane, for the children's
+    /// traversal order.
     #[derive(Clone, Copy)]
     pub(super) struct NearFar {
         near: [usize; 3],
@@ -248,7 +249,7 @@ mod x86 {
     impl NearFar {
         #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
         #[inline]
-        pub(super) fn new(d: glam::Vec3A) -> NearFar {
+        pub(super) fn new(d: glam::Vec3A, oct_inv4: u32) -> NearFar {
             use std::mem::offset_of;
             // Each axis's maximum planes follow its minimum ones.
             const X: usize = offset_of!(CwBvhNode, child_min_x);
@@ -260,12 +261,10 @@ mod x86 {
                     && offset_of!(CwBvhNode, child_max_z) == Z + 8
             );
             let flip = [d.x < 0.0, d.y < 0.0, d.z < 0.0].map(|n| 8 * usize::from(n));
-            let oct =
-                (if d.x < 0.0 { 0 } else { 4 }) | (if d.y < 0.0 { 0 } else { 2 }) | (if d.z < 0.0 { 0 } else { 1 });
             NearFar {
                 near: [X + flip[0], Y + flip[1], Z + flip[2]],
                 far: [X + 8 - flip[0], Y + 8 - flip[1], Z + 8 - flip[2]],
-                oct: _mm256_set1_epi32(oct),
+                oct: _mm256_set1_epi32((oct_inv4 & 0xff) as i32),
             }
         }
     }
@@ -328,7 +327,7 @@ mod x86 {
     pub(super) fn closest<F: FnMut(&Ray, usize) -> f32>(bvh: &CwBvh, ray: Ray, hit: &mut RayHit, mut test: F) -> bool {
         let mut traverse_ray = ray;
         let mut state = bvh.new_traversal(ray.direction);
-        let nf = NearFar::new(ray.direction);
+        let nf = NearFar::new(ray.direction, state.oct_inv4);
         let mut node;
         obvhs::traverse!(bvh, node, state, node_hits(node, &traverse_ray, &nf), {
             let t = test(&traverse_ray, state.primitive_id as usize);
@@ -345,7 +344,7 @@ mod x86 {
     #[target_feature(enable = "avx2,bmi1,lzcnt,popcnt")]
     pub(super) fn misses<F: FnMut(&Ray, usize) -> f32>(bvh: &CwBvh, ray: Ray, mut test: F) -> bool {
         let mut state = bvh.new_traversal(ray.direction);
-        let nf = NearFar::new(ray.direction);
+        let nf = NearFar::new(ray.direction, state.oct_inv4);
         let mut node;
         let mut miss = true;
         'outer: {
@@ -516,7 +515,7 @@ mod x86 {
         let (o8, d8) = (splat(o), splat(d));
         let mut traverse_ray = ray;
         let mut state = bvh.new_traversal(ray.direction);
-        let nf = NearFar::new(ray.direction);
+        let nf = NearFar::new(ray.direction, state.oct_inv4);
         let mut node;
         obvhs::traverse!(bvh, node, state, node_hits(node, &traverse_ray, &nf), {
             let base = state.primitive_group.x;
@@ -572,7 +571,7 @@ mod x86 {
     ) -> bool {
         let (o8, d8) = (splat(o), splat(d));
         let mut state = bvh.new_traversal(ray.direction);
-        let nf = NearFar::new(ray.direction);
+        let nf = NearFar::new(ray.direction, state.oct_inv4);
         let mut node;
         let mut miss = true;
         'outer: {
@@ -606,7 +605,7 @@ mod x86 {
         let state = bvh.new_traversal(ray.direction);
         bvh.nodes.iter().all(|n| {
             // SAFETY: called only where the CPU has AVX2.
-            let ours = unsafe { node_hits(n, ray, &NearFar::new(ray.direction)) };
+            let ours = unsafe { node_hits(n, ray, &NearFar::new(ray.direction, state.oct_inv4)) };
             ours == n.intersect_ray(ray, state.oct_inv4)
         })
     }
