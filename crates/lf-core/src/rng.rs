@@ -239,10 +239,9 @@ pub fn concentric_disk(u: Vec2) -> Vec2 {
     if o.x == 0.0 && o.y == 0.0 {
         return Vec2::ZERO;
     }
-    // Which wedge is random: the quotient and angle are formed from
-    // chosen operands, not in two branches.
     // The angle is a or π/2 − a for a = π/4 · (other / r) in [−π/4, π/4],
-    // whose sine and cosine then swap.
+    // by the wedge, whose sine and cosine then swap. The wedge is random,
+    // so the operands are chosen by `select`, not in two branches.
     let wide = o.x.abs() > o.y.abs();
     let (r, other) = (crate::select(wide, o.x, o.y), crate::select(wide, o.y, o.x));
     let (sin, cos) = sin_cos_quarter(std::f32::consts::FRAC_PI_4 * (other / r));
